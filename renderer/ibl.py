@@ -1,0 +1,123 @@
+"""GPU side of image-based lighting: the source environment with its mip chain, the GGX-prefiltered
+specular chain (equirectangular, one roughness per mip) and the split-sum BRDF LUT. Irradiance is SH9,
+computed on the CPU in renderer/environment.py and handed to shaders as nine uniforms."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .environment import Environment
+from .shader_library import load_program
+
+BRDF_LUT_SIZE = 128
+BRDF_LUT_SAMPLES = 512
+
+
+@dataclass(frozen=True)
+class PrefilterConfig:
+    levels: int = 6              # perceptual roughness 0, 0.2, ..., 1.0
+    base_width: int = 512        # level 0 width; each level halves
+    samples: int = 64            # GGX samples per texel (filtered importance sampling keeps 64 clean)
+
+
+class ImageBasedLighting:
+    def __init__(self, ctx, config: PrefilterConfig = PrefilterConfig()):
+        self.ctx = ctx
+        self.config = config
+        self._prefilter = load_program(ctx, "prefilter_ggx.glsl")
+        self._lut_program = load_program(ctx, "brdf_lut.glsl")
+        self._prefilter_vao = ctx.vertex_array(self._prefilter, [])
+        self.brdf_lut = self._make_brdf_lut()
+        self.source = None
+        self.specular = None
+        self.environment: Environment | None = None
+
+    @property
+    def specular_levels(self) -> int:
+        return self.config.levels
+
+    def _make_brdf_lut(self):
+        ctx = self.ctx
+        lut = ctx.texture((BRDF_LUT_SIZE, BRDF_LUT_SIZE), 2, dtype="f4")
+        lut.repeat_x = lut.repeat_y = False
+        fbo = ctx.framebuffer(color_attachments=[lut])
+        fbo.use()
+        fbo.viewport = (0, 0, BRDF_LUT_SIZE, BRDF_LUT_SIZE)
+        ctx.disable(ctx.DEPTH_TEST | ctx.BLEND)
+        self._lut_program["u_sampleCount"] = BRDF_LUT_SAMPLES
+        ctx.vertex_array(self._lut_program, []).render(vertices=3)
+        fbo.release()
+        return lut
+
+    def read_brdf_lut(self) -> np.ndarray:
+        """(size, size, 2) float32, row = roughness, column = NoV: for tests against renderer/brdf.py."""
+        return np.frombuffer(self.brdf_lut.read(), np.float32).reshape(BRDF_LUT_SIZE, BRDF_LUT_SIZE, 2)
+
+    def set_environment(self, env: Environment) -> None:
+        """Upload and prefilter. Reuses textures when the size is unchanged, so swapping is cheap."""
+        ctx = self.ctx
+        h, w = env.radiance.shape[:2]
+        data = np.ascontiguousarray(env.radiance.astype(np.float16))
+        if self.source is None or self.source.size != (w, h):
+            if self.source is not None:
+                self.source.release()
+            self.source = ctx.texture((w, h), 3, dtype="f2")
+            self.source.repeat_x, self.source.repeat_y = True, False
+        # Rows go up top-first; equirect.glsl maps the zenith to t = 1, so flip to bottom-first here.
+        self.source.write(np.ascontiguousarray(data[::-1]).tobytes())
+        self.source.build_mipmaps()
+        self.source.filter = (ctx.LINEAR_MIPMAP_LINEAR, ctx.LINEAR)
+
+        base_w = max(16, min(self.config.base_width, w))
+        base_h = max(8, base_w // 2)
+        if self.specular is None or self.specular.size != (base_w, base_h):
+            if self.specular is not None:
+                self.specular.release()
+            self.specular = ctx.texture((base_w, base_h), 4, dtype="f2")
+            self.specular.repeat_x, self.specular.repeat_y = True, False
+            self.specular.build_mipmaps(0, self.config.levels - 1)
+            self.specular.filter = (ctx.LINEAR_MIPMAP_LINEAR, ctx.LINEAR)
+        self._prefilter_levels(base_w, base_h, w, h)
+        self.environment = env
+
+    def _prefilter_levels(self, base_w, base_h, src_w, src_h):
+        ctx = self.ctx
+        ctx.disable(ctx.DEPTH_TEST | ctx.BLEND)
+        self.source.use(location=0)
+        prog = self._prefilter
+        prog["u_sourceEnv"] = 0
+        prog["u_sourceSize"] = (float(src_w), float(src_h))
+        prog["u_sampleCount"] = self.config.samples
+        for level in range(self.config.levels):
+            lw, lh = max(1, base_w >> level), max(1, base_h >> level)
+            target = ctx.texture((lw, lh), 4, dtype="f2")
+            fbo = ctx.framebuffer(color_attachments=[target])
+            fbo.use()
+            fbo.viewport = (0, 0, lw, lh)
+            prog["u_perceptualRoughness"] = level / (self.config.levels - 1)
+            self._prefilter_vao.render(vertices=3)
+            self.specular.write(fbo.read(components=4, dtype="f2"), level=level)
+            fbo.release()
+            target.release()
+
+    def bind(self, program, specular_unit: int, lut_unit: int, rotation_deg: float, intensity: float,
+             multiple_scattering: bool = True) -> None:
+        """Set the IBL uniforms of a program that includes ibl.glsl."""
+        self.specular.use(location=specular_unit)
+        self.brdf_lut.use(location=lut_unit)
+        _set(program, "u_specularEnv", specular_unit)
+        _set(program, "u_brdfLUT", lut_unit)
+        _set(program, "u_specularLevels", float(self.config.levels))
+        a = np.radians(rotation_deg)
+        _set(program, "u_envRotation", (float(np.cos(a)), float(np.sin(a))))
+        _set(program, "u_envIntensity", float(intensity))
+        _set(program, "u_multipleScattering", bool(multiple_scattering))
+        if "u_shIrradiance" in program:
+            program["u_shIrradiance"].write(np.ascontiguousarray(self.environment.sh_irradiance, np.float32).tobytes())
+
+
+def _set(program, name, value):
+    if name in program:
+        program[name].value = value

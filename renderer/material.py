@@ -1,0 +1,115 @@
+"""What a panel wears: PBR maps (numpy, any size), a metric tiling transform and print decals.
+
+Plain dataclasses so the app's document, the inference pipeline and the renderer pass them around without
+GL objects. Colour maps are sRGB-encoded in [0, 1]; roughness, metallic and normals are linear.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+_ids = itertools.count(1)
+
+
+def _as_float(image: np.ndarray, channels: int | None) -> np.ndarray:
+    a = np.asarray(image)
+    if a.dtype == np.uint8:
+        a = a.astype(np.float32) / 255.0
+    elif a.dtype == np.uint16:
+        a = a.astype(np.float32) / 65535.0
+    else:
+        a = np.nan_to_num(a.astype(np.float32), nan=0.0)
+    if a.ndim == 2:
+        a = a[:, :, None]
+    if a.ndim != 3 or a.shape[0] < 1 or a.shape[1] < 1:
+        raise ValueError(f"expected an image array, got shape {np.shape(image)}")
+    if channels is not None:
+        if a.shape[2] == 1 and channels > 1:
+            a = np.repeat(a, channels, axis=2)
+        elif a.shape[2] < channels:          # e.g. RGB given where RGBA is wanted: opaque
+            a = np.concatenate([a, np.ones((*a.shape[:2], channels - a.shape[2]), np.float32)], axis=2)
+        a = a[:, :, :channels]
+    return np.ascontiguousarray(np.clip(a, 0.0, 1.0))
+
+
+@dataclass
+class Material:
+    """A PBR texture set. Maps may differ in size; missing ones get their neutral value."""
+    name: str
+    albedo: np.ndarray                       # HxWx3 sRGB-encoded
+    normal: np.ndarray | None = None         # HxWx3 encoded (n * 0.5 + 0.5)
+    roughness: np.ndarray | None = None      # HxW linear
+    metallic: np.ndarray | None = None       # HxW linear
+    normal_convention: str = "opengl"        # 'opengl' (+Y = +V) or 'directx' (green flipped)
+    normal_scale: float = 1.0
+    roughness_factor: float = 1.0
+    metallic_factor: float = 1.0
+    default_roughness: float = 0.708         # the paper's mean fabric roughness, when no map is given
+    uid: int = field(default_factory=lambda: next(_ids))  # identifies the maps for GPU caching
+
+    def __post_init__(self):
+        if self.normal_convention not in ("opengl", "directx"):
+            raise ValueError(f"normal_convention must be 'opengl' or 'directx', not '{self.normal_convention}'")
+        self.albedo = _as_float(self.albedo, 3)
+        h, w = self.albedo.shape[:2]
+        self.normal = _as_float(self.normal, 3) if self.normal is not None else None
+        self.roughness = (_as_float(self.roughness, 1)[:, :, 0] if self.roughness is not None
+                          else np.full((1, 1), self.default_roughness, np.float32))
+        self.metallic = (_as_float(self.metallic, 1)[:, :, 0] if self.metallic is not None
+                         else np.zeros((1, 1), np.float32))
+
+    @staticmethod
+    def solid(name: str, rgb=(0.8, 0.8, 0.8), roughness: float = 0.7, metallic: float = 0.0) -> "Material":
+        return Material(name, np.full((1, 1, 3), rgb, np.float32), roughness=np.full((1, 1), roughness),
+                        metallic=np.full((1, 1), metallic))
+
+
+@dataclass
+class TilingTransform:
+    """How one tile of a material lies on a panel, in the panel's centimetre space (garment tools' terms)."""
+    tile_width_cm: float = 10.0
+    tile_height_cm: float = 10.0
+    rotation_deg: float = 0.0
+    offset_cm: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self):
+        for name in ("tile_width_cm", "tile_height_cm"):
+            value = float(getattr(self, name))
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"{name} must be a positive number of centimetres, got {value}")
+
+
+@dataclass
+class PrintDecal:
+    """An RGBA print placed once on a panel (clipped, never repeated) over the fabric."""
+    rgba: np.ndarray                          # HxWx4, sRGB colour, straight alpha
+    center_cm: tuple[float, float] = (0.0, 0.0)   # in the panel's cm space (origin: UV bbox minimum)
+    size_cm: tuple[float, float] = (10.0, 10.0)
+    rotation_deg: float = 0.0
+    opacity: float = 1.0
+    roughness: float = 0.55                   # the paper's print pseudo-BRDF: U(0.4, 0.7)
+    metallic: float = 0.0
+    uid: int = field(default_factory=lambda: next(_ids))
+
+    def __post_init__(self):
+        self.rgba = _as_float(self.rgba, 4)
+        if min(self.size_cm) <= 0 or not np.isfinite(self.size_cm).all():
+            raise ValueError(f"print size must be positive centimetres, got {self.size_cm}")
+
+    @staticmethod
+    def height_for_width(rgba: np.ndarray, width_cm: float) -> float:
+        h, w = np.asarray(rgba).shape[:2]
+        return width_cm * h / w
+
+
+@dataclass
+class PanelLook:
+    """Everything a panel shows: its material, how it tiles, and up to four prints."""
+    material: Material
+    tiling: TilingTransform = field(default_factory=TilingTransform)
+    prints: list[PrintDecal] = field(default_factory=list)
+
+    MAX_PRINTS = 4

@@ -1,0 +1,332 @@
+"""The garment renderer: one garment, a look per panel, one environment, drawn into any framebuffer.
+
+Used by the app's viewport (a window's framebuffer), the `render` command and the synthetic-data builder
+(offscreen through EGL). Textures are uploaded once per material or print and cached by its uid; tiling,
+print placement, lights and cameras are uniforms, so changing them costs nothing but a frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .camera import Camera
+from .environment import Environment, uniform_environment
+from .garment import Garment
+from .ibl import ImageBasedLighting, PrefilterConfig
+from .material import Material, PanelLook, PrintDecal
+from .render_settings import BACKGROUNDS, DEBUG_VIEWS, LIGHT_KINDS, TONE_MAPPERS, RenderSettings
+from .shader_library import load_program
+
+SRGB8_ALPHA8 = 0x8C43
+MAX_MATERIAL_TEXTURE = 4096  # larger maps are area-downsampled on upload: a viewport never needs more
+
+# Texture units, fixed for the whole program (set once, as moderngl-window examples do).
+UNIT_ALBEDO, UNIT_NORMAL, UNIT_MR, UNIT_SPECULAR, UNIT_LUT, UNIT_SOURCE = 0, 1, 2, 3, 4, 5
+UNIT_PRINTS = (6, 7, 8, 9)
+
+
+@dataclass
+class _MaterialTextures:
+    albedo: object
+    normal: object
+    metallic_roughness: object
+
+
+class GarmentRenderer:
+    def __init__(self, ctx, width: int = 1280, height: int = 800, samples: int = 4,
+                 prefilter: PrefilterConfig = PrefilterConfig()):
+        self.ctx = ctx
+        self.pbr = load_program(ctx, "pbr.glsl")
+        self.background = load_program(ctx, "background.glsl")
+        self.unlit = load_program(ctx, "unlit.glsl")
+        self._background_vao = ctx.vertex_array(self.background, [])
+        self.ibl = ImageBasedLighting(ctx, prefilter)
+        self.ibl.set_environment(uniform_environment(1.0))
+        self.max_texture_size = min(MAX_MATERIAL_TEXTURE, int(ctx.info["GL_MAX_TEXTURE_SIZE"]))
+        self.texture_uploads = 0          # counted so tests can prove a tiling change uploads nothing
+        self._material_textures: dict[int, _MaterialTextures] = {}
+        self._print_textures: dict[int, object] = {}
+        self._fallback_print = self._texture(np.zeros((1, 1, 4), np.float32), srgb=True, mipmaps=False)
+        self.garment: Garment | None = None
+        self.looks: list[PanelLook] = []
+        self._vbo = self._ibo = self._vao = self._unlit_vao = None
+        self._set_pbr_units()
+        self.samples = min(samples, ctx.max_samples)
+        self._offscreen = None
+        self.resize(width, height)
+
+    # ---- resources ---------------------------------------------------------------------------------
+
+    def resize(self, width: int, height: int) -> None:
+        """(Re)create the offscreen targets: multisampled float colour + depth, resolved to a float texture."""
+        width, height = max(1, int(width)), max(1, int(height))
+        if self._offscreen and self.size == (width, height):
+            return
+        if self._offscreen:
+            for obj in self._offscreen:
+                obj.release()
+        ctx = self.ctx
+        color_ms = ctx.renderbuffer((width, height), 4, samples=self.samples, dtype="f4")
+        depth_ms = ctx.depth_renderbuffer((width, height), samples=self.samples)
+        fbo_ms = ctx.framebuffer(color_attachments=[color_ms], depth_attachment=depth_ms)
+        resolved = ctx.texture((width, height), 4, dtype="f4")
+        fbo_resolved = ctx.framebuffer(color_attachments=[resolved])
+        self._offscreen = (color_ms, depth_ms, fbo_ms, resolved, fbo_resolved)
+        self.size = (width, height)
+
+    @property
+    def output_texture(self):
+        """The resolved image of the last render_offscreen(), for the app to show or blit."""
+        return self._offscreen[3]
+
+    def _set_pbr_units(self):
+        p = self.pbr
+        for name, unit in (("u_albedoMap", UNIT_ALBEDO), ("u_normalMap", UNIT_NORMAL),
+                           ("u_metallicRoughnessMap", UNIT_MR)):
+            p[name] = unit
+        for i, unit in enumerate(UNIT_PRINTS):
+            name = f"u_printMap{i}"
+            if name in p:
+                p[name] = unit
+        b = self.background
+        for name, unit in (("u_sourceEnv", UNIT_SOURCE), ("u_specularEnv", UNIT_SPECULAR)):
+            if name in b:
+                b[name] = unit
+        if "u_albedoMap" in self.unlit:
+            self.unlit["u_albedoMap"] = UNIT_ALBEDO
+
+    def _texture(self, pixels: np.ndarray, srgb: bool, mipmaps: bool = True, repeat: bool = True):
+        """uint8 texture from float [0, 1] pixels, downsampled when larger than the GPU should hold."""
+        h, w, c = pixels.shape
+        if max(h, w) > self.max_texture_size:
+            s = self.max_texture_size / max(h, w)
+            pixels = cv2.resize(pixels, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_AREA)
+            if pixels.ndim == 2:
+                pixels = pixels[:, :, None]
+            h, w = pixels.shape[:2]
+        if c == 3:  # RGB8 rows are not 4-byte aligned in general: pad to RGBA, the GPU wants it anyway
+            pixels = np.concatenate([pixels, np.ones((h, w, 1), pixels.dtype)], axis=2)
+        data = np.round(np.clip(pixels, 0, 1) * 255).astype(np.uint8)[::-1]   # bottom row first: v up
+        tex = self.ctx.texture((w, h), 4, np.ascontiguousarray(data).tobytes(),
+                               internal_format=SRGB8_ALPHA8 if srgb else None)
+        tex.repeat_x = tex.repeat_y = repeat
+        if mipmaps:
+            tex.build_mipmaps()
+            tex.filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
+            tex.anisotropy = min(8.0, self.ctx.max_anisotropy)
+        self.texture_uploads += 1
+        return tex
+
+    def _textures_for(self, material: Material) -> _MaterialTextures:
+        cached = self._material_textures.get(material.uid)
+        if cached is not None:
+            return cached
+        albedo = self._texture(material.albedo, srgb=True)
+        normal_px = material.normal if material.normal is not None else np.array([[[0.5, 0.5, 1.0]]], np.float32)
+        normal = self._texture(normal_px, srgb=False)
+        rough, metal = material.roughness, material.metallic
+        if rough.shape != metal.shape:   # glTF packs them in one texture: bring both to the larger size
+            h, w = max(rough.shape[0], metal.shape[0]), max(rough.shape[1], metal.shape[1])
+            rough = cv2.resize(rough, (w, h), interpolation=cv2.INTER_LINEAR)
+            metal = cv2.resize(metal, (w, h), interpolation=cv2.INTER_LINEAR)
+        mr = np.stack([np.zeros_like(rough), rough, metal], axis=-1).astype(np.float32)
+        textures = _MaterialTextures(albedo, normal, self._texture(mr, srgb=False))
+        self._material_textures[material.uid] = textures
+        return textures
+
+    def _texture_for_print(self, decal: PrintDecal):
+        tex = self._print_textures.get(decal.uid)
+        if tex is None:
+            tex = self._texture(decal.rgba, srgb=True, repeat=False)
+            self._print_textures[decal.uid] = tex
+        return tex
+
+    def forget_unused_textures(self) -> None:
+        """Free the GPU copies of materials and prints no panel shows any more."""
+        used = {look.material.uid for look in self.looks}
+        for uid in list(self._material_textures):
+            if uid not in used:
+                t = self._material_textures.pop(uid)
+                for tex in (t.albedo, t.normal, t.metallic_roughness):
+                    tex.release()
+        used_prints = {d.uid for look in self.looks for d in look.prints}
+        for uid in list(self._print_textures):
+            if uid not in used_prints:
+                self._print_textures.pop(uid).release()
+
+    # ---- scene -------------------------------------------------------------------------------------
+
+    def set_garment(self, garment: Garment, default_look: PanelLook | None = None) -> None:
+        if len(garment.faces) == 0:
+            raise ValueError(f"garment '{garment.name}' has no triangles")
+        for obj in (self._vao, self._unlit_vao, self._vbo, self._ibo):
+            if obj is not None:
+                obj.release()
+        interleaved = np.concatenate([garment.positions, garment.normals, garment.uvs, garment.tangents],
+                                     axis=1).astype(np.float32)
+        self._vbo = self.ctx.buffer(interleaved.tobytes())
+        self._ibo = self.ctx.buffer(garment.faces.astype(np.uint32).tobytes())
+        self._vao = self.ctx.vertex_array(
+            self.pbr, [(self._vbo, "3f 3f 2f 4f", "in_position", "in_normal", "in_uv", "in_tangent")],
+            index_buffer=self._ibo, index_element_size=4)
+        unlit_attrs = [(self._vbo, "3f 3x4 2f 4x4", "in_position", "in_uv")]
+        self._unlit_vao = self.ctx.vertex_array(self.unlit, unlit_attrs, index_buffer=self._ibo,
+                                                index_element_size=4)
+        self.garment = garment
+        look = default_look or PanelLook(Material.solid("default grey"))
+        self.looks = [PanelLook(look.material, look.tiling, list(look.prints)) for _ in garment.panels]
+
+    def set_look(self, panel: int | str, look: PanelLook) -> None:
+        index = self.garment.panel_index(panel) if isinstance(panel, str) else int(panel)
+        if len(look.prints) > PanelLook.MAX_PRINTS:
+            raise ValueError(f"a panel holds at most {PanelLook.MAX_PRINTS} prints, got {len(look.prints)}")
+        self.looks[index] = look
+
+    def set_look_all(self, look: PanelLook) -> None:
+        for i in range(len(self.looks)):
+            self.set_look(i, PanelLook(look.material, look.tiling, list(look.prints)))
+
+    def set_environment(self, env: Environment) -> None:
+        self.ibl.set_environment(env)
+
+    # ---- drawing -----------------------------------------------------------------------------------
+
+    def render(self, fbo, camera: Camera, settings: RenderSettings, viewport: tuple[int, int, int, int] | None = None,
+               unlit: bool = False) -> None:
+        """Draw background and garment into fbo (a window's screen or any framebuffer)."""
+        ctx = self.ctx
+        fbo.use()
+        if viewport is not None:
+            fbo.viewport = viewport
+        vx, vy, vw, vh = fbo.viewport
+        aspect = vw / max(vh, 1)
+        view_projection = camera.view_projection(aspect)
+        ctx.disable(ctx.BLEND | ctx.CULL_FACE)
+
+        # 1. Background: full-screen, no depth.
+        ctx.disable(ctx.DEPTH_TEST)
+        fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+        b = self.background
+        self.ibl.source.use(location=UNIT_SOURCE)
+        self.ibl.bind(b, UNIT_SPECULAR, UNIT_LUT, settings.env_rotation_deg, 2.0 ** settings.env_exposure)
+        b["u_inverseViewProjection"].write(np.linalg.inv(view_projection).T.astype(np.float32).tobytes())
+        b["u_backgroundMode"] = BACKGROUNDS[settings.background]
+        b["u_backgroundBlur"] = float(np.clip(settings.background_blur, 0.0, 1.0))
+        b["u_backgroundColor"] = tuple(float(c) for c in settings.background_color)
+        self._display_uniforms(b, settings)
+        self._background_vao.render(vertices=3)
+
+        if self.garment is None:
+            return
+        # 2. Garment, one draw per panel (each panel has its own maps, tiling and prints).
+        ctx.enable(ctx.DEPTH_TEST)
+        if unlit:
+            self.unlit["u_viewProjection"].write(view_projection.T.astype(np.float32).tobytes())
+            self._textures_for(self.looks[0].material).albedo.use(location=UNIT_ALBEDO)
+            self._unlit_vao.render()
+            return
+        p = self.pbr
+        p["u_viewProjection"].write(view_projection.T.astype(np.float32).tobytes())
+        p["u_cameraPosition"] = tuple(float(c) for c in camera.position)
+        p["u_orthographic"] = bool(camera.orthographic)
+        p["u_cameraForward"] = tuple(float(c) for c in camera.forward)
+        self.ibl.bind(p, UNIT_SPECULAR, UNIT_LUT, settings.env_rotation_deg, 2.0 ** settings.env_exposure,
+                      settings.multiple_scattering)
+        p["u_iblWeight"] = 1.0 if settings.ibl else 0.0
+        light = settings.light
+        p["u_lightType"] = LIGHT_KINDS[light.kind]
+        d = np.asarray(light.direction, float)
+        p["u_lightDirection"] = tuple(float(c) for c in d / max(np.linalg.norm(d), 1e-9))
+        p["u_lightPosition"] = tuple(float(c) for c in light.position)
+        p["u_lightColor"] = tuple(float(c) * float(light.intensity) for c in light.color)
+        p["u_debugView"] = DEBUG_VIEWS[settings.debug_view]
+        self._display_uniforms(p, settings)
+        for panel, look in zip(self.garment.panels, self.looks):
+            self._panel_uniforms(panel, look)
+            self._vao.render(first=panel.face_start * 3, vertices=panel.face_count * 3)
+
+    def _display_uniforms(self, program, settings: RenderSettings) -> None:
+        program["u_exposure"] = float(settings.exposure)
+        program["u_toneMapper"] = TONE_MAPPERS[settings.tone_mapper]
+        program["u_encodeSRGB"] = bool(settings.encode_srgb)
+
+    def _panel_uniforms(self, panel, look: PanelLook) -> None:
+        p = self.pbr
+        m = look.material
+        tex = self._textures_for(m)
+        tex.albedo.use(location=UNIT_ALBEDO)
+        tex.normal.use(location=UNIT_NORMAL)
+        tex.metallic_roughness.use(location=UNIT_MR)
+        p["u_albedoFactor"] = (1.0, 1.0, 1.0)
+        p["u_roughnessFactor"] = float(m.roughness_factor)
+        p["u_metallicFactor"] = float(m.metallic_factor)
+        p["u_normalScale"] = float(m.normal_scale)
+        p["u_normalDirectX"] = m.normal_convention == "directx"
+        t = look.tiling
+        p["u_panelOriginUV"] = (float(panel.uv_min[0]), float(panel.uv_min[1]))
+        p["u_cmPerUV"] = float(panel.cm_per_uv)
+        p["u_tileSizeCm"] = (float(t.tile_width_cm), float(t.tile_height_cm))
+        a = np.radians(t.rotation_deg + panel.grain_deg)
+        p["u_tileRotation"] = (float(np.cos(a)), float(np.sin(a)))
+        p["u_tileOffsetCm"] = (float(t.offset_cm[0]), float(t.offset_cm[1]))
+        count = min(len(look.prints), PanelLook.MAX_PRINTS)
+        p["u_printCount"] = count
+        centers, sizes, rotations = [], [], []
+        opacity, rough, metal = [], [], []
+        for i in range(PanelLook.MAX_PRINTS):
+            if i < count:
+                d = look.prints[i]
+                self._texture_for_print(d).use(location=UNIT_PRINTS[i])
+                a = np.radians(d.rotation_deg + panel.grain_deg)
+                centers += [float(d.center_cm[0]), float(d.center_cm[1])]
+                sizes += [float(d.size_cm[0]), float(d.size_cm[1])]
+                rotations += [float(np.cos(a)), float(np.sin(a))]
+                opacity.append(float(np.clip(d.opacity, 0, 1)))
+                rough.append(float(d.roughness))
+                metal.append(float(d.metallic))
+            else:
+                self._fallback_print.use(location=UNIT_PRINTS[i])
+                centers += [0.0, 0.0]
+                sizes += [1.0, 1.0]
+                rotations += [1.0, 0.0]
+                opacity.append(0.0)
+                rough.append(0.5)
+                metal.append(0.0)
+        for name, values in (("u_printCenterCm", centers), ("u_printSizeCm", sizes),
+                             ("u_printRotation", rotations), ("u_printOpacity", opacity),
+                             ("u_printRoughness", rough), ("u_printMetallic", metal)):
+            if name in p:
+                p[name].write(np.asarray(values, np.float32).tobytes())
+
+    def render_offscreen(self, camera: Camera, settings: RenderSettings, unlit: bool = False):
+        color_ms, depth_ms, fbo_ms, resolved, fbo_resolved = self._offscreen
+        self.render(fbo_ms, camera, settings, viewport=(0, 0, *self.size), unlit=unlit)
+        self.ctx.copy_framebuffer(fbo_resolved, fbo_ms)
+        return resolved
+
+    def render_image(self, camera: Camera, settings: RenderSettings) -> np.ndarray:
+        """Render offscreen and read back: float32 HxWx3, row 0 at the top. Values are whatever the display
+        transform produced: linear radiance with tone_mapper='none' and encode_srgb=False, else sRGB."""
+        self.render_offscreen(camera, settings)
+        w, h = self.size
+        data = np.frombuffer(self._offscreen[4].read(components=4, dtype="f4"), np.float32).reshape(h, w, 4)
+        return np.ascontiguousarray(data[::-1, :, :3])
+
+    def release(self) -> None:
+        for t in self._material_textures.values():
+            for tex in (t.albedo, t.normal, t.metallic_roughness):
+                tex.release()
+        for tex in self._print_textures.values():
+            tex.release()
+        self._material_textures.clear()
+        self._print_textures.clear()
+        for obj in (self._vao, self._unlit_vao, self._vbo, self._ibo, *(self._offscreen or ())):
+            if obj is not None:
+                obj.release()
+
+
+def to_uint8(image: np.ndarray) -> np.ndarray:
+    return np.round(np.clip(image, 0.0, 1.0) * 255).astype(np.uint8)

@@ -1,0 +1,109 @@
+"""Reads a PBR texture-set folder whatever its naming scheme: ambientCG (Name_1K-JPG_Color, NormalGL,
+NormalDX, Roughness, Metalness, Displacement), 3dtextures.me (Name_basecolor, normal, roughness, height;
+or COLOR, NRM, ROUGH, DISP), cc0textures (col, rgh, disp), Blender/Substance exports (BaseColor, Normal,
+Roughness, Metallic) and the project's own exports (albedo, normal, roughness, metallic)."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .image_io import ImageReadError, read_image, to_grey, to_rgb
+from .material import Material
+
+IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".exr", ".tif", ".tiff", ".hdr", ".tga", ".bmp", ".webp"}
+
+# Map role -> filename tokens, most specific first. Tokens are compared after lower-casing and removing
+# spaces, so 'Base Color' matches 'basecolor'.
+ROLE_TOKENS = {
+    "albedo": ("basecolor", "albedo", "diffuse", "color", "colour", "col", "diff"),
+    "normal_gl": ("normalgl", "normal_gl", "nrmgl"),
+    "normal_dx": ("normaldx", "normal_dx", "nrmdx"),
+    "normal": ("normal", "nrm", "nor", "norm"),
+    "roughness": ("roughness", "rough", "rgh"),
+    "metallic": ("metallic", "metalness", "metal", "mtl"),
+    "height": ("height", "displacement", "disp", "bump"),
+    "ao": ("ambientocclusion", "occlusion", "ao", "occ"),
+    "opacity": ("opacity", "alpha", "mask"),
+}
+
+
+class TextureSetError(ValueError):
+    pass
+
+
+@dataclass
+class TextureSetFiles:
+    folder: Path
+    files: dict[str, Path]       # role -> file
+
+    @property
+    def normal_convention(self) -> str:
+        return "directx" if "normal_dx" in self.files and "normal_gl" not in self.files else "opengl"
+
+
+def _tokens(path: Path) -> list[str]:
+    stem = path.stem.lower().replace(" ", "")
+    return [t for t in re.split(r"[_\-.]+", stem) if t]
+
+
+def find_texture_files(folder: str | Path) -> TextureSetFiles:
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise TextureSetError(f"{folder}: not a folder of texture maps")
+    candidates = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+    files: dict[str, Path] = {}
+    for role, tokens in ROLE_TOKENS.items():
+        for token in tokens:
+            hits = [p for p in candidates if token in _tokens(p) and p not in files.values()]
+            if hits:
+                # Prefer the shortest name: 'COLOR' over 'COLOR2', and 8-bit previews lose to nothing.
+                files[role] = min(hits, key=lambda p: (len(p.name), p.name))
+                break
+    if "albedo" not in files:
+        names = ", ".join(p.name for p in candidates) or "no images"
+        raise TextureSetError(f"{folder}: no colour map found (looked for basecolor/albedo/color; found {names})")
+    return TextureSetFiles(folder, files)
+
+
+def load_texture_set(folder: str | Path, max_size: int | None = 2048) -> Material:
+    """Load a texture-set folder as a Material (maps downsampled to max_size on their long side)."""
+    found = find_texture_files(folder)
+
+    def read(role):
+        path = found.files.get(role)
+        if path is None:
+            return None
+        try:
+            image = read_image(path)
+        except ImageReadError as exc:
+            raise TextureSetError(f"texture set {found.folder.name}: {exc}") from exc
+        return _limit_size(image, max_size)
+
+    albedo = to_rgb(read("albedo"))
+    normal_role = next((r for r in ("normal_gl", "normal_dx", "normal") if r in found.files), None)
+    normal = read(normal_role) if normal_role else None
+    roughness = read("roughness")
+    metallic = read("metallic")
+    return Material(
+        name=found.folder.name,
+        albedo=albedo,
+        normal=to_rgb(normal) if normal is not None else None,
+        roughness=to_grey(roughness) if roughness is not None else None,
+        metallic=to_grey(metallic) if metallic is not None else None,
+        normal_convention="directx" if normal_role == "normal_dx" else "opengl",
+    )
+
+
+def _limit_size(image: np.ndarray, max_size: int | None) -> np.ndarray:
+    if max_size is None or max(image.shape[:2]) <= max_size:
+        return image
+    import cv2
+
+    h, w = image.shape[:2]
+    s = max_size / max(h, w)
+    out = cv2.resize(image, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_AREA)
+    return out if out.ndim == 3 else out[:, :, None]

@@ -1,0 +1,52 @@
+// Image-based lighting: prefiltered GGX radiance (split sum, Karis 2013), SH9 irradiance (Ramamoorthi &
+// Hanrahan 2001) and multiple-scattering energy compensation (Fdez-Aguera 2019, "A Multiple-Scattering
+// Microfacet Model for Real-Time Image-based Lighting").
+#ifndef IBL_GLSL
+#define IBL_GLSL
+
+#include "equirect.glsl"
+
+uniform sampler2D u_specularEnv;     // equirect; mip level i holds perceptual roughness i / (levels - 1)
+uniform float u_specularLevels;
+uniform sampler2D u_brdfLUT;         // (NoV, perceptualRoughness) -> (A, B): Fss Ess = f0 * A + B
+uniform vec3 u_shIrradiance[9];      // SH9 of E(n) / pi: evaluating it gives Lambertian radiance for albedo 1
+uniform vec2 u_envRotation;          // cos, sin of the environment rotation about +Y
+uniform float u_envIntensity;        // linear multiplier (2^exposure stops)
+uniform bool u_multipleScattering;
+
+vec3 getIBLRadianceGGX(vec3 n, vec3 v, float perceptualRoughness) {
+    vec3 r = rotateEnvironment(reflect(-v, n), u_envRotation);
+    float lod = perceptualRoughness * (u_specularLevels - 1.0);
+    return textureLod(u_specularEnv, equirectUV(r), lod).rgb * u_envIntensity;
+}
+
+vec3 getIBLRadianceLambertian(vec3 n) {
+    vec3 d = rotateEnvironment(n, u_envRotation);
+    // Real SH basis order: l0; l1 (y, z, x); l2 (xy, yz, 3z^2-1, xz, x^2-y^2). Constants folded on the CPU.
+    vec3 e = u_shIrradiance[0]
+           + u_shIrradiance[1] * d.y + u_shIrradiance[2] * d.z + u_shIrradiance[3] * d.x
+           + u_shIrradiance[4] * (d.x * d.y) + u_shIrradiance[5] * (d.y * d.z)
+           + u_shIrradiance[6] * (3.0 * d.z * d.z - 1.0)
+           + u_shIrradiance[7] * (d.x * d.z) + u_shIrradiance[8] * (d.x * d.x - d.y * d.y);
+    return max(e, vec3(0.0)) * u_envIntensity;
+}
+
+vec2 getDFG(float NoV, float perceptualRoughness) {
+    return texture(u_brdfLUT, vec2(NoV, perceptualRoughness)).rg;
+}
+
+// Single- and multiple-scattering specular weights. FssEss is the split-sum's f0 * A + B with a
+// roughness-dependent Fresnel; FmsEms the energy the single-scattering lobe loses, returned as
+// multiply-scattered light (it goes out with irradiance, Fdez-Aguera eq. 16).
+void getIBLSpecularWeights(vec3 f0, float perceptualRoughness, float NoV, out vec3 FssEss, out vec3 FmsEms) {
+    vec2 dfg = getDFG(NoV, perceptualRoughness);
+    vec3 Fr = max(vec3(1.0 - perceptualRoughness), f0) - f0;
+    vec3 k_S = f0 + Fr * pow(1.0 - NoV, 5.0);
+    FssEss = k_S * dfg.x + dfg.y;
+    if (!u_multipleScattering) { FmsEms = vec3(0.0); return; }
+    float Ems = 1.0 - (dfg.x + dfg.y);
+    vec3 F_avg = f0 + (1.0 - f0) / 21.0;
+    FmsEms = Ems * FssEss * F_avg / (1.0 - F_avg * Ems);
+}
+
+#endif

@@ -1,0 +1,195 @@
+// Garment shading: glTF 2.0 metallic-roughness under image-based lighting plus one optional punctual light,
+// with per-panel metric tiling of the fabric maps and clipped print decals composited over it.
+// Composition follows Khronos glTF-Sample-Viewer's pbr.frag; the terms live in lib/.
+
+#if defined VERTEX_SHADER
+
+in vec3 in_position;
+in vec3 in_normal;
+in vec2 in_uv;
+in vec4 in_tangent;   // xyz tangent along +U, w = handedness of the bitangent (+V)
+
+uniform mat4 u_viewProjection;
+
+out vec3 v_position;
+out vec3 v_normal;
+out vec4 v_tangent;
+out vec2 v_uv;
+
+void main() {
+    v_position = in_position;
+    v_normal = in_normal;
+    v_tangent = in_tangent;
+    v_uv = in_uv;
+    gl_Position = u_viewProjection * vec4(in_position, 1.0);
+}
+
+#elif defined FRAGMENT_SHADER
+
+#include "brdf.glsl"
+#include "sampling.glsl"
+#include "ibl.glsl"
+#include "tonemap.glsl"
+
+in vec3 v_position;
+in vec3 v_normal;
+in vec4 v_tangent;
+in vec2 v_uv;
+
+out vec4 fragColor;
+
+// Camera
+uniform vec3 u_cameraPosition;
+uniform bool u_orthographic;
+uniform vec3 u_cameraForward;      // for orthographic views: every view ray is parallel to it
+
+// Material maps (repeat-wrapped): albedo is SRGB8_ALPHA8, decoded by the sampler; normal tangent-space;
+// metallicRoughness as glTF packs it (G = roughness, B = metallic), linear.
+uniform sampler2D u_albedoMap;
+uniform sampler2D u_normalMap;
+uniform sampler2D u_metallicRoughnessMap;
+uniform vec3 u_albedoFactor;
+uniform float u_roughnessFactor;
+uniform float u_metallicFactor;
+uniform float u_normalScale;
+uniform bool u_normalDirectX;      // DirectX convention: green channel points to -V
+
+// Tiling: panel UV -> centimetres on the garment -> tile space.
+uniform vec2 u_panelOriginUV;      // the panel's UV bounding-box minimum
+uniform float u_cmPerUV;           // centimetres of garment surface per UV unit, measured per panel
+uniform vec2 u_tileSizeCm;
+uniform vec2 u_tileRotation;       // cos, sin of the tile angle
+uniform vec2 u_tileOffsetCm;
+
+// Prints: clipped decals in the panel's centimetre space.
+uniform int u_printCount;
+uniform vec2 u_printCenterCm[4];
+uniform vec2 u_printSizeCm[4];
+uniform vec2 u_printRotation[4];
+uniform float u_printOpacity[4];
+uniform float u_printRoughness[4];
+uniform float u_printMetallic[4];
+uniform sampler2D u_printMap0;
+uniform sampler2D u_printMap1;
+uniform sampler2D u_printMap2;
+uniform sampler2D u_printMap3;
+
+// Lights
+uniform float u_iblWeight;         // 0 turns image-based lighting off (the flat point-light renders)
+uniform int u_lightType;           // 0 none, 1 directional, 2 point
+uniform vec3 u_lightDirection;     // direction the directional light travels
+uniform vec3 u_lightPosition;
+uniform vec3 u_lightColor;         // colour * intensity (irradiance at 1 m for a point light)
+
+// Output
+uniform float u_exposure;          // stops
+uniform int u_toneMapper;
+uniform bool u_encodeSRGB;
+uniform int u_debugView;           // 0 lit, 1 albedo, 2 normal, 3 roughness, 4 metallic, 5 tile coordinates
+
+struct MaterialSample {
+    vec3 baseColor;
+    vec3 normalTS;                 // tangent-space normal in UV axes
+    float perceptualRoughness;
+    float metallic;
+};
+
+vec2 rotate2(vec2 p, vec2 cs) { return vec2(cs.x * p.x - cs.y * p.y, cs.y * p.x + cs.x * p.y); }
+
+vec2 panelCm() { return (v_uv - u_panelOriginUV) * u_cmPerUV; }
+
+vec2 tileCoordinates(vec2 cm) { return rotate2(cm - u_tileOffsetCm, u_tileRotation) / u_tileSizeCm; }
+
+MaterialSample sampleFabric(vec2 t) {
+    MaterialSample m;
+    m.baseColor = texture(u_albedoMap, t).rgb * u_albedoFactor;
+    vec3 n = texture(u_normalMap, t).rgb * 2.0 - 1.0;
+    if (u_normalDirectX) n.y = -n.y;
+    n.xy *= u_normalScale;
+    // The map's axes are the tile's; turn them back into the panel's UV axes.
+    n.xy = rotate2(n.xy, vec2(u_tileRotation.x, -u_tileRotation.y));
+    m.normalTS = normalize(n);
+    vec3 mr = texture(u_metallicRoughnessMap, t).rgb;
+    m.perceptualRoughness = clamp(mr.g * u_roughnessFactor, 0.0, 1.0);
+    m.metallic = clamp(mr.b * u_metallicFactor, 0.0, 1.0);
+    return m;
+}
+
+void applyPrint(inout MaterialSample m, sampler2D map, int i, vec2 cm) {
+    vec2 local = rotate2(cm - u_printCenterCm[i], vec2(u_printRotation[i].x, -u_printRotation[i].y));
+    vec2 p = local / u_printSizeCm[i] + 0.5;
+    if (any(lessThan(p, vec2(0.0))) || any(greaterThan(p, vec2(1.0)))) return;   // clipped, never repeated
+    vec4 c = texture(map, p);
+    float a = c.a * u_printOpacity[i];
+    m.baseColor = mix(m.baseColor, c.rgb, a);
+    m.perceptualRoughness = mix(m.perceptualRoughness, u_printRoughness[i], a);
+    m.metallic = mix(m.metallic, u_printMetallic[i], a);
+    m.normalTS = normalize(mix(m.normalTS, vec3(0.0, 0.0, 1.0), a));
+}
+
+vec3 shadePunctual(vec3 n, vec3 v, vec3 l, vec3 radiance, vec3 c_diff, vec3 f0, float alphaRoughness) {
+    vec3 h = normalize(l + v);
+    float NoL = clamp(dot(n, l), 0.0, 1.0);
+    float NoV = clamp(abs(dot(n, v)), 1e-4, 1.0);
+    float NoH = clamp(dot(n, h), 0.0, 1.0);
+    float VoH = clamp(dot(v, h), 0.0, 1.0);
+    if (NoL <= 0.0) return vec3(0.0);
+    vec3 F = F_Schlick(f0, vec3(1.0), VoH);
+    vec3 f_diffuse = (1.0 - F) * Fd_Lambert(c_diff);
+    vec3 f_specular = F * BRDF_specularGGX(NoL, NoV, NoH, alphaRoughness);
+    return (f_diffuse + f_specular) * radiance * NoL;
+}
+
+void main() {
+    vec2 cm = panelCm();
+    vec2 t = tileCoordinates(cm);
+    MaterialSample m = sampleFabric(t);
+    if (u_printCount > 0) applyPrint(m, u_printMap0, 0, cm);
+    if (u_printCount > 1) applyPrint(m, u_printMap1, 1, cm);
+    if (u_printCount > 2) applyPrint(m, u_printMap2, 2, cm);
+    if (u_printCount > 3) applyPrint(m, u_printMap3, 3, cm);
+
+    vec3 v = u_orthographic ? -u_cameraForward : normalize(u_cameraPosition - v_position);
+    vec3 ng = normalize(v_normal);
+    bool backSide = dot(ng, v) < 0.0;         // cloth is two-sided: shade the side the camera sees
+    if (backSide) ng = -ng;
+    vec3 tangent = v_tangent.xyz - ng * dot(ng, v_tangent.xyz);
+    tangent = dot(tangent, tangent) > 1e-12 ? normalize(tangent) : tangentFrame(ng)[0];
+    vec3 bitangent = cross(ng, tangent) * (v_tangent.w < 0.0 ? -1.0 : 1.0);
+    if (backSide) bitangent = -bitangent;
+    vec3 n = normalize(mat3(tangent, bitangent, ng) * m.normalTS);
+
+    float perceptualRoughness = clamp(m.perceptualRoughness, 0.03, 1.0);
+    float alphaRoughness = perceptualRoughness * perceptualRoughness;
+    vec3 f0 = mix(vec3(0.04), m.baseColor, m.metallic);
+    vec3 c_diff = mix(m.baseColor, vec3(0.0), m.metallic);
+    float NoV = clamp(abs(dot(n, v)), 1e-4, 1.0);
+
+    vec3 f_specular = vec3(0.0);
+    vec3 f_diffuse = vec3(0.0);
+    if (u_iblWeight > 0.0) {
+        vec3 FssEss, FmsEms;
+        getIBLSpecularWeights(f0, perceptualRoughness, NoV, FssEss, FmsEms);
+        vec3 irradiance = getIBLRadianceLambertian(n);
+        vec3 k_D = c_diff * (1.0 - (FssEss + FmsEms));
+        f_specular += u_iblWeight * (FssEss * getIBLRadianceGGX(n, v, perceptualRoughness) + FmsEms * irradiance);
+        f_diffuse += u_iblWeight * k_D * irradiance;
+    }
+    vec3 color = f_specular + f_diffuse;
+    if (u_lightType == 1) {
+        color += shadePunctual(n, v, -normalize(u_lightDirection), u_lightColor, c_diff, f0, alphaRoughness);
+    } else if (u_lightType == 2) {
+        vec3 toLight = u_lightPosition - v_position;
+        float d2 = max(dot(toLight, toLight), 1e-8);
+        color += shadePunctual(n, v, toLight * inversesqrt(d2), u_lightColor / d2, c_diff, f0, alphaRoughness);
+    }
+
+    if (u_debugView == 1) { fragColor = vec4(linearTosRGB(m.baseColor), 1.0); return; }
+    if (u_debugView == 2) { fragColor = vec4(n * 0.5 + 0.5, 1.0); return; }
+    if (u_debugView == 3) { fragColor = vec4(vec3(m.perceptualRoughness), 1.0); return; }
+    if (u_debugView == 4) { fragColor = vec4(vec3(m.metallic), 1.0); return; }
+    if (u_debugView == 5) { fragColor = vec4(fract(t), 0.0, 1.0); return; }
+    fragColor = vec4(displayTransform(color, u_exposure, u_toneMapper, u_encodeSRGB), 1.0);
+}
+
+#endif
