@@ -1,0 +1,114 @@
+"""`fabricdiffusion render`: relit images of a garment wearing a texture set, headless through EGL."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _pair(text: str) -> tuple[float, float]:
+    parts = [p for p in text.replace("x", ",").split(",") if p]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected W,H or one number, got '{text}'")
+    if len(values) == 1:
+        values = values * 2
+    if len(values) != 2 or min(values) <= 0:
+        raise argparse.ArgumentTypeError(f"expected two positive numbers W,H, got '{text}'")
+    return values[0], values[1]
+
+
+def _size(text: str) -> tuple[int, int]:
+    w, h = _pair(text)
+    if w > 8192 or h > 8192:
+        raise argparse.ArgumentTypeError("render size is limited to 8192x8192")
+    return int(w), int(h)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("render", help="render a garment wearing a texture set under environment lights",
+                       description="Render a garment wearing a texture set under one or more environments. "
+                                   "With no options: the bundled T-shirt in Fabric048 under every bundled "
+                                   "environment, written to out/renders/.")
+    p.add_argument("--garment", help="OBJ/GLB/glTF/PLY garment (default: the bundled T-shirt)")
+    p.add_argument("--units", help="garment units: m, dm, cm, mm, in (default: detected)")
+    p.add_argument("--maps", help="texture-set folder: albedo/basecolor, normal, roughness, metallic (default: Fabric048)")
+    p.add_argument("--env", action="append",
+                   help="environment .hdr/.exr or bundled name; repeat for several; 'all' for every bundled one "
+                        "(default: all)")
+    p.add_argument("--tile-cm", type=_pair, help="tile width,height in cm on the garment (default 8,8)")
+    p.add_argument("--angle", type=float, default=0.0, help="tile rotation in degrees, on top of the grain line")
+    p.add_argument("--turntable", type=int, default=1, help="number of views around the garment (default 1)")
+    p.add_argument("--size", type=_size, default=(1024, 1024), help="image size WxH (default 1024x1024)")
+    p.add_argument("--env-rotation", type=float, default=0.0, help="environment rotation in degrees")
+    p.add_argument("--exposure", type=float, default=0.0, help="exposure in stops")
+    p.add_argument("--tonemap", choices=["neutral", "aces", "none"], default="neutral")
+    p.add_argument("--background", choices=["environment", "blurred", "color"], default="blurred")
+    p.add_argument("--normal-dx", action="store_true", help="the normal map uses the DirectX convention")
+    p.add_argument("--out", default="out/renders", help="a folder, or a .png/.exr file for a single image")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from renderer.assets import DEFAULT_GARMENT, DEFAULT_MATERIAL, DEFAULT_TILE_CM, bundled_environments, resolve_environment
+    from renderer.camera import orbit_camera
+    from renderer.context import create_headless_context, describe
+    from renderer.environment import load_environment
+    from renderer.garment import load_garment
+    from renderer.image_io import write_image
+    from renderer.material import PanelLook, TilingTransform
+    from renderer.render_settings import RenderSettings
+    from renderer.scene_renderer import GarmentRenderer
+    from renderer.texture_set import load_texture_set
+
+    if args.turntable < 1 or args.turntable > 720:
+        raise ValueError("--turntable takes 1 to 720 views")
+    env_args = args.env or ["all"]
+    env_paths = []
+    for e in env_args:
+        env_paths += bundled_environments() if e == "all" else [resolve_environment(e)]
+    garment = load_garment(args.garment or DEFAULT_GARMENT, units=args.units)
+    material = load_texture_set(args.maps or DEFAULT_MATERIAL)
+    if args.normal_dx:
+        material.normal_convention = "directx"
+    tile = args.tile_cm or DEFAULT_TILE_CM
+    look = PanelLook(material, TilingTransform(tile[0], tile[1], args.angle))
+
+    out = Path(args.out)
+    images = len(env_paths) * args.turntable
+    single_file = out.suffix.lower() in (".png", ".exr", ".jpg", ".tif", ".tiff")
+    if single_file and images > 1:
+        raise ValueError(f"--out {out} names one file but {images} images will be rendered; give a folder")
+
+    ctx = create_headless_context()
+    renderer = GarmentRenderer(ctx, *args.size)
+    renderer.set_garment(garment)
+    renderer.set_look_all(look)
+    linear = out.suffix.lower() == ".exr"
+    settings = RenderSettings(exposure=args.exposure, tone_mapper="none" if linear else args.tonemap,
+                              encode_srgb=not linear, env_rotation_deg=args.env_rotation,
+                              background=args.background)
+    print(f"rendering {garment.name} ({len(garment.faces):,} triangles, {len(garment.panels)} panels) in "
+          f"{material.name}, tiles {tile[0]:g}x{tile[1]:g} cm, on {describe(ctx)}")
+    written = []
+    t0 = time.perf_counter()
+    for env_path in env_paths:
+        renderer.set_environment(load_environment(env_path))
+        for k in range(args.turntable):
+            camera = orbit_camera(*garment.bounds, azimuth_deg=360.0 * k / args.turntable)
+            image = renderer.render_image(camera, settings)
+            if single_file:
+                path = out
+            else:
+                suffix = f"_{k:03d}" if args.turntable > 1 else ""
+                path = out / f"{garment.name}_{material.name}_{env_path.stem}{suffix}.png"
+            write_image(path, image if linear else np.clip(image, 0, 1))
+            written.append(path)
+    dt = time.perf_counter() - t0
+    where = out if single_file else out.resolve()
+    print(f"wrote {len(written)} image{'s' * (len(written) != 1)} in {dt:.1f} s to {where}")
+    return 0

@@ -1,0 +1,72 @@
+"""White furnace: a white object inside a uniform white environment must look exactly as bright as the
+environment, whatever its roughness, when energy is neither created nor lost."""
+
+import numpy as np
+import pytest
+
+from renderer.brdf import integrate_dfg
+from renderer.camera import Camera
+from renderer.environment import uniform_environment
+from renderer.material import Material, PanelLook
+from renderer.primitives import make_uv_sphere
+from renderer.render_settings import linear_measurement_settings
+
+ROUGHNESS = [0.05, 0.25, 0.5, 0.75, 1.0]
+# Documented tolerance: split-sum with Fdez-Aguera multiple scattering is exact for a uniform environment;
+# what remains is the half-float environment, the 128x128 LUT's interpolation and 512-sample integration.
+TOLERANCE = 0.02
+
+
+def _sphere_pixels(renderer, material, multiple_scattering=True, centre=False):
+    renderer.set_garment(make_uv_sphere(0.5))
+    renderer.set_look_all(PanelLook(material))
+    renderer.set_environment(uniform_environment(1.0))
+    cam = Camera(np.array([0.0, 0.0, 2.5]), np.zeros(3), np.array([0.0, 1.0, 0.0]), yfov_deg=30)
+    img = renderer.render_image(cam, linear_measurement_settings(background="color", background_color=(-1, -1, -1),
+                                                                  multiple_scattering=multiple_scattering))
+    import cv2
+
+    # Inside the silhouette only: multisampled edge pixels mix in the background.
+    on_sphere = cv2.erode((img[..., 0] > -0.5).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    assert on_sphere.mean() > 0.2
+    return img[on_sphere] if not centre else img[118:138, 118:138]
+
+
+@pytest.mark.parametrize("metallic", [0.0, 1.0])
+@pytest.mark.parametrize("roughness", ROUGHNESS)
+def test_white_furnace(renderer, roughness, metallic):
+    white = Material.solid("white", (1.0, 1.0, 1.0), roughness=roughness, metallic=metallic)
+    px = _sphere_pixels(renderer, white)
+    assert abs(px.mean() - 1.0) < TOLERANCE, f"mean radiance {px.mean():.4f}"
+    assert np.percentile(np.abs(px - 1.0), 99) < 2 * TOLERANCE
+
+
+def test_single_scattering_loses_the_energy_the_lut_predicts(renderer):
+    """With energy compensation off, a rough white metal loses energy; the loss equals 1 - (A + B)."""
+    metal = Material.solid("metal", (1.0, 1.0, 1.0), roughness=1.0, metallic=1.0)
+    px = _sphere_pixels(renderer, metal, multiple_scattering=False)
+    assert px.mean() < 0.7
+    # At the sphere's centre NoV ~ 1: expected radiance is A + B of the integral at (1, 1), about 0.31.
+    a, b = integrate_dfg(1.0, 1.0)
+    centre = _sphere_pixels(renderer, metal, multiple_scattering=False, centre=True)
+    assert abs(centre.mean() - (a + b)) < 0.03, (centre.mean(), a + b)
+
+
+def test_brdf_lut_matches_numpy_mirror(renderer):
+    lut = renderer.ibl.read_brdf_lut()
+    n = lut.shape[0]
+    for nov, rough in [(0.1, 0.2), (0.5, 0.5), (0.9, 0.1), (0.3, 0.9), (0.99, 0.99)]:
+        i, j = int(rough * n), int(nov * n)
+        a, b = integrate_dfg((j + 0.5) / n, (i + 0.5) / n, samples=512)
+        assert abs(lut[i, j, 0] - a) < 2e-3 and abs(lut[i, j, 1] - b) < 2e-3, (nov, rough, lut[i, j], (a, b))
+
+
+def test_sh9_reproduces_uniform_and_linear_environments():
+    from renderer.environment import environment_from_array, equirect_directions, eval_sh9_irradiance
+
+    d, _ = equirect_directions(64, 128)
+    # Radiance 1 + y (brighter sky): irradiance / pi = 1 + (2/3) y exactly (bands 0 and 1 only).
+    env = environment_from_array(np.repeat((1.0 + d[..., 1:2]), 3, axis=2).astype(np.float32))
+    for n in ([0, 1, 0], [0, -1, 0], [1, 0, 0]):
+        e = eval_sh9_irradiance(env.sh_irradiance, np.array(n, float))
+        assert np.allclose(e, 1.0 + 2.0 / 3.0 * n[1], atol=0.01), (n, e)

@@ -1,0 +1,89 @@
+"""Tiling is metric: a tile size in centimetres is centimetres on the garment, whatever the UV scale."""
+
+import numpy as np
+import pytest
+
+from renderer.camera import top_down_camera
+from renderer.garment import build_garment, load_garment
+from renderer.material import Material, PanelLook, TilingTransform
+from renderer.primitives import make_plane
+from renderer.render_settings import RenderSettings
+
+from conftest import SHARED, checker
+
+
+def _period_px(row: np.ndarray) -> float:
+    """Dominant period of a 1-D signal from its spectrum peak, refined by parabolic interpolation."""
+    x = row - row.mean()
+    spectrum = np.abs(np.fft.rfft(x * np.hanning(len(x))))
+    spectrum[:2] = 0
+    k = int(np.argmax(spectrum))
+    a, b, c = np.log(spectrum[k - 1:k + 2] + 1e-12)
+    k_refined = k + 0.5 * (a - c) / (a - 2 * b + c)
+    return len(x) / k_refined
+
+
+def _render_albedo(renderer, garment, tiling, size_m):
+    renderer.resize(1024, 1024)
+    renderer.set_garment(garment)
+    renderer.set_look_all(PanelLook(Material("checker", checker(256, 2)), tiling))
+    return renderer.render_image(top_down_camera(size_m), RenderSettings(debug_view="albedo", background="color"))
+
+
+@pytest.mark.parametrize("tile_cm,uv_scale", [(10.0, 1.0), (7.0, 1.0), (12.5, 3.7), (4.0, 0.21)])
+def test_checker_period_matches_tile_size(renderer, tile_cm, uv_scale):
+    plane = make_plane(1.0)
+    # Same plane, UVs stretched: the measured metres-per-UV must cancel the stretch.
+    garment = build_garment("plane", plane.positions, plane.normals, plane.uvs * uv_scale, plane.faces,
+                            np.zeros(len(plane.faces), int), ["plane"])
+    img = _render_albedo(renderer, garment, TilingTransform(tile_cm, tile_cm), 1.0)
+    px_per_cm = img.shape[1] / 100.0
+    for axis_img in (img[:, :, 0], img[:, :, 0].T):
+        periods = [_period_px(axis_img[r]) for r in range(100, 1000, 150)]
+        measured_cm = np.median(periods) / px_per_cm
+        assert abs(measured_cm - tile_cm) / tile_cm < 0.02, f"period {measured_cm:.3f} cm for {tile_cm} cm tiles"
+
+
+def test_anisotropic_tiles_and_rotation(renderer):
+    img = _render_albedo(renderer, make_plane(1.0), TilingTransform(10.0, 5.0), 1.0)
+    px_per_cm = img.shape[1] / 100.0
+    assert abs(_period_px(img[512, :, 0]) / px_per_cm - 10.0) < 0.2
+    assert abs(_period_px(img[:, 512, 0]) / px_per_cm - 5.0) < 0.1
+    rotated = _render_albedo(renderer, make_plane(1.0), TilingTransform(10.0, 5.0, rotation_deg=90.0), 1.0)
+    assert abs(_period_px(rotated[512, :, 0]) / px_per_cm - 5.0) < 0.1
+    assert abs(_period_px(rotated[:, 512, 0]) / px_per_cm - 10.0) < 0.2
+
+
+def test_tiling_change_is_a_uniform_update_only(renderer):
+    from renderer.camera import orbit_camera
+
+    renderer.set_garment(make_plane(1.0))
+    look = PanelLook(Material("checker", checker(64, 2)), TilingTransform(10, 10))
+    renderer.set_look_all(look)
+    cam = orbit_camera(*renderer.garment.bounds, elevation_deg=60)
+    first = renderer.render_image(cam, RenderSettings())
+    uploads = renderer.texture_uploads
+    look.tiling = TilingTransform(3.0, 6.0, rotation_deg=30, offset_cm=(1.0, 2.0))
+    renderer.set_look_all(look)
+    second = renderer.render_image(cam, RenderSettings())
+    assert renderer.texture_uploads == uploads
+    assert np.abs(first - second).mean() > 0.01          # and the picture did change
+
+
+def test_garment_units_and_panels():
+    tee = load_garment(SHARED / "garments/gpg_mit/tee_sim.obj")
+    width = tee.bounds[1][0] - tee.bounds[0][0]
+    assert 0.55 < width < 0.65                           # 1 unit = 1/300 m from the pattern spec
+    assert sorted(p.name for p in tee.panels) == sorted(["front", "back", "lfsleeve", "rfsleeve", "lbsleeve", "rbsleeve"])
+    front = tee.panels[tee.panel_index("front")]
+    assert 40 < front.size_cm[0] < 90 and 50 < front.size_cm[1] < 90
+    suit = load_garment(SHARED / "garments/makehuman_cc0/male_casualsuit01/male_casualsuit01.obj")
+    height = suit.bounds[1][1] - suit.bounds[0][1]
+    assert 1.3 < height < 1.6                            # decimetres detected
+    for p in tee.panels + suit.panels:
+        assert p.metres_per_uv > 0 and np.isfinite(p.metres_per_uv)
+
+
+def test_plane_panel_is_measured_exactly():
+    p = make_plane(0.8).panels[0]
+    assert abs(p.cm_per_uv - 80.0) < 1e-6 and p.grain_deg == 0.0
