@@ -66,8 +66,8 @@ ENVS = {
     "venice": EnvSpec("venice_sunset_1k.hdr", 60.0, 1.0),
 }
 GEOMETRIES = {
-    # From +Z, 30 degrees above the plane: the plane fills the lower part, the horizon is near the top.
-    "plane": GeometrySpec("plane", (0.0, 0.85, 1.45), (0.0, 0.05, 0.0), 55.0, (2.0, 2.0)),
+    # From +Z, ~33 degrees above the plane: the plane fills most of the frame, the horizon shows at the top.
+    "plane": GeometrySpec("plane", (0.0, 0.8, 1.1), (0.0, 0.0, 0.0), 60.0, (2.0, 2.0)),
     # From -Z (the side u = 0.5 faces; make_uv_sphere's seam is at +Z), a little to the side and above.
     "sphere": GeometrySpec("sphere", (0.55, 0.45, -1.75), (0.0, 0.0, 0.0), 42.0, (4.0, 2.0)),
 }
@@ -185,7 +185,7 @@ def renderer_material(key: str, cache: dict):
 
 # ---------------------------------------------------------------------------------------------- Cycles
 
-def prepare_cycles_scenes(scenes, out: Path, samples: int, size: int) -> dict:
+def prepare_cycles_scenes(scenes, out: Path, samples: int, size: int, seed: int = 0) -> dict:
     work = out / "cycles_inputs"
     work.mkdir(parents=True, exist_ok=True)
     jobs = {}
@@ -210,14 +210,14 @@ def prepare_cycles_scenes(scenes, out: Path, samples: int, size: int) -> dict:
             "width": size, "height": size,
             "environment": {"path": str(HDRI / env.file), "rotation_deg": env.rotation_deg, "strength": 1.0},
             "material": mat,
-            "samples": samples, "seed": 0, "threads": 2, "distribution": "MULTI_GGX",
-            "output": str(out / f"{name}_cycles.npy"),
+            "samples": samples, "seed": seed, "threads": 2, "distribution": "MULTI_GGX",
+            "output": str(out / f"{name}_cycles{'' if seed == 0 else f'_seed{seed}'}.npy"),
         }
         text = json.dumps(cfg, indent=2, sort_keys=True)
         digest = hashlib.sha1(text.encode() + obj.read_bytes()).hexdigest()
-        sj = work / f"{name}.json"
+        sj = work / f"{name}{'' if seed == 0 else f'_seed{seed}'}.json"
         sj.write_text(text)
-        jobs[name] = {"json": sj, "npy": Path(cfg["output"]), "digest": digest}
+        jobs[name if seed == 0 else f"{name}@seed{seed}"] = {"json": sj, "npy": Path(cfg["output"]), "digest": digest}
     return jobs
 
 
@@ -256,21 +256,23 @@ def run_cycles(jobs: dict, out: Path, reuse: bool) -> dict:
 
 # ---------------------------------------------------------------------------------------------- renderer
 
-def run_renderer(scenes, out: Path, size: int) -> dict:
+def run_renderer(scenes, out: Path, size: int, prefilter_samples: int | None = None) -> dict:
     from renderer.camera import Camera
     from renderer.context import create_headless_context, describe
     from renderer.environment import load_environment
+    from renderer.ibl import PrefilterConfig
     from renderer.material import PanelLook
     from renderer.render_settings import linear_measurement_settings
     from renderer.scene_renderer import GarmentRenderer
 
     t0 = time.perf_counter()
     ctx = create_headless_context()
-    r = GarmentRenderer(ctx, size, size)
+    prefilter = PrefilterConfig() if prefilter_samples is None else PrefilterConfig(samples=prefilter_samples)
+    r = GarmentRenderer(ctx, size, size, prefilter=prefilter)
     init_s = time.perf_counter() - t0
     mats, garments, envs = {}, {}, {}
     current_env = None
-    results = {"_device": describe(ctx), "_init_s": init_s}
+    results = {"_device": describe(ctx), "_init_s": init_s, "_prefilter_samples": prefilter.samples}
     for name in scenes:
         geo, mkey, env = parse_scene(name)
         ts = time.perf_counter()
@@ -308,12 +310,17 @@ def run_renderer(scenes, out: Path, size: int) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="out/bench_cycles")
-    ap.add_argument("--samples", type=int, default=64)
+    ap.add_argument("--samples", type=int, default=128, help="Cycles samples per pixel")
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--scenes", default=",".join(DEFAULT_SCENES),
                     help="comma-separated geometry_material_env names (default: all %d)" % len(DEFAULT_SCENES))
     ap.add_argument("--reuse-cycles", action="store_true",
                     help="reuse Cycles renders in --out whose scene JSON is unchanged (timings then are old)")
+    ap.add_argument("--prefilter-samples", type=int, default=None,
+                    help="override the renderer's PrefilterConfig.samples (default: the renderer's own, 64)")
+    ap.add_argument("--noise-floor", action="store_true",
+                    help="also render Cycles with seed 1 and report FLIP(seed 0, seed 1): the score a perfect "
+                         "renderer would get against this noisy reference (doubles the Cycles time)")
     a = ap.parse_args(argv)
     import flip_evaluator as flip
 
@@ -326,12 +333,14 @@ def main(argv=None):
 
     print(f"Cycles reference: {len(scenes)} scenes, {a.size}x{a.size}, {a.samples} spp, MULTI_GGX", flush=True)
     jobs = prepare_cycles_scenes(scenes, out, a.samples, a.size)
+    if a.noise_floor:
+        jobs.update(prepare_cycles_scenes(scenes, out, a.samples, a.size, seed=1))
     cyc = run_cycles(jobs, out, a.reuse_cycles)
     t_cycles = time.perf_counter() - t_start
 
     print("moderngl renderer ...", flush=True)
     t1 = time.perf_counter()
-    ren = run_renderer(scenes, out, a.size)
+    ren = run_renderer(scenes, out, a.size, a.prefilter_samples)
     t_renderer = time.perf_counter() - t1
 
     rows = []
@@ -359,27 +368,36 @@ def main(argv=None):
             "cycles_render_s": cyc[name]["render_s"], "cycles_reused": cyc[name]["reused"],
             "renderer_frame_s": ren[name]["frame_s"], "renderer_setup_s": ren[name]["setup_s"],
         })
+        if a.noise_floor:
+            other = np.ascontiguousarray(display(np.load(jobs[f"{name}@seed1"]["npy"]), env.exposure))
+            rows[-1]["cycles_noise_floor"] = float(flip.evaluate(ref, other, "LDR", applyMagma=False)[1])
     overall = float(np.mean([r["flip"] for r in rows]))
     total = time.perf_counter() - t_start
 
     lines = ["| scene | exposure | mean FLIP | FLIP object | FLIP background | object lum. ratio (ours/Cycles) "
-             "| Cycles render s | renderer frame ms |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "| Cycles render s | renderer frame ms |" + (" Cycles noise floor |" if a.noise_floor else ""),
+             "|---|---:|---:|---:|---:|---:|---:|---:|" + ("---:|" if a.noise_floor else "")]
     for r in rows:
         lines.append(f"| {r['scene']} | {r['exposure']:+g} | {r['flip']:.4f} | {r['flip_object']:.4f} "
                      f"| {r['flip_background']:.4f} | {r['object_luminance_ratio']:.3f} "
                      f"| {r['cycles_render_s']:.1f}{' (reused)' if r['cycles_reused'] else ''} "
-                     f"| {1000 * r['renderer_frame_s']:.1f} |")
+                     f"| {1000 * r['renderer_frame_s']:.1f} |"
+                     + (f" {r['cycles_noise_floor']:.4f} |" if a.noise_floor else ""))
     verdict = "meets" if overall <= FLIP_GOAL else "MISSES"
     lines.append(f"| **overall mean** | | **{overall:.4f}** | "
                  f"{np.mean([r['flip_object'] for r in rows]):.4f} | "
-                 f"{np.nanmean([r['flip_background'] for r in rows]):.4f} | | | |")
+                 f"{np.nanmean([r['flip_background'] for r in rows]):.4f} | | | |"
+                 + (f" {np.mean([r['cycles_noise_floor'] for r in rows]):.4f} |" if a.noise_floor else ""))
     blender = next((v.get("blender") for k, v in cyc.items() if not k.startswith("_")), "?")
     summary = [
         "",
         f"Goal: mean FLIP <= {FLIP_GOAL}: overall {overall:.4f} {verdict} it.",
         f"Reference: Blender {blender} Cycles CPU, {a.samples} spp, MULTI_GGX, no denoiser, 2 threads; "
-        f"test: moderngl renderer on {ren['_device']} (multiple_scattering=True, 4x MSAA).",
+        f"test: moderngl renderer on {ren['_device']} (multiple_scattering=True, 4x MSAA, "
+        f"PrefilterConfig.samples={ren['_prefilter_samples']}).",
+        "FLIP object / background: mean of the FLIP map over the renderer's object mask / the rest; "
+        "object lum. ratio: mean linear luminance over the object mask, renderer / Cycles."
+        + (" Noise floor: FLIP between Cycles seeds 0 and 1." if a.noise_floor else ""),
         f"LDR-FLIP (flip_evaluator, 67 ppd) on sRGB(clip(linear * 2^exposure)), {a.size}x{a.size}.",
         f"Time: total {total:.1f} s = Cycles {t_cycles:.1f} s (incl. Blender start-up and scene set-up) + "
         f"renderer {t_renderer:.1f} s (context, env prefilter, texture uploads, 3 frames per scene) + FLIP.",
