@@ -20,6 +20,8 @@ class PrefilterConfig:
     levels: int = 6              # perceptual roughness 0, 0.2, ..., 1.0
     base_width: int = 512        # level 0 width; each level halves
     samples: int = 64            # GGX samples per texel (filtered importance sampling keeps 64 clean)
+    irradiance_width: int = 64   # E(n)/pi varies slowly: 64x32 holds it
+    irradiance_samples: int = 1024
 
 
 class ImageBasedLighting:
@@ -29,6 +31,13 @@ class ImageBasedLighting:
         self._prefilter = load_program(ctx, "prefilter_ggx.glsl")
         self._lut_program = load_program(ctx, "brdf_lut.glsl")
         self._prefilter_vao = ctx.vertex_array(self._prefilter, [])
+        self._irradiance_program = load_program(ctx, "irradiance.glsl")
+        self._irradiance_vao = ctx.vertex_array(self._irradiance_program, [])
+        iw = config.irradiance_width
+        self.irradiance = ctx.texture((iw, iw // 2), 4, dtype="f2")
+        self.irradiance.repeat_x, self.irradiance.repeat_y = True, False
+        self._irradiance_fbo = ctx.framebuffer(color_attachments=[self.irradiance])
+        self.use_irradiance_map = True
         self.brdf_lut = self._make_brdf_lut()
         self.source = None
         self.specular = None
@@ -80,7 +89,19 @@ class ImageBasedLighting:
             self.specular.build_mipmaps(0, self.config.levels - 1)
             self.specular.filter = (ctx.LINEAR_MIPMAP_LINEAR, ctx.LINEAR)
         self._prefilter_levels(base_w, base_h, w, h)
+        self._convolve_irradiance(w, h)
         self.environment = env
+
+    def _convolve_irradiance(self, src_w, src_h):
+        ctx = self.ctx
+        self.source.use(location=0)
+        prog = self._irradiance_program
+        prog["u_sourceEnv"] = 0
+        prog["u_sourceSize"] = (float(src_w), float(src_h))
+        prog["u_sampleCount"] = self.config.irradiance_samples
+        self._irradiance_fbo.use()
+        self._irradiance_fbo.viewport = (0, 0, *self.irradiance.size)
+        self._irradiance_vao.render(vertices=3)
 
     def _prefilter_levels(self, base_w, base_h, src_w, src_h):
         ctx = self.ctx
@@ -103,10 +124,14 @@ class ImageBasedLighting:
             target.release()
 
     def bind(self, program, specular_unit: int, lut_unit: int, rotation_deg: float, intensity: float,
-             multiple_scattering: bool = True) -> None:
+             multiple_scattering: bool = True, irradiance_unit: int | None = None) -> None:
         """Set the IBL uniforms of a program that includes ibl.glsl."""
         self.specular.use(location=specular_unit)
         self.brdf_lut.use(location=lut_unit)
+        if irradiance_unit is not None:
+            self.irradiance.use(location=irradiance_unit)
+            _set(program, "u_irradianceEnv", irradiance_unit)
+        _set(program, "u_useIrradianceMap", bool(self.use_irradiance_map and irradiance_unit is not None))
         _set(program, "u_specularEnv", specular_unit)
         _set(program, "u_brdfLUT", lut_unit)
         _set(program, "u_specularLevels", float(self.config.levels))

@@ -35,7 +35,8 @@ def make_uv_sphere(radius_m: float = 0.5, rings: int = 48, segments: int = 96, n
     uvs = np.stack([uu, vv], axis=-1).reshape(-1, 2)
     idx = np.arange((rings + 1) * (segments + 1)).reshape(rings + 1, segments + 1)
     a, b, c, e = idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]
-    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, e], -1).reshape(-1, 3)])
+    # Counter-clockwise seen from outside (v grows towards the north pole, u eastwards).
+    faces = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3), np.stack([a, e, c], -1).reshape(-1, 3)])
     p = d * radius_m
     area = np.linalg.norm(np.cross(p[faces[:, 1]] - p[faces[:, 0]], p[faces[:, 2]] - p[faces[:, 0]]), axis=1)
     faces = faces[area > 1e-14]                             # drop the degenerate triangles at the poles

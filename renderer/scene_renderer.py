@@ -24,7 +24,7 @@ SRGB8_ALPHA8 = 0x8C43
 MAX_MATERIAL_TEXTURE = 4096  # larger maps are area-downsampled on upload: a viewport never needs more
 
 # Texture units, fixed for the whole program (set once, as moderngl-window examples do).
-UNIT_ALBEDO, UNIT_NORMAL, UNIT_MR, UNIT_SPECULAR, UNIT_LUT, UNIT_SOURCE = 0, 1, 2, 3, 4, 5
+UNIT_ALBEDO, UNIT_NORMAL, UNIT_MR, UNIT_SPECULAR, UNIT_LUT, UNIT_SOURCE, UNIT_IRRADIANCE = 0, 1, 2, 3, 4, 5, 10
 UNIT_PRINTS = (6, 7, 8, 9)
 
 
@@ -46,6 +46,9 @@ class GarmentRenderer:
         self.ibl = ImageBasedLighting(ctx, prefilter)
         self.ibl.set_environment(uniform_environment(1.0))
         self.max_texture_size = min(MAX_MATERIAL_TEXTURE, int(ctx.info["GL_MAX_TEXTURE_SIZE"]))
+        # Anisotropic filtering sharpens fabric at grazing angles but costs ~4x per sample on llvmpipe:
+        # off on software GL, 8x on hardware.
+        self.anisotropy = 1.0 if "llvmpipe" in ctx.info.get("GL_RENDERER", "") else 8.0
         self.texture_uploads = 0          # counted so tests can prove a tiling change uploads nothing
         self._material_textures: dict[int, _MaterialTextures] = {}
         self._print_textures: dict[int, object] = {}
@@ -116,7 +119,7 @@ class GarmentRenderer:
         if mipmaps:
             tex.build_mipmaps()
             tex.filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
-            tex.anisotropy = min(8.0, self.ctx.max_anisotropy)
+            tex.anisotropy = min(self.anisotropy, self.ctx.max_anisotropy)
         self.texture_uploads += 1
         return tex
 
@@ -234,7 +237,7 @@ class GarmentRenderer:
         p["u_orthographic"] = bool(camera.orthographic)
         p["u_cameraForward"] = tuple(float(c) for c in camera.forward)
         self.ibl.bind(p, UNIT_SPECULAR, UNIT_LUT, settings.env_rotation_deg, 2.0 ** settings.env_exposure,
-                      settings.multiple_scattering)
+                      settings.multiple_scattering, irradiance_unit=UNIT_IRRADIANCE)
         p["u_iblWeight"] = 1.0 if settings.ibl else 0.0
         light = settings.light
         p["u_lightType"] = LIGHT_KINDS[light.kind]

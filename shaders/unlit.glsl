@@ -12,5 +12,5 @@ void main() {
 in vec2 v_uv;
 out vec4 fragColor;
 uniform sampler2D u_albedoMap;
-void main() { fragColor = vec4(texture(u_albedoMap, v_uv * 8.0).rgb, 1.0); }
+void main() { fragColor = vec4(texture(u_albedoMap, v_uv).rgb, 1.0); }
 #endif

@@ -3,7 +3,8 @@
 Run with the PROJECT venv (Cycles is driven as a subprocess in .venv-bpy):
 
     PYTHONPATH=/work/main .venv/bin/python tests/benchmarks/bench_cycles_reference.py [--out out/bench_cycles]
-        [--samples 64] [--size 256] [--scenes plane_fabric030_studio,...] [--reuse-cycles]
+        [--samples 128] [--size 256] [--scenes plane_fabric030_studio,...] [--reuse-cycles]
+        [--noise-floor] [--prefilter-samples N]
 
 Scenes: {plane, sphere} x {Fabric030 (ambientCG: Color / NormalGL / Roughness), Leather_008 (3dtextures.me:
 Base Color / Normal / Roughness), smooth gold (constant maps)} x {studio_small_03, venice_sunset}.
@@ -19,6 +20,15 @@ sRGB_encode(clip(linear * 2^exposure, 0, 1)), with a fixed exposure per HDRI, an
 (flip_evaluator, default 67 ppd) compares them with Cycles as the reference.  Outputs in --out:
 <scene>_side_by_side.png (Cycles | renderer | FLIP map), <scene>_flip.png, <scene>_{cycles,renderer}.npy,
 results.md / results.json, cycles_log.txt.  The Markdown table is also printed.
+
+Besides the whole-image mean FLIP (the score), the table splits the FLIP map into the object (the renderer's
+coverage mask) and the background, and gives the object's mean linear luminance ratio renderer / Cycles.
+--noise-floor renders Cycles a second time (seed 1) and reports FLIP(seed 0, seed 1), the score a perfect
+renderer would get against this noisy reference.  Runtime: ~2 min for the 12 scenes at 128 spp on 2 cores
+(Cycles ~5-13 s per scene, the renderer ~0.3 s in all), ~3 min with --noise-floor.
+
+make_uv_sphere winds its triangles clockwise about their (outward) normals; the renderer is two-sided and
+does not care, but Cycles shades such triangles as back faces (black), so write_obj rewinds them.
 """
 from __future__ import annotations
 
@@ -196,7 +206,7 @@ def prepare_cycles_scenes(scenes, out: Path, samples: int, size: int, seed: int 
             g = make_garment(geo.kind)
             obj = work / f"{geo.kind}.obj"
             flipped = write_obj(obj, g)
-            if flipped:
+            if flipped and seed == 0:
                 print(f"  note: {geo.kind}: {flipped}/{len(g.faces)} triangles are wound clockwise about their "
                       "vertex normals; rewound in the OBJ for Cycles", flush=True)
             meshes[geo.kind] = (g, obj)
