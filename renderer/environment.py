@@ -25,7 +25,7 @@ class EnvironmentFileError(ValueError):
 class Environment:
     name: str
     radiance: np.ndarray        # float32 HxWx3, linear, equirectangular, row 0 = zenith
-    sh_irradiance: np.ndarray   # float32 9x3: SH9 of E(n)/pi with the basis constants folded in (ibl.glsl)
+    sh_irradiance: np.ndarray   # float32 9x3: SH9 of E(n)/pi with the basis constants folded in (eval_sh9_irradiance)
 
     @property
     def mean_radiance(self) -> np.ndarray:

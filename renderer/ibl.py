@@ -1,6 +1,7 @@
 """GPU side of image-based lighting: the source environment with its mip chain, the GGX-prefiltered
-specular chain (equirectangular, one roughness per mip) and the split-sum BRDF LUT. Irradiance is SH9,
-computed on the CPU in renderer/environment.py and handed to shaders as nine uniforms."""
+specular chain (equirectangular, one roughness per mip) and the split-sum BRDF LUT. Irradiance is
+a cosine-convolved equirect map (SH9, computed on the CPU in renderer/environment.py, rang around small
+bright lights, so it serves only CPU-side reasoning and tests)."""
 
 from __future__ import annotations
 
@@ -37,7 +38,6 @@ class ImageBasedLighting:
         self.irradiance = ctx.texture((iw, iw // 2), 4, dtype="f2")
         self.irradiance.repeat_x, self.irradiance.repeat_y = True, False
         self._irradiance_fbo = ctx.framebuffer(color_attachments=[self.irradiance])
-        self.use_irradiance_map = True
         self.brdf_lut = self._make_brdf_lut()
         self.source = None
         self.specular = None
@@ -131,7 +131,6 @@ class ImageBasedLighting:
         if irradiance_unit is not None:
             self.irradiance.use(location=irradiance_unit)
             _set(program, "u_irradianceEnv", irradiance_unit)
-        _set(program, "u_useIrradianceMap", bool(self.use_irradiance_map and irradiance_unit is not None))
         _set(program, "u_specularEnv", specular_unit)
         _set(program, "u_brdfLUT", lut_unit)
         _set(program, "u_specularLevels", float(self.config.levels))
@@ -139,8 +138,6 @@ class ImageBasedLighting:
         _set(program, "u_envRotation", (float(np.cos(a)), float(np.sin(a))))
         _set(program, "u_envIntensity", float(intensity))
         _set(program, "u_multipleScattering", bool(multiple_scattering))
-        if "u_shIrradiance" in program:
-            program["u_shIrradiance"].write(np.ascontiguousarray(self.environment.sh_irradiance, np.float32).tobytes())
 
 
 def _set(program, name, value):

@@ -54,7 +54,6 @@ class Material:
         if self.normal_convention not in ("opengl", "directx"):
             raise ValueError(f"normal_convention must be 'opengl' or 'directx', not '{self.normal_convention}'")
         self.albedo = _as_float(self.albedo, 3)
-        h, w = self.albedo.shape[:2]
         self.normal = _as_float(self.normal, 3) if self.normal is not None else None
         self.roughness = (_as_float(self.roughness, 1)[:, :, 0] if self.roughness is not None
                           else np.full((1, 1), self.default_roughness, np.float32))

@@ -1,6 +1,6 @@
 // Image-based lighting: prefiltered GGX radiance (split sum, Karis 2013), irradiance from a cosine-convolved
-// map or SH9 (Ramamoorthi & Hanrahan 2001) and multiple-scattering energy compensation (Fdez-Aguera 2019, "A Multiple-Scattering
-// Microfacet Model for Real-Time Image-based Lighting").
+// map (shaders/irradiance.glsl; SH9 rang on studio HDRIs) and multiple-scattering energy compensation
+// (Fdez-Aguera 2019, "A Multiple-Scattering Microfacet Model for Real-Time Image-based Lighting").
 #ifndef IBL_GLSL
 #define IBL_GLSL
 
@@ -9,9 +9,7 @@
 uniform sampler2D u_specularEnv;     // equirect; mip level i holds perceptual roughness i / (levels - 1)
 uniform float u_specularLevels;
 uniform sampler2D u_brdfLUT;         // (NoV, perceptualRoughness) -> (A, B): Fss Ess = f0 * A + B
-uniform vec3 u_shIrradiance[9];      // SH9 of E(n) / pi: evaluating it gives Lambertian radiance for albedo 1
-uniform sampler2D u_irradianceEnv;   // E(n) / pi as an equirect map (cosine-convolved on the GPU)
-uniform bool u_useIrradianceMap;     // the map by default; SH9 kept for comparison and tests
+uniform sampler2D u_irradianceEnv;   // E(n) / pi as an equirect map: Lambertian radiance for albedo 1
 uniform vec2 u_envRotation;          // cos, sin of the environment rotation about +Y
 uniform float u_envIntensity;        // linear multiplier (2^exposure stops)
 uniform bool u_multipleScattering;
@@ -24,14 +22,7 @@ vec3 getIBLRadianceGGX(vec3 n, vec3 v, float perceptualRoughness) {
 
 vec3 getIBLRadianceLambertian(vec3 n) {
     vec3 d = rotateEnvironment(n, u_envRotation);
-    if (u_useIrradianceMap) return textureLod(u_irradianceEnv, equirectUV(d), 0.0).rgb * u_envIntensity;
-    // Real SH basis order: l0; l1 (y, z, x); l2 (xy, yz, 3z^2-1, xz, x^2-y^2). Constants folded on the CPU.
-    vec3 e = u_shIrradiance[0]
-           + u_shIrradiance[1] * d.y + u_shIrradiance[2] * d.z + u_shIrradiance[3] * d.x
-           + u_shIrradiance[4] * (d.x * d.y) + u_shIrradiance[5] * (d.y * d.z)
-           + u_shIrradiance[6] * (3.0 * d.z * d.z - 1.0)
-           + u_shIrradiance[7] * (d.x * d.z) + u_shIrradiance[8] * (d.x * d.x - d.y * d.y);
-    return max(e, vec3(0.0)) * u_envIntensity;
+    return textureLod(u_irradianceEnv, equirectUV(d), 0.0).rgb * u_envIntensity;
 }
 
 vec2 getDFG(float NoV, float perceptualRoughness) {
