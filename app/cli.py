@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import render_command
+from . import eval_command, extract_command, render_command, synth_command
 
 
 class CommandError(Exception):
@@ -17,6 +17,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fabricdiffusion", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     render_command.add_parser(sub)
+    synth_command.add_parser(sub)
+    extract_command.add_parser(sub)
+    eval_command.add_parser(sub)
     return parser
 
 

@@ -3,7 +3,7 @@ and the paper's fixed orthographic top view are both just a Camera."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -18,6 +18,19 @@ class Camera:
     ortho_height: float = 1.0      # world-space height of the view for orthographic cameras
     near: float = 0.01
     far: float = 100.0
+    window: tuple[float, float, float, float] | None = None   # (x0, y0, x1, y1) of the full view in NDC
+
+    def subwindow(self, x0: float, y0: float, x1: float, y1: float) -> "Camera":
+        """The same camera showing only part of its view, (x0, y0)-(x1, y1) in NDC, stretched over the whole
+        target: a crop rendered at full resolution (the synthetic-data builder's crops, a zoomed inset)."""
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError(f"empty camera window {(x0, y0, x1, y1)}")
+        if self.window is not None:            # a window of a window: compose into the full view's NDC
+            wx0, wy0, wx1, wy1 = self.window
+            sx, sy = (wx1 - wx0) / 2, (wy1 - wy0) / 2
+            x0, x1 = wx0 + (x0 + 1) * sx, wx0 + (x1 + 1) * sx
+            y0, y1 = wy0 + (y0 + 1) * sy, wy0 + (y1 + 1) * sy
+        return replace(self, window=(float(x0), float(y0), float(x1), float(y1)))
 
     @property
     def forward(self) -> np.ndarray:
@@ -30,8 +43,16 @@ class Camera:
     def projection_matrix(self, aspect: float) -> np.ndarray:
         if self.orthographic:
             h = self.ortho_height / 2
-            return orthographic(-h * aspect, h * aspect, -h, h, self.near, self.far)
-        return perspective(self.yfov_deg, aspect, self.near, self.far)
+            m = orthographic(-h * aspect, h * aspect, -h, h, self.near, self.far)
+        else:
+            m = perspective(self.yfov_deg, aspect, self.near, self.far)
+        if self.window is not None:
+            x0, y0, x1, y1 = self.window
+            crop = np.eye(4)
+            crop[0, 0], crop[0, 3] = 2 / (x1 - x0), -(x1 + x0) / (x1 - x0)
+            crop[1, 1], crop[1, 3] = 2 / (y1 - y0), -(y1 + y0) / (y1 - y0)
+            m = crop @ m
+        return m
 
     def view_projection(self, aspect: float) -> np.ndarray:
         return self.projection_matrix(aspect) @ self.view_matrix()

@@ -43,6 +43,13 @@ class ImageBasedLighting:
         self.specular = None
         self.environment: Environment | None = None
 
+    def release(self) -> None:
+        for obj in (self.source, self.specular, self.irradiance, self._irradiance_fbo, self.brdf_lut,
+                    self._prefilter_vao, self._irradiance_vao):
+            if obj is not None:
+                obj.release()
+        self.source = self.specular = None
+
     @property
     def specular_levels(self) -> int:
         return self.config.levels

@@ -21,7 +21,9 @@ def _as_float(image: np.ndarray, channels: int | None) -> np.ndarray:
     elif a.dtype == np.uint16:
         a = a.astype(np.float32) / 65535.0
     else:
-        a = np.nan_to_num(a.astype(np.float32), nan=0.0)
+        a = a.astype(np.float32, copy=False)
+        if not np.isfinite(a).all():
+            a = np.nan_to_num(a, nan=0.0)
     if a.ndim == 2:
         a = a[:, :, None]
     if a.ndim != 3 or a.shape[0] < 1 or a.shape[1] < 1:

@@ -29,6 +29,19 @@ UNIT_PRINTS = (6, 7, 8, 9)
 
 
 @dataclass
+class GeometryBuffer:
+    """What the camera sees of the garment, per pixel (row 0 at the top)."""
+    position: np.ndarray     # HxWx3 world position, metres
+    normal: np.ndarray       # HxWx3 unit normal turned towards the camera
+    facing: np.ndarray       # HxW cosine between normal and view ray (0 where empty)
+    panel: np.ndarray        # HxW int32 panel index, -1 where no garment
+
+    @property
+    def coverage(self) -> np.ndarray:
+        return self.panel >= 0
+
+
+@dataclass
 class _MaterialTextures:
     albedo: object
     normal: object
@@ -37,11 +50,12 @@ class _MaterialTextures:
 
 class GarmentRenderer:
     def __init__(self, ctx, width: int = 1280, height: int = 800, samples: int = 4,
-                 prefilter: PrefilterConfig = PrefilterConfig()):
+                 prefilter: PrefilterConfig = PrefilterConfig(), share_textures_with: "GarmentRenderer | None" = None):
         self.ctx = ctx
         self.pbr = load_program(ctx, "pbr.glsl")
         self.background = load_program(ctx, "background.glsl")
         self.unlit = load_program(ctx, "unlit.glsl")
+        self.gbuffer = load_program(ctx, "gbuffer.glsl")
         self._background_vao = ctx.vertex_array(self.background, [])
         self.ibl = ImageBasedLighting(ctx, prefilter)
         self.ibl.set_environment(uniform_environment(1.0))
@@ -50,12 +64,15 @@ class GarmentRenderer:
         # off on software GL, 8x on hardware.
         self.anisotropy = 1.0 if "llvmpipe" in ctx.info.get("GL_RENDERER", "") else 8.0
         self.texture_uploads = 0          # counted so tests can prove a tiling change uploads nothing
-        self._material_textures: dict[int, _MaterialTextures] = {}
+        # Renderers on one context may share uploaded materials (the data builder's garment and plane views).
+        self._material_textures: dict[int, _MaterialTextures] = (
+            share_textures_with._material_textures if share_textures_with is not None else {})
         self._print_textures: dict[int, object] = {}
         self._fallback_print = self._texture(np.zeros((1, 1, 4), np.float32), srgb=True, mipmaps=False)
         self.garment: Garment | None = None
         self.looks: list[PanelLook] = []
-        self._vbo = self._ibo = self._vao = self._unlit_vao = None
+        self._vbo = self._ibo = self._vao = self._unlit_vao = self._gbuffer_vao = None
+        self._gbuffer_targets = None
         self._set_pbr_units()
         self.samples = min(samples, ctx.max_samples)
         self._offscreen = None
@@ -165,7 +182,7 @@ class GarmentRenderer:
     def set_garment(self, garment: Garment, default_look: PanelLook | None = None) -> None:
         if len(garment.faces) == 0:
             raise ValueError(f"garment '{garment.name}' has no triangles")
-        for obj in (self._vao, self._unlit_vao, self._vbo, self._ibo):
+        for obj in (self._vao, self._unlit_vao, self._gbuffer_vao, self._vbo, self._ibo):
             if obj is not None:
                 obj.release()
         interleaved = np.concatenate([garment.positions, garment.normals, garment.uvs, garment.tangents],
@@ -178,6 +195,9 @@ class GarmentRenderer:
         unlit_attrs = [(self._vbo, "3f 3x4 2f 4x4", "in_position", "in_uv")]
         self._unlit_vao = self.ctx.vertex_array(self.unlit, unlit_attrs, index_buffer=self._ibo,
                                                 index_element_size=4)
+        self._gbuffer_vao = self.ctx.vertex_array(
+            self.gbuffer, [(self._vbo, "3f 3f 2x4 4x4", "in_position", "in_normal")],
+            index_buffer=self._ibo, index_element_size=4)
         self.garment = garment
         look = default_look or PanelLook(Material.solid("default grey"))
         self.looks = [PanelLook(look.material, look.tiling, list(look.prints)) for _ in garment.panels]
@@ -194,6 +214,10 @@ class GarmentRenderer:
 
     def set_environment(self, env: Environment) -> None:
         self.ibl.set_environment(env)
+
+    def use_lighting(self, ibl: ImageBasedLighting) -> None:
+        """Switch to an environment prefiltered earlier (the data builder keeps one per HDRI: no refilter)."""
+        self.ibl = ibl
 
     # ---- drawing -----------------------------------------------------------------------------------
 
@@ -304,6 +328,43 @@ class GarmentRenderer:
             if name in p:
                 p[name].write(np.asarray(values, np.float32).tobytes())
 
+    def render_gbuffer(self, camera: Camera, width: int, height: int) -> "GeometryBuffer":
+        """Per-pixel world position, camera-facing normal, |cos| to the view and panel index (-1 = no
+        garment), row 0 at the top. Not multisampled: every value belongs to one surface."""
+        ctx = self.ctx
+        size = (max(1, int(width)), max(1, int(height)))
+        if self._gbuffer_targets is None or self._gbuffer_targets[0].size != size:
+            if self._gbuffer_targets is not None:
+                for obj in self._gbuffer_targets:
+                    obj.release()
+            position = ctx.texture(size, 4, dtype="f4")
+            normal = ctx.texture(size, 4, dtype="f4")
+            depth = ctx.depth_renderbuffer(size)
+            fbo = ctx.framebuffer(color_attachments=[position, normal], depth_attachment=depth)
+            self._gbuffer_targets = (position, normal, depth, fbo)
+        position, normal, depth, fbo = self._gbuffer_targets
+        fbo.use()
+        fbo.viewport = (0, 0, *size)
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        ctx.disable(ctx.BLEND | ctx.CULL_FACE)
+        ctx.enable(ctx.DEPTH_TEST)
+        g = self.gbuffer
+        w, h = size
+        if self.garment is not None:
+            g["u_viewProjection"].write(camera.view_projection(w / h).T.astype(np.float32).tobytes())
+            g["u_cameraPosition"] = tuple(float(c) for c in camera.position)
+            g["u_orthographic"] = bool(camera.orthographic)
+            g["u_cameraForward"] = tuple(float(c) for c in camera.forward)
+            for index, panel in enumerate(self.garment.panels):
+                g["u_panelIndex"] = float(index)
+                self._gbuffer_vao.render(first=panel.face_start * 3, vertices=panel.face_count * 3)
+        pos = np.frombuffer(position.read(), np.float32).reshape(h, w, 4)[::-1]
+        nrm = np.frombuffer(normal.read(), np.float32).reshape(h, w, 4)[::-1]
+        return GeometryBuffer(position=np.ascontiguousarray(pos[:, :, :3]),
+                              normal=np.ascontiguousarray(nrm[:, :, :3]),
+                              facing=np.ascontiguousarray(nrm[:, :, 3]),
+                              panel=np.round(pos[:, :, 3]).astype(np.int32) - 1)
+
     def render_offscreen(self, camera: Camera, settings: RenderSettings, unlit: bool = False):
         color_ms, depth_ms, fbo_ms, resolved, fbo_resolved = self._offscreen
         self.render(fbo_ms, camera, settings, viewport=(0, 0, *self.size), unlit=unlit)
@@ -326,7 +387,8 @@ class GarmentRenderer:
             tex.release()
         self._material_textures.clear()
         self._print_textures.clear()
-        for obj in (self._vao, self._unlit_vao, self._vbo, self._ibo, *(self._offscreen or ())):
+        for obj in (self._vao, self._unlit_vao, self._gbuffer_vao, self._vbo, self._ibo,
+                    *(self._offscreen or ()), *(self._gbuffer_targets or ())):
             if obj is not None:
                 obj.release()
 

@@ -1,0 +1,47 @@
+"""`fabricdiffusion eval`: Markdown tables like the paper's, on a held-out synthetic split."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("eval", help="score flattening backends and PBR estimators on a test split",
+                       description="Print the paper-style tables (SSIM, MS-SSIM, FLIP, wrap-seam ratio, "
+                                   "Portilla-Simoncelli distance, time; PBR MSE/SSIM) for the given backends.")
+    p.add_argument("--data", required=True, help="a folder built by `fabricdiffusion synth --split test`")
+    p.add_argument("--backends", default="identity,analytic",
+                   help="comma list of identity, analytic, compact, official")
+    p.add_argument("--pbr", default="flat prior,analytic", help="comma list of flat prior, analytic, compact "
+                                                               "('' to skip)")
+    p.add_argument("--limit", type=int, help="evaluate only the first N pairs")
+    p.add_argument("--checkpoint", help="weights folder for compact/official")
+    p.add_argument("--steps", type=int, default=20)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-ps", action="store_true", help="skip the (slow) Portilla-Simoncelli distance")
+    p.add_argument("--json", help="also write the scores to this JSON file")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from inference.evaluation.harness import evaluate
+    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    known = {"identity", "analytic", "compact", "official"}
+    unknown = [b for b in backends if b not in known]
+    if unknown:
+        raise ValueError(f"unknown backends: {', '.join(unknown)} (choose from {', '.join(sorted(known))})")
+    pbr = [p.strip() for p in args.pbr.split(",") if p.strip()]
+    options = {"steps": args.steps, "seed": args.seed}
+    if args.checkpoint:
+        options["checkpoint"] = args.checkpoint
+    report = evaluate(args.data, backends, pbr, limit=args.limit, with_ps=not args.no_ps, options=options)
+    print(report.markdown())
+    if args.json:
+        path = Path(args.json)
+        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+        tmp.write_text(json.dumps(report.to_dict(), indent=1))
+        os.replace(tmp, path)
+    return 0

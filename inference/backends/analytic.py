@@ -1,0 +1,288 @@
+"""The analytic flattening backend: no weights, deterministic, fast; the fallback and the baseline.
+
+Texture: delight -> find the repeat lattice -> when there is one, resample a whole number of cells into an
+axis-aligned tile (rotation/shear rectified) and cut its wrap-around seam where the next period agrees best
+(so drift between repeats does not show); when there is none, seam-cut quilting of the delit crop.
+Candidates differ by seed: the lattice cut's phase (where in the crop the tile is read), or the quilting's
+window, overlap and period choice. With place_seams=True each tile is then rolled so its border falls on its
+quietest lines (the same periodic texture, a nicer preview); off by default, because it would also flatter the
+wrap-seam ratio that the evaluation compares backends with. Output tiles keep the crop's native detail,
+resized (periodically) only to stay within [128, 1024] px. details: confidence, scores (per candidate),
+method ('lattice' | 'quilting' | 'print'), lattice ([[ax, ay], [bx, by]] px in the crop, or None),
+lattice_confidence, candidates (per-candidate periods / phase / overlap / cut_ratio, or the quilting info,
+and each one's tile_fraction), tile_fraction ((fx, fy) of candidate 0: its extent in crop pixels over the
+crop's size, which inference.tile_scale needs).
+
+Print: the print is separated from its fabric: a smooth background colour model (a quadratic fit over the
+crop's border and the pixels that look like it), the colour distance to it thresholded with Otsu, cleaned by
+morphology, soft-edged; the print is put on black encoded for the print-alpha rules of inference.print_alpha
+(see encode_print): g = t + (1 - t) * colour where opaque, t * alpha on the soft edge, t = 0.1.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from renderer.image_io import linear_to_srgb, srgb_to_linear
+
+from ..delighting import delight
+from ..extraction import CancelToken, ExtractionError, ProgressFn, no_progress
+from ..lattice import Lattice, find_lattice, rectangular_cell, rectify_region, resize_periodic
+from ..quilting import make_tileable, place_wrap_seam, quilting_confidence
+
+PRINT_LEVEL = 0.1        # the black level a print pixel starts from (the released rule's threshold)
+
+
+def output_size(h: int, w: int, min_px: int = 128, max_px: int = 1024) -> tuple[int, int]:
+    """Native size, scaled up so the shorter side is >= min_px and down so the longer is <= max_px (wins)."""
+    s = 1.0
+    if min(h, w) < min_px:
+        s = min_px / min(h, w)
+    if max(h, w) * s > max_px:
+        s = max_px / max(h, w)
+    return max(1, int(round(h * s))), max(1, int(round(w * s)))
+
+
+class AnalyticBackend:
+    name = "analytic"
+
+    def __init__(self, min_tile_px: int = 64, min_out_px: int = 128, max_out_px: int = 1024,
+                 lattice_confidence: float = 0.5, place_seams: bool = False):
+        self.min_tile_px = int(min_tile_px)
+        self.min_out_px = int(min_out_px)
+        self.max_out_px = int(max_out_px)
+        self.lattice_confidence = float(lattice_confidence)
+        self.place_seams = bool(place_seams)     # roll each tile so its border lies on its quietest lines
+
+    # ------------------------------------------------------------------ entry point
+    def flatten(self, crop: np.ndarray, *, kind: str = "texture", samples: int = 3, seed: int = 0,
+                steps: int = 20, guidance: float = 1.5, progress: ProgressFn = no_progress,
+                cancel: CancelToken | None = None) -> tuple[list[np.ndarray], dict]:
+        """steps and guidance are a diffusion backend's; they do not apply here and are ignored."""
+        cancel = cancel or CancelToken()
+        cancel.raise_if_cancelled()
+        if kind not in ("texture", "print"):
+            raise ExtractionError(f"unknown kind '{kind}' (choose texture or print)")
+        img = np.clip(np.nan_to_num(np.asarray(crop, np.float32)), 0.0, 1.0)
+        if img.ndim == 2:
+            img = np.repeat(img[:, :, None], 3, axis=2)
+        img = img[:, :, :3]
+        if min(img.shape[:2]) < 32:       # too small to cut seams in: work on an upscaled copy
+            s = 32.0 / min(img.shape[:2])
+            img = cv2.resize(img, (max(32, round(img.shape[1] * s)), max(32, round(img.shape[0] * s))),
+                             interpolation=cv2.INTER_CUBIC).clip(0, 1)
+        samples = max(1, int(samples))
+        if kind == "print":
+            return self._print(img, samples, seed, progress, cancel)
+        return self._texture(img, samples, seed, progress, cancel)
+
+    # ------------------------------------------------------------------ textures
+    def _texture(self, img, samples, seed, progress, cancel):
+        total = 2 + samples
+        progress("delight", 0, total)
+        delit = delight(img)
+        cancel.raise_if_cancelled()
+        progress("lattice", 1, total)
+        lattice = find_lattice(delit, min_confidence=self.lattice_confidence)
+        cancel.raise_if_cancelled()
+        candidates, scores, extras = [], [], []
+        cache: dict = {}
+        for i in range(samples):
+            progress("tile", 2 + i, total)
+            if lattice is not None:
+                tile, score, extra = self._lattice_tile(delit, lattice, seed, i)
+            else:
+                tile, info = make_tileable(delit, seed=seed + i, cache=cache)
+                score, extra = quilting_confidence(info["cut_ratio"]), info
+            cancel.raise_if_cancelled()
+            extra["tile_fraction"] = self._tile_fraction(delit, lattice, extra, tile)
+            if self.place_seams:
+                tile, roll = place_wrap_seam(tile)
+                extra["roll"] = [int(roll[0]), int(roll[1])]
+            size = output_size(*tile.shape[:2], self.min_out_px, self.max_out_px)
+            candidates.append(np.clip(resize_periodic(tile, size), 0.0, 1.0).astype(np.float32))
+            scores.append(float(score))
+            extras.append(extra)
+        progress("tile", total, total)
+        details = {
+            "confidence": float(max(scores)),
+            "scores": scores,
+            "method": "lattice" if lattice is not None else "quilting",
+            "lattice": lattice.as_list() if lattice is not None else None,
+            "lattice_confidence": float(lattice.confidence) if lattice is not None else 0.0,
+            "candidates": extras,
+            "tile_fraction": extras[0]["tile_fraction"],
+        }
+        return candidates, details
+
+    @staticmethod
+    def _tile_fraction(crop, lattice, info, tile) -> list:
+        """(fx, fy): the tile's extent in crop pixels over the crop's size (for the physical tile scale)."""
+        h, w = crop.shape[:2]
+        if lattice is not None and "periods" in info:
+            u, v, _ = rectangular_cell(lattice)
+            ext_x, ext_y = info["periods"][0] * np.hypot(*u), info["periods"][1] * np.hypot(*v)
+        else:
+            ext_y, ext_x = tile.shape[:2]
+        return [float(ext_x / w), float(ext_y / h)]
+
+    def _periods(self, img, lattice: Lattice) -> tuple[int, int]:
+        """Whole cells per side so the tile is >= min_tile_px, as many as fit in the crop."""
+        u, v, _ = rectangular_cell(lattice)
+        lu, lv = float(np.hypot(*u)), float(np.hypot(*v))
+        k1 = max(1, math.ceil(self.min_tile_px / max(lu, 1e-6)))
+        k2 = max(1, math.ceil(self.min_tile_px / max(lv, 1e-6)))
+        h, w = img.shape[:2]
+        while k1 > 1 or k2 > 1:
+            span = np.abs(k1 * u) + np.abs(k2 * v)
+            if span[0] <= w - 2 and span[1] <= h - 2:
+                break
+            if k1 * lu >= k2 * lv and k1 > 1:
+                k1 -= 1
+            elif k2 > 1:
+                k2 -= 1
+            else:
+                k1 -= 1
+        return k1, k2
+
+    def _lattice_tile(self, img, lattice: Lattice, seed: int, index: int):
+        k1, k2 = self._periods(img, lattice)
+        rng = np.random.default_rng(seed + index)
+        phase = (0.0, 0.0) if index == 0 and seed == 0 else tuple(rng.uniform(-0.5, 0.5, 2))
+        u, v, _ = rectangular_cell(lattice)
+        side = min(k1 * np.hypot(*u), k2 * np.hypot(*v))
+        overlap = int(np.clip(round(0.25 * side), 4, 32))
+        region, (th, tw), extra = rectify_region(img, lattice, (k1, k2), phase, extra=overlap)
+        info = {"periods": [k1, k2], "phase": [float(phase[0]), float(phase[1])], "overlap": int(extra)}
+        if extra >= 5:
+            # The next period's first rows/columns are next to the tile's last ones: cut the wrap seam where
+            # they agree with the tile's own first ones (identical for an exact repeat, so nothing changes).
+            tile, q = make_tileable(region, tile_size=(th, tw), overlap=extra, offset=(0, 0), feather=1)
+            info["cut_ratio"] = q["cut_ratio"]
+            factor = float(np.clip((3.0 - q["cut_ratio"]) / 1.8, 0.3, 1.0))
+        else:
+            tile = region[:th, :tw]
+            factor = 1.0
+        return tile, lattice.confidence * factor, info
+
+    # ------------------------------------------------------------------ prints
+    def _print(self, img, samples, seed, progress, cancel):
+        total = 2 + samples
+        progress("segment", 0, total)
+        h, w = img.shape[:2]
+        lab = cv2.cvtColor(img, cv2.COLOR_RGB2Lab)
+        lin = srgb_to_linear(img)
+        border = max(2, int(round(0.04 * min(h, w))))
+        frame = np.zeros((h, w), bool)
+        frame[:border], frame[-border:], frame[:, :border], frame[:, -border:] = True, True, True, True
+        # Background model: start from the border median, then fit a smooth (quadratic) field to every pixel
+        # close to it, twice, so a light gradient across the fabric does not read as print.
+        bg_lab = np.median(lab[frame], axis=0)
+        dist = np.linalg.norm(lab - bg_lab, axis=2)
+        model_lab = np.broadcast_to(bg_lab, lab.shape)
+        model_lin = np.broadcast_to(np.median(lin[frame], axis=0), lin.shape)
+        for _ in range(2):
+            near = dist < max(6.0, np.percentile(dist[frame], 75))
+            near |= frame & (dist < np.percentile(dist[frame], 90))
+            if near.sum() >= 12:
+                model_lab = _fit_quadratic(lab, near)
+                model_lin = np.clip(_fit_quadratic(lin, near), 1e-4, None)
+            dist = np.linalg.norm(lab - model_lab, axis=2)
+        cancel.raise_if_cancelled()
+        progress("segment", 1, total)
+        # Otsu on the distance (8-bit, scaled to a high percentile), never below a just-visible difference.
+        top = max(float(np.percentile(dist, 99.5)), 1e-3)
+        d8 = np.clip(dist / top * 255.0, 0, 255).astype(np.uint8)
+        otsu, _ = cv2.threshold(d8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+        base_t = max(float(otsu) / 255.0 * top, 8.0)
+        separability = _otsu_separability(dist, base_t)
+        # Print colour, with the fabric's shading (the background model's luminance) divided out.
+        y_model = model_lin @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+        shade = (y_model / max(float(y_model.mean()), 1e-4))[:, :, None]
+        colour = linear_to_srgb(np.clip(lin / np.clip(shade, 0.2, 5.0), 0.0, 1.0))
+        rng = np.random.default_rng(seed)
+        candidates, fractions, thresholds = [], [], []
+        for i in range(samples):
+            factor = 1.0 if i == 0 else float(rng.uniform(0.8, 1.25))
+            soft = 0.5 if i == 0 else float(rng.uniform(0.35, 0.7))
+            t = base_t * factor
+            alpha = _print_alpha(dist, t, soft, min_area=max(4, int(5e-4 * h * w)))
+            cancel.raise_if_cancelled()
+            progress("segment", 2 + i, total)
+            g = encode_print(colour, alpha)
+            size = output_size(h, w, self.min_out_px, self.max_out_px)
+            if size != (h, w):
+                g = cv2.resize(g, (size[1], size[0]), interpolation=cv2.INTER_AREA if size[0] < h
+                               else cv2.INTER_CUBIC)
+            candidates.append(np.clip(g, 0.0, 1.0).astype(np.float32))
+            fractions.append(float((alpha > 0.5).mean()))
+            thresholds.append(float(t))
+        fraction = fractions[0]
+        confidence = separability if 0.001 < fraction < 0.95 else 0.0
+        details = {
+            "confidence": float(confidence),
+            "method": "print",
+            "lattice": None,
+            "background_rgb": [float(c) for c in linear_to_srgb(np.median(model_lin.reshape(-1, 3), axis=0))],
+            "foreground_fraction": fractions,
+            "thresholds": thresholds,
+            "print_level": PRINT_LEVEL,
+        }
+        return candidates, details
+
+
+def encode_print(colour: np.ndarray, alpha: np.ndarray, level: float = PRINT_LEVEL) -> np.ndarray:
+    """A print as a generated print on black: opaque pixels (alpha >= 0.999) are level + (1 - level) * colour
+    (so every channel is >= level and both alpha rules read alpha 1 and the colour back exactly); the soft edge
+    is grey below the level, level * alpha (the 'paper' rule reads alpha back exactly, the 'released' one
+    1.2 alpha - 0.2, a slightly harder edge), with its colour left for print_alpha's dilation to fill in.
+    Multiplying the colour by alpha instead would put a dark, opaque ring around the print."""
+    opaque = alpha >= 0.999
+    g = np.where(opaque[:, :, None], level + (1.0 - level) * colour,
+                 (level * np.clip(alpha, 0.0, 1.0))[:, :, None])
+    return g.astype(np.float32)
+
+
+def _fit_quadratic(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Least-squares quadratic surface per channel over the masked pixels, evaluated everywhere."""
+    h, w = mask.shape
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    yy, xx = yy / max(h - 1, 1) - 0.5, xx / max(w - 1, 1) - 0.5
+    basis = np.stack([np.ones_like(xx), xx, yy, xx * xx, xx * yy, yy * yy], axis=-1)
+    sel = basis[mask]
+    step = max(1, len(sel) // 20000)              # a subsample is plenty for six coefficients
+    coef, *_ = np.linalg.lstsq(sel[::step].astype(np.float64), values[mask][::step].astype(np.float64),
+                               rcond=None)
+    return (basis.reshape(-1, 6) @ coef.astype(np.float32)).reshape(h, w, -1).astype(np.float32)
+
+
+def _otsu_separability(dist: np.ndarray, t: float) -> float:
+    """Between-class over total variance of the distance split at t, in [0, 1]."""
+    fg = dist > t
+    p = fg.mean()
+    if p <= 0 or p >= 1 or dist.var() < 1e-12:
+        return 0.0
+    m1, m0 = dist[fg].mean(), dist[~fg].mean()
+    return float(np.clip(p * (1 - p) * (m1 - m0) ** 2 / dist.var(), 0.0, 1.0))
+
+
+def _print_alpha(dist: np.ndarray, t: float, soft: float, min_area: int) -> np.ndarray:
+    """Binary mask (distance > t) opened, closed, small specks dropped, opaque; around it a soft edge: a ramp
+    over [t (1 - soft), t (1 + soft)] in the one-pixel ring outside the mask, slightly blurred (alpha <= 0.95)."""
+    mask = (dist > t).astype(np.uint8)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, kernel)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    keep = np.zeros(n, bool)
+    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_area
+    mask = keep[labels].astype(np.uint8)
+    inside = mask.astype(bool)
+    grown = cv2.dilate(mask, kernel).astype(bool)
+    ramp = np.clip((dist - t * (1 - soft)) / max(2 * soft * t, 1e-6), 0.0, 1.0)
+    edge = cv2.GaussianBlur(np.where(inside, 1.0, np.where(grown, ramp, 0.0)).astype(np.float32), (0, 0), 0.6)
+    # the print itself stays opaque; the soft edge lies outside it
+    return np.where(inside, 1.0, np.minimum(edge, 0.95)).astype(np.float32)

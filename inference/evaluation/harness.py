@@ -1,0 +1,182 @@
+"""`fabricdiffusion eval`: the paper's tables, offline, on a held-out split built by `fabricdiffusion synth`.
+
+Texture (or print) flattening: each backend flattens the crop x; its first candidate, resized to the pair
+size, is compared with the flat ground truth x0 (prints: the print composited on black, the form the
+diffusion models output). `identity` is the crop itself: the floor every method must beat.
+PBR: each estimator gets the flat ground truth x0 (as the paper evaluates its PBR stage) and its maps are
+compared with the true albedo, normal and roughness. `flat prior` (albedo = x0, flat normal, roughness
+0.708) is the floor there.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..extraction import CancelToken, ExtractOptions, no_progress
+from ..synth.shards import ProgressLine, iter_pairs, read_index
+from . import metrics
+
+TEXTURE_METRICS = ("ssim", "ms_ssim", "flip", "seam", "ps", "seconds")
+PBR_MAPS = ("albedo", "normal", "roughness")
+
+
+@dataclass
+class BackendScores:
+    name: str
+    values: dict[str, list[float]] = field(default_factory=dict)
+
+    def add(self, key: str, value: float) -> None:
+        self.values.setdefault(key, []).append(float(value))
+
+    def mean(self, key: str) -> float:
+        v = self.values.get(key)
+        return float(np.mean(v)) if v else float("nan")
+
+    def std(self, key: str) -> float:
+        v = self.values.get(key)
+        return float(np.std(v)) if v else float("nan")
+
+
+@dataclass
+class EvaluationReport:
+    data: str
+    kind: str
+    pairs: int
+    flatten: list[BackendScores]
+    pbr: list[BackendScores]
+
+    def markdown(self) -> str:
+        lines = [f"Evaluated on {self.pairs} {self.kind} pairs from `{self.data}` (mean, std in brackets).", ""]
+        seam = self.kind == "texture"
+        head = ["method", "SSIM ↑", "MS-SSIM ↑", "FLIP ↓"] + (["wrap-seam ratio (→1)"] if seam else []) + \
+               ["PS distance ↓", "s / sample"]
+        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for s in self.flatten:
+            keys = ["ssim", "ms_ssim", "flip"] + (["seam"] if seam else []) + ["ps", "seconds"]
+            cells = [s.name] + [_cell(s, k) for k in keys]
+            lines.append("| " + " | ".join(cells) + " |")
+        if self.pbr:
+            lines += ["", "PBR maps from the flat ground truth (MSE ↓ / SSIM ↑):", ""]
+            head = ["estimator"] + [f"{m} MSE" for m in PBR_MAPS] + [f"{m} SSIM" for m in PBR_MAPS] + ["s / sample"]
+            lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+            for s in self.pbr:
+                cells = [s.name] + [_cell(s, f"{m}_mse", 4) for m in PBR_MAPS] + \
+                        [_cell(s, f"{m}_ssim") for m in PBR_MAPS] + [_cell(s, "seconds")]
+                lines.append("| " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        def table(rows):
+            return {s.name: {k: {"mean": s.mean(k), "std": s.std(k), "n": len(v)} for k, v in s.values.items()}
+                    for s in rows}
+        return {"data": self.data, "kind": self.kind, "pairs": self.pairs, "flatten": table(self.flatten),
+                "pbr": table(self.pbr)}
+
+
+def _cell(s: BackendScores, key: str, digits: int = 3) -> str:
+    if key not in s.values:
+        return "–"
+    return f"{s.mean(key):.{digits}f} ({s.std(key):.{digits}f})"
+
+
+def _to_size(image: np.ndarray, size: int, periodic: bool = True) -> np.ndarray:
+    """Outputs to the pair size. Tiles are resized with wrap-around filtering so resizing adds no seam."""
+    h, w = image.shape[:2]
+    if (h, w) == (size, size):
+        return image.astype(np.float32)
+    if periodic:
+        from ..lattice import resize_periodic
+        return np.clip(resize_periodic(image, (size, size)), 0, 1)
+    interp = cv2.INTER_AREA if max(h, w) > size else cv2.INTER_CUBIC
+    return np.clip(cv2.resize(image.astype(np.float32), (size, size), interpolation=interp), 0, 1)
+
+
+def _flatten(name: str, x: np.ndarray, kind: str, options: dict) -> np.ndarray:
+    if name == "identity":
+        return x
+    from ..pipeline import get_backend
+    opts = ExtractOptions(backend=name, kind=kind, samples=1, **options)
+    backend = get_backend(opts)
+    candidates, _ = backend.flatten(x, kind=kind, samples=1, seed=opts.seed, steps=opts.steps,
+                                    guidance=opts.guidance, progress=no_progress, cancel=CancelToken())
+    return candidates[0]
+
+
+def _estimate_pbr(name: str, flat: np.ndarray, options: dict):
+    from ..extraction import PBRMaps
+    if name == "flat prior":
+        h, w = flat.shape[:2]
+        return PBRMaps(flat, np.tile(np.array([0.5, 0.5, 1.0], np.float32), (h, w, 1)),
+                       np.full((h, w), 0.708, np.float32), np.zeros((h, w), np.float32))
+    if name == "analytic":
+        from ..pbr_analytic import estimate_pbr
+        return estimate_pbr(flat)
+    if name == "compact":
+        from ..backends.compact import estimate_pbr_compact
+        maps = estimate_pbr_compact(flat, ExtractOptions(backend="compact", **options))
+        if maps is None:
+            raise ValueError("the compact PBR estimator has no weights installed")
+        return maps
+    raise ValueError(f"unknown PBR estimator '{name}'")
+
+
+def evaluate(data: str | Path, backends=("identity", "analytic"), pbr_estimators=("flat prior", "analytic"),
+             limit: int | None = None, with_ps: bool = True, options: dict | None = None,
+             show_progress: bool = True) -> EvaluationReport:
+    index = read_index(data)
+    if index is None:
+        raise ValueError(f"{data}: no index.json (build a test split with `fabricdiffusion synth --split test`)")
+    if index.get("split") != "test":
+        print(f"warning: {data} is a '{index.get('split')}' split; scores on it do not measure generalisation")
+    kind = index["kind"]
+    total = sum(s["pairs"] for s in index["shards"].values())
+    total = min(total, limit) if limit else total
+    options = dict(options or {})
+    flatten = [BackendScores(b) for b in backends]
+    pbr = [BackendScores(p) for p in pbr_estimators] if kind == "texture" else []
+    ps = metrics.PortillaSimoncelliDistance() if with_ps else None
+    progress = ProgressLine("eval", total) if show_progress else None
+    done = 0
+    seen_targets: set[str] = set()
+    for record in iter_pairs(data, limit=total):
+        reference = record.target["x0"] if kind == "texture" else record.target["print_on_black"]
+        size = reference.shape[0]
+        outputs = []
+        for scores in flatten:
+            t = time.perf_counter()
+            out = _to_size(_flatten(scores.name, record.x, kind, options), size, periodic=kind == "texture")
+            scores.add("seconds", time.perf_counter() - t)
+            scores.add("ssim", metrics.ssim(out, reference))
+            scores.add("ms_ssim", metrics.ms_ssim(out, reference))
+            scores.add("flip", metrics.flip(reference, out))
+            if kind == "texture":
+                scores.add("seam", metrics.seam_ratio(out))
+            outputs.append(out)
+        if ps is not None:
+            stats = ps.statistics([reference] + outputs)
+            for scores, s in zip(flatten, stats[1:]):
+                scores.add("ps", ps.distance(s, stats[0]))
+        # PBR once per target (pairs of a scene share it).
+        if pbr and record.meta["target"] not in seen_targets:
+            seen_targets.add(record.meta["target"])
+            truth = {"albedo": record.target["albedo"], "normal": record.target["normal"],
+                     "roughness": record.target["roughness"]}
+            for scores in pbr:
+                t = time.perf_counter()
+                maps = _estimate_pbr(scores.name, reference, options)
+                scores.add("seconds", time.perf_counter() - t)
+                for m in PBR_MAPS:
+                    est = _to_size(np.asarray(getattr(maps, m), np.float32), size)
+                    scores.add(f"{m}_mse", metrics.mse(est, truth[m]))
+                    scores.add(f"{m}_ssim", metrics.ssim(est, truth[m]))
+        done += 1
+        if progress:
+            progress.update(done)
+    if progress:
+        progress.close()
+    return EvaluationReport(str(data), kind, done, flatten, pbr)

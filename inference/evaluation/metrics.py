@@ -1,0 +1,93 @@
+"""Image metrics the paper's tables can be computed with offline: SSIM and MS-SSIM (pytorch-msssim), FLIP
+(NVIDIA flip-evaluator), the wrap-seam ratio, a normalised Portilla–Simoncelli statistics distance
+(plenoptic), MSE. LPIPS, DISTS, FID, CLIP-score and TexTile need backbone weights that cannot be had here
+and are not reported at all (never with a substitute backbone under their names).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..tileability import wrap_seam_ratio
+
+PS_SIZE = 128          # Portilla–Simoncelli statistics on a 128² luminance image: 3 scales, 4 orientations
+
+
+def _tensor(images) -> "torch.Tensor":
+    import torch
+    a = np.asarray(images, np.float32)
+    if a.ndim == 2:
+        a = a[None, :, :, None]
+    elif a.ndim == 3:
+        a = a[None]
+    return torch.from_numpy(np.ascontiguousarray(a.transpose(0, 3, 1, 2)))
+
+
+def ssim(a: np.ndarray, b: np.ndarray) -> float:
+    from pytorch_msssim import ssim as _ssim
+    return float(_ssim(_tensor(a), _tensor(b), data_range=1.0))
+
+
+def ms_ssim(a: np.ndarray, b: np.ndarray) -> float:
+    """MS-SSIM with the standard 5 scales; needs at least 161 px per side (the pairs are 256²)."""
+    from pytorch_msssim import ms_ssim as _ms_ssim
+    return float(_ms_ssim(_tensor(a), _tensor(b), data_range=1.0))
+
+
+def flip(reference: np.ndarray, test: np.ndarray) -> float:
+    """Mean LDR FLIP error (lower is better) of sRGB images in [0, 1]."""
+    import flip_evaluator
+    ref = np.ascontiguousarray(np.clip(reference, 0, 1).astype(np.float32))
+    tst = np.ascontiguousarray(np.clip(test, 0, 1).astype(np.float32))
+    if ref.ndim == 2:
+        ref, tst = np.repeat(ref[:, :, None], 3, 2), np.repeat(tst[:, :, None], 3, 2)
+    _, mean, _ = flip_evaluator.evaluate(ref, tst, "LDR", inputsRGB=True, applyMagma=False)
+    return float(mean)
+
+
+def mse(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.mean((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2))
+
+
+def seam_ratio(image: np.ndarray) -> float:
+    return wrap_seam_ratio(image)
+
+
+class PortillaSimoncelliDistance:
+    """Texture-statistics distance: for each group of Portilla–Simoncelli statistics (pixel moments,
+    auto-correlations, magnitude and cross-scale correlations, ...), the L2 distance relative to the
+    reference's norm, averaged over groups so no group dominates by its units. 0 = same statistics."""
+
+    def __init__(self, size: int = PS_SIZE):
+        import plenoptic
+        self.size = size
+        self.model = plenoptic.models.PortillaSimoncelli((size, size), n_scales=3, n_orientations=4,
+                                                          spatial_corr_width=7)
+
+    def statistics(self, images: list[np.ndarray]) -> list[dict]:
+        import cv2
+        import torch
+        grey = []
+        for im in images:
+            a = np.asarray(im, np.float32)
+            if a.ndim == 3:
+                a = a[:, :, :3] @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+            grey.append(cv2.resize(a, (self.size, self.size), interpolation=cv2.INTER_AREA))
+        with torch.no_grad():
+            x = torch.from_numpy(np.stack(grey)[:, None].astype(np.float32))
+            rep = self.model(x)
+            groups = self.model.convert_to_dict(rep)
+        out = []
+        for i in range(len(images)):
+            out.append({k: torch.nan_to_num(v[i]).flatten().numpy().astype(np.float64) for k, v in groups.items()})
+        return out
+
+    @staticmethod
+    def distance(stats: dict, reference: dict) -> float:
+        values = []
+        for key, ref in reference.items():
+            norm = np.linalg.norm(ref)
+            if norm < 1e-9:
+                continue
+            values.append(np.linalg.norm(stats[key] - ref) / norm)
+        return float(np.mean(values)) if values else 0.0

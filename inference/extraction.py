@@ -1,0 +1,118 @@
+"""What goes into and comes out of one extraction: options, the result, progress and cancellation.
+
+Plain dataclasses and numpy arrays so the app's worker thread, the CLI and the evaluation harness share one
+call (inference.pipeline.extract) and nothing GL- or torch-shaped crosses the boundary.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+KINDS = ("texture", "print")
+BACKENDS = ("analytic", "compact", "official")
+
+# progress(stage, done, total): stage is a short human label ("flatten", "pbr", ...), counts are steps.
+ProgressFn = Callable[[str, int, int], None]
+
+
+class Cancelled(Exception):
+    """Raised inside a job when its CancelToken was cancelled; the job leaves nothing behind."""
+
+
+class ExtractionError(ValueError):
+    """Bad input or a backend that cannot run; the message is for the user."""
+
+
+class CancelToken:
+    """Thread-safe flag the UI sets and the job polls between steps."""
+
+    def __init__(self):
+        self._event = threading.Event()
+
+    def cancel(self) -> None:
+        self._event.set()
+
+    @property
+    def cancelled(self) -> bool:
+        return self._event.is_set()
+
+    def raise_if_cancelled(self) -> None:
+        if self._event.is_set():
+            raise Cancelled("cancelled")
+
+
+def no_progress(stage: str, done: int, total: int) -> None:
+    pass
+
+
+@dataclass
+class ExtractOptions:
+    backend: str = "analytic"
+    kind: str = "texture"            # 'texture' (tileable fabric) or 'print' (RGBA print/logo)
+    samples: int = 3                 # candidates to return (the released recipe's default)
+    seed: int = 0
+    steps: int = 20                  # diffusion sampling steps
+    guidance: float = 1.5            # image guidance scale
+    checkpoint: Optional[str] = None  # folder with weights (official: the diffusers pipeline folders)
+    pbr: bool = True                 # also estimate PBR maps for the chosen candidate
+    normal_strength: float = 1.0
+    alpha_rule: str = "released"     # print alpha: 'released' or 'paper' (inference.print_alpha)
+    alpha_threshold: float = 0.1
+    max_crop_px: int = 1024          # the rectified crop's longer side is capped here
+    device: str = "auto"             # 'auto', 'cpu' or 'cuda'
+
+    def __post_init__(self):
+        if self.backend not in BACKENDS:
+            raise ExtractionError(f"unknown backend '{self.backend}' (choose from {', '.join(BACKENDS)})")
+        if self.kind not in KINDS:
+            raise ExtractionError(f"unknown kind '{self.kind}' (choose from {', '.join(KINDS)})")
+        if not 1 <= int(self.samples) <= 16:
+            raise ExtractionError(f"samples must be between 1 and 16, not {self.samples}")
+        if not 1 <= int(self.steps) <= 1000:
+            raise ExtractionError(f"steps must be between 1 and 1000, not {self.steps}")
+        if not np.isfinite(self.guidance) or self.guidance < 0:
+            raise ExtractionError(f"guidance must be a finite number >= 0, not {self.guidance}")
+        if not 0.0 < float(self.alpha_threshold) < 1.0:
+            raise ExtractionError(f"alpha threshold must be in (0, 1), not {self.alpha_threshold}")
+
+
+@dataclass
+class PBRMaps:
+    """Tileable maps at the texture's size. albedo sRGB HxWx3, normal encoded HxWx3 (OpenGL, n*0.5+0.5),
+    roughness/metallic/height HxW linear in [0, 1]."""
+    albedo: np.ndarray
+    normal: np.ndarray
+    roughness: np.ndarray
+    metallic: np.ndarray
+    height: Optional[np.ndarray] = None
+
+
+@dataclass
+class TileScale:
+    """Suggested physical size of one tile, from the garment silhouette (paper appendix C.3)."""
+    width_cm: float
+    height_cm: float
+    sigma_cm: float                  # one-standard-deviation uncertainty of each side
+    method: str = "silhouette"       # 'silhouette' or 'default'
+    garment_width_cm: float = 0.0
+
+
+@dataclass
+class Extraction:
+    candidates: list                 # n flat textures, HxWx3 float32 sRGB in [0, 1] (prints: on black)
+    chosen: int = 0
+    pbr: Optional[PBRMaps] = None
+    print_rgba: Optional[np.ndarray] = None   # HxWx4 float32, straight alpha, trimmed to the print's box
+    tile_scale: Optional[TileScale] = None
+    confidence: float = 0.0          # backend's own belief that the candidate tiles and is faithful, [0, 1]
+    timings: dict = field(default_factory=dict)   # stage -> seconds
+    crop: Optional[np.ndarray] = None             # the rectified crop the backend saw (sRGB float32)
+    info: dict = field(default_factory=dict)      # backend details (lattice, periods, ...)
+
+    @property
+    def texture(self) -> np.ndarray:
+        return self.candidates[self.chosen]

@@ -1,0 +1,88 @@
+"""Writes an Extraction as a texture-set folder: texture.png (+ texture_k.png for the other samples),
+albedo/normal/roughness/metallic.png, print.png (RGBA) for prints, meta.json.
+
+All files are first written into a hidden temporary folder beside the output and moved in only when every
+one of them exists, so a failure or a cancel never leaves a half-written set (and never damages an older
+set already in the folder).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .extraction import Extraction, ExtractOptions
+
+
+def extraction_meta(result: Extraction, options: ExtractOptions, source: str | None, region) -> dict:
+    scale = result.tile_scale
+    return {
+        "source": source,
+        "region": region.to_dict() if hasattr(region, "to_dict") else str(region),
+        "options": {k: getattr(options, k) for k in ("backend", "kind", "samples", "seed", "steps", "guidance",
+                                                     "alpha_rule", "alpha_threshold", "normal_strength")},
+        "chosen": result.chosen,
+        "candidates": len(result.candidates),
+        "confidence": round(float(result.confidence), 4),
+        "tile_size_cm": None if scale is None else {"width": round(scale.width_cm, 3),
+                                                    "height": round(scale.height_cm, 3),
+                                                    "sigma": round(scale.sigma_cm, 3), "method": scale.method,
+                                                    "garment_width_cm": round(scale.garment_width_cm, 2)},
+        "timings_s": {k: round(v, 4) for k, v in result.timings.items()},
+        "info": _jsonable(result.info),
+        "normal_convention": "opengl",
+    }
+
+
+def write_extraction(out: str | Path, result: Extraction, meta: dict, bits: int = 8) -> list[Path]:
+    from renderer.image_io import write_image
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        names = []
+
+        def put(name, pixels, b=bits):
+            write_image(staging / name, pixels, bits=b)
+            names.append(name)
+
+        put("texture.png", result.texture)
+        others = [c for i, c in enumerate(result.candidates) if i != result.chosen]
+        for k, candidate in enumerate(others, start=1):
+            put(f"texture_{k}.png", candidate)
+        if result.pbr is not None:
+            put("albedo.png", result.pbr.albedo)
+            put("normal.png", result.pbr.normal)
+            put("roughness.png", result.pbr.roughness)
+            put("metallic.png", result.pbr.metallic)
+            if result.pbr.height is not None:
+                put("height.png", result.pbr.height, 16)
+        if result.print_rgba is not None:
+            put("print.png", result.print_rgba)
+        (staging / "meta.json").write_text(json.dumps(meta, indent=1))
+        names.append("meta.json")
+        out.mkdir(parents=True, exist_ok=True)
+        for name in names:
+            os.replace(staging / name, out / name)
+        return [out / n for n in names]
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist() if value.size <= 64 else f"array{value.shape}"
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, (int, float, str, bool)) or value is None:
+        return value
+    return repr(value)

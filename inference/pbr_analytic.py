@@ -1,0 +1,110 @@
+"""PBR maps from a flat tileable texture, analytically: albedo, height, normal, roughness, metallic.
+
+Every filter is periodic (FFT Gaussians, np.roll differences), so each map tiles exactly when the texture does:
+no reflect or zero padding anywhere. The whole estimate is a handful of FFTs of the luminance, well under
+0.5 s at 1024 x 1024 on two cores (see tests/test_pbr_analytic.py for the measured numbers).
+
+- height: band-pass (difference of Gaussians) of the log-luminance: fine bright/dark structure is read as
+  relief (threads catch light, gaps between them are dark); the pixel noise and the large-scale colour
+  variation are left out. Normalised robustly to [0, 1] (1st-99th percentile).
+- normal: from the height with wrap-around central differences, OpenGL convention (+x right, +y = +V = up in
+  the image, so toward row 0; encoded n * 0.5 + 0.5). The slope scale grows with the texture's size so the same
+  fabric gives the same normals at 256 or 1024 px; normal_strength multiplies it.
+- albedo: the texture, mildly: a fifth of the band-passed log-luminance (the shading of the relief, which the
+  normal map now renders) is divided out, then each channel is rescaled to the texture's mean linear colour.
+- roughness: a fabric prior (0.75, the paper's measured mean is 0.708) plus roughness_offset, modulated by
+  +-0.1 with the local contrast of the log-luminance (coarse, contrasty weave -> rougher), clipped to [0.05, 1].
+- metallic: constant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.fft as sfft
+
+from renderer.image_io import linear_to_srgb, srgb_to_linear
+
+from .extraction import PBRMaps
+
+_LUMA = np.array([0.2126, 0.7152, 0.0722], np.float32)
+ROUGHNESS_PRIOR = 0.75
+ALBEDO_RELIEF = 0.2         # fraction of the relief shading divided out of the albedo
+
+
+def _gaussian_transfer(h: int, w: int, sigma: float) -> np.ndarray:
+    fy = sfft.fftfreq(h).astype(np.float32)[:, None]
+    fx = sfft.rfftfreq(w).astype(np.float32)[None, :]
+    return np.exp(np.float32(-2.0 * np.pi ** 2 * sigma ** 2) * (fx * fx + fy * fy)).astype(np.float32)
+
+
+def _robust_range(a: np.ndarray) -> tuple[float, float, float]:
+    step = max(1, int(np.sqrt(a.size / 65536)))       # percentiles of a strided subsample are plenty
+    lo, mid, hi = np.percentile(a[::step, ::step], [1.0, 50.0, 99.0])
+    return float(lo), float(mid), float(hi)
+
+
+def height_from_luminance(log_y_spectrum: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Band-passed log-luminance (unnormalised), from its rfft2 spectrum."""
+    h, w = shape
+    sigma_fine = 0.6
+    sigma_coarse = max(2.0, 0.04 * min(h, w))
+    band = _gaussian_transfer(h, w, sigma_fine) - _gaussian_transfer(h, w, sigma_coarse)
+    return sfft.irfft2(log_y_spectrum * band, s=(h, w), workers=2).astype(np.float32)
+
+
+def normals_from_height(height: np.ndarray, slope_scale: float) -> np.ndarray:
+    """Encoded OpenGL normal map (HxWx3 in [0, 1]) from a height map, wrap-around central differences.
+    slope_scale: height units per pixel to tangent-space slope."""
+    dx = 0.5 * (np.roll(height, -1, axis=1) - np.roll(height, 1, axis=1)) * np.float32(slope_scale)
+    d_row = 0.5 * (np.roll(height, -1, axis=0) - np.roll(height, 1, axis=0)) * np.float32(slope_scale)
+    # z-up surface h(x, v) with v pointing up the image (toward row 0): n ~ (-dh/dx, -dh/dv, 1), dh/dv = -dh/drow.
+    n = np.stack([-dx, d_row, np.ones_like(dx)], axis=-1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return (n * 0.5 + 0.5).astype(np.float32)
+
+
+def estimate_pbr(texture_srgb: np.ndarray, normal_strength: float = 1.0, roughness_offset: float = 0.0,
+                 metallic: float = 0.0) -> PBRMaps:
+    """PBR maps at the texture's size from an sRGB HxWx3 float texture in [0, 1] (see the module docstring)."""
+    img = np.clip(np.nan_to_num(np.asarray(texture_srgb, np.float32)), 0.0, 1.0)
+    if img.ndim == 2:
+        img = np.repeat(img[:, :, None], 3, axis=2)
+    img = img[:, :, :3]
+    h, w = img.shape[:2]
+    if h < 2 or w < 2:
+        raise ValueError(f"texture too small for PBR maps: {h}x{w}")
+    lin = srgb_to_linear(img)
+    log_y = np.log(lin @ _LUMA + np.float32(1e-3)).astype(np.float32)
+    spec = sfft.rfft2(log_y, workers=2)
+
+    # Height and normals.
+    band = height_from_luminance(spec, (h, w))
+    lo, mid, hi = _robust_range(band)
+    span = max(hi - lo, 1e-6)
+    height = np.clip((band - lo) / span, 0.0, 1.0).astype(np.float32)
+    slope_scale = 3.0 * float(normal_strength) * min(h, w) / 256.0
+    normal = normals_from_height((band - mid) / span, slope_scale)
+
+    # Albedo: a little of the relief shading out, mean linear colour kept.
+    albedo_lin = lin * np.exp(np.float32(-ALBEDO_RELIEF) * band)[:, :, None]
+    gain = lin.reshape(-1, 3).mean(axis=0) / np.maximum(albedo_lin.reshape(-1, 3).mean(axis=0), 1e-8)
+    albedo = linear_to_srgb(np.clip(albedo_lin * gain.astype(np.float32), 0.0, 1.0))
+
+    # Roughness: local contrast (std of log-luminance in a Gaussian window) around the fabric prior.
+    sigma_local = max(2.0, 0.03 * min(h, w))
+    g = _gaussian_transfer(h, w, sigma_local)
+    mean_local = sfft.irfft2(spec * g, s=(h, w), workers=2)
+    sq_local = sfft.irfft2(sfft.rfft2(log_y * log_y, workers=2) * g, s=(h, w), workers=2)
+    contrast = np.sqrt(np.maximum(sq_local - mean_local * mean_local, 0.0)).astype(np.float32)
+    c_std = float(contrast.std())
+    base = ROUGHNESS_PRIOR + float(roughness_offset)
+    if c_std > 1e-6:
+        z = (contrast - float(contrast.mean())) / c_std
+        roughness = base + 0.1 * np.tanh(z)
+    else:
+        roughness = np.full((h, w), base, np.float32)
+    roughness = np.clip(roughness, 0.05, 1.0).astype(np.float32)
+
+    metal = np.full((h, w), float(np.clip(metallic, 0.0, 1.0)), np.float32)
+    return PBRMaps(albedo=albedo.astype(np.float32), normal=normal, roughness=roughness, metallic=metal,
+                   height=height)

@@ -1,0 +1,168 @@
+"""The one extraction call the app's worker thread, the CLI and the evaluation harness share:
+photo + region + options → flat tileable candidates, PBR maps, an RGBA print, a physical tile size.
+
+Steps (each timed, each followed by a cancellation check):
+  1. read and check the photo; 2. rectify the region (box or perspective quad); 3. flatten with the chosen
+  backend (n candidates); 4. prints: alpha by the chosen rule, trimmed; textures: PBR maps of the chosen
+  candidate; 5. tile size in cm from the garment silhouette (paper appendix C.3).
+Nothing here touches GL; nothing is written to disk (the CLI and the app write results atomically).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from .extraction import (CancelToken, ExtractionError, Extraction, ExtractOptions, ProgressFn, TileScale,
+                         no_progress)
+from .region import Region, rectify
+
+MAX_PHOTO_PIXELS = 120_000_000      # 20000 x 6000; a 20000 x 20000 photo is refused with a message
+
+_backends: dict[tuple, object] = {}
+_backends_lock = threading.Lock()
+
+
+def get_backend(options: ExtractOptions):
+    """Backends are kept once made: the official and compact ones hold loaded networks."""
+    key = (options.backend, options.checkpoint, options.device)
+    with _backends_lock:
+        backend = _backends.get(key)
+        if backend is None:
+            if options.backend == "analytic":
+                from .backends.analytic import AnalyticBackend
+                backend = AnalyticBackend()
+            elif options.backend == "official":
+                from .backends.official import OfficialBackend
+                backend = OfficialBackend(options.checkpoint, device=options.device)
+            elif options.backend == "compact":
+                try:
+                    from .backends.compact import CompactBackend
+                except ImportError as exc:
+                    raise ExtractionError("the compact backend's models are not part of this build yet "
+                                          "(use --backend analytic)") from exc
+                backend = CompactBackend(options.checkpoint, device=options.device)
+            else:
+                raise ExtractionError(f"unknown backend '{options.backend}'")
+            _backends[key] = backend
+    return backend
+
+
+def load_photo(photo) -> np.ndarray:
+    """A path or an array → HxWx3 float32 sRGB in [0, 1], EXIF orientation applied, with clear messages
+    for what cannot be a photo."""
+    from renderer.image_io import ImageReadError, read_image, read_image_info, to_rgb
+    if isinstance(photo, (str, Path)):
+        try:
+            info = read_image_info(photo)
+        except ImageReadError as exc:
+            raise ExtractionError(str(exc)) from exc
+        if info.width * info.height > MAX_PHOTO_PIXELS:
+            raise ExtractionError(f"{photo}: {info.width}x{info.height} is too large to extract from "
+                                  f"(limit {MAX_PHOTO_PIXELS // 1_000_000} MP); downscale it first")
+        try:
+            pixels = read_image(photo)
+        except ImageReadError as exc:
+            raise ExtractionError(str(exc)) from exc
+    else:
+        pixels = np.asarray(photo)
+        if pixels.dtype == np.uint8:
+            pixels = pixels.astype(np.float32) / 255.0
+        elif pixels.dtype == np.uint16:
+            pixels = pixels.astype(np.float32) / 65535.0
+    if pixels.ndim not in (2, 3) or min(pixels.shape[:2]) < 2:
+        raise ExtractionError(f"expected an image, got an array of shape {pixels.shape}")
+    rgb = to_rgb(np.asarray(pixels, np.float32))
+    if not np.isfinite(rgb).all():
+        rgb = np.nan_to_num(rgb, nan=0.0, posinf=1.0, neginf=0.0)
+    return np.clip(rgb, 0.0, 1.0).astype(np.float32)
+
+
+def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *,
+            progress: ProgressFn = no_progress, cancel: Optional[CancelToken] = None,
+            garment_mask: Optional[np.ndarray] = None, garment_width_cm: Optional[float] = None,
+            estimate_scale: bool = True) -> Extraction:
+    cancel = cancel or CancelToken()
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+
+    # 1. The photo.
+    progress("read", 0, 1)
+    image = load_photo(photo)
+    region.validate(image.shape[1], image.shape[0])
+    timings["read"] = time.perf_counter() - t
+    cancel.raise_if_cancelled()
+
+    # 2. The region, rectified upright.
+    t = time.perf_counter()
+    crop = rectify(image, region, max_side=options.max_crop_px)
+    timings["rectify"] = time.perf_counter() - t
+    cancel.raise_if_cancelled()
+
+    # 3. Flatten.
+    t = time.perf_counter()
+    backend = get_backend(options)
+    candidates, details = backend.flatten(crop, kind=options.kind, samples=options.samples, seed=options.seed,
+                                          steps=options.steps, guidance=options.guidance, progress=progress,
+                                          cancel=cancel)
+    if not candidates:
+        raise ExtractionError(f"the {options.backend} backend returned no candidates")
+    timings["flatten"] = time.perf_counter() - t
+    cancel.raise_if_cancelled()
+    result = Extraction(candidates=[np.clip(np.asarray(c, np.float32), 0, 1) for c in candidates],
+                        confidence=float(details.get("confidence") or 0.0), crop=crop, info=dict(details))
+    result.info["backend"] = options.backend
+
+    # 4. Print alpha, or PBR maps.
+    t = time.perf_counter()
+    if options.kind == "print":
+        from .print_alpha import print_from_generated
+        progress("alpha", 0, 1)
+        result.print_rgba = print_from_generated(result.texture, rule=options.alpha_rule,
+                                                 threshold=options.alpha_threshold)
+        timings["alpha"] = time.perf_counter() - t
+    elif options.pbr:
+        progress("pbr", 0, 1)
+        result.pbr = estimate_pbr(result.texture, options)
+        timings["pbr"] = time.perf_counter() - t
+    cancel.raise_if_cancelled()
+
+    # 5. Physical tile size from the garment silhouette.
+    if estimate_scale:
+        t = time.perf_counter()
+        progress("scale", 0, 1)
+        result.tile_scale = suggest_tile_scale(image, region, details, garment_mask, garment_width_cm)
+        timings["scale"] = time.perf_counter() - t
+    result.timings = timings
+    progress("done", 1, 1)
+    return result
+
+
+def estimate_pbr(texture: np.ndarray, options: ExtractOptions):
+    """PBR maps of a flat texture: the compact estimator when its weights are installed and chosen, else
+    the analytic one."""
+    if options.backend == "compact":
+        try:
+            from .backends.compact import estimate_pbr_compact
+            maps = estimate_pbr_compact(texture, options)
+            if maps is not None:
+                return maps
+        except ImportError:
+            pass
+    from .pbr_analytic import estimate_pbr as analytic_pbr
+    return analytic_pbr(texture, normal_strength=options.normal_strength)
+
+
+def suggest_tile_scale(image: np.ndarray, region: Region, details: dict, garment_mask=None,
+                       garment_width_cm=None) -> TileScale:
+    """Tile size in cm for the chosen candidate: silhouette method, the candidate's extent as a fraction
+    of the crop from the backend (a lattice cut can be one period of a bigger crop)."""
+    from .segmentation import garment_mask as segment
+    from .tile_scale import estimate_tile_scale
+    mask = garment_mask if garment_mask is not None else segment(image, seed_box=None)
+    fraction = details.get("tile_fraction", (1.0, 1.0))
+    return estimate_tile_scale(mask, region, garment_width_cm=garment_width_cm, tile_fraction=fraction)

@@ -1,0 +1,54 @@
+"""Synthetic-pair throughput and disk use (issue goal: >= 30 pairs/s at 256² with 2 workers).
+
+Builds texture (and print) pairs into a temporary folder with 1 and then 2 workers in the same run, and
+prints pairs/s (whole command, start-up included, and steady state from the shard timings), the 2-worker
+over 1-worker ratio, and the disk used per 10k pairs.
+
+    PYTHONPATH=. .venv/bin/python tests/benchmarks/bench_synth.py [--pairs 512] [--kind texture]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from inference.synth.builder import build
+
+
+def run(kind: str, pairs: int, workers: int, per_shard: int) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        index = build(Path(tmp) / "data", pairs, kind=kind, split="train", workers=workers, seed=123,
+                      pairs_per_shard=per_shard, show_progress=False, contact_sheet=False)
+        wall = time.perf_counter() - t0
+        shards = list(index["shards"].values())
+        made = sum(s["pairs"] for s in shards)
+        size = sum(s["bytes"] for s in shards)
+        # Steady state: pairs over the busiest worker's shard time (shards run in parallel).
+        shard_seconds = sum(s["seconds"] for s in shards) / workers
+        return {"kind": kind, "workers": workers, "pairs": made, "wall_s": wall, "rate_wall": made / wall,
+                "rate_steady": made / shard_seconds, "mb_per_10k": size / made * 10_000 / 1e6}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--pairs", type=int, default=512)
+    parser.add_argument("--kind", choices=("texture", "print", "both"), default="both")
+    parser.add_argument("--pairs-per-shard", type=int, default=64)
+    args = parser.parse_args()
+    kinds = ("texture", "print") if args.kind == "both" else (args.kind,)
+    print("| kind | workers | pairs | wall s | pairs/s (wall) | pairs/s (steady) | MB per 10k pairs |")
+    print("|---|---|---|---|---|---|---|")
+    for kind in kinds:
+        rows = [run(kind, args.pairs, w, args.pairs_per_shard) for w in (1, 2)]
+        for r in rows:
+            print(f"| {r['kind']} | {r['workers']} | {r['pairs']} | {r['wall_s']:.1f} | {r['rate_wall']:.1f} | "
+                  f"{r['rate_steady']:.1f} | {r['mb_per_10k']:.0f} |")
+        print(f"| {kind} | 2 vs 1 | | | {rows[1]['rate_wall'] / rows[0]['rate_wall']:.2f}x | "
+              f"{rows[1]['rate_steady'] / rows[0]['rate_steady']:.2f}x | |")
+
+
+if __name__ == "__main__":
+    main()

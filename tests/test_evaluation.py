@@ -1,0 +1,42 @@
+"""The evaluation harness on a tiny held-out split: the tables come out, identical images score perfectly,
+and the metrics order things the right way."""
+
+import numpy as np
+import pytest
+
+from conftest import SHARED
+
+pytestmark = pytest.mark.skipif(not SHARED.is_dir(), reason="needs ../shared/data")
+
+
+def test_metrics_sanity():
+    from inference.evaluation import metrics
+    rng = np.random.default_rng(0)
+    a = rng.random((256, 256, 3)).astype(np.float32)
+    smooth = np.full((256, 256, 3), 0.5, np.float32)
+    assert metrics.ssim(a, a) == pytest.approx(1.0, abs=1e-5)
+    assert metrics.ms_ssim(a, a) == pytest.approx(1.0, abs=1e-5)
+    assert metrics.flip(a, a) == pytest.approx(0.0, abs=1e-6)
+    assert metrics.flip(a, smooth) > 0.1 and metrics.ssim(a, smooth) < 0.1
+    ps = metrics.PortillaSimoncelliDistance()
+    stats = ps.statistics([a, a, smooth + 0.05 * rng.random((256, 256, 3)).astype(np.float32)])
+    assert ps.distance(stats[1], stats[0]) == pytest.approx(0.0, abs=1e-6)
+    assert ps.distance(stats[2], stats[0]) > 0.1
+
+
+def test_harness_tables_on_a_tiny_test_split(tmp_path):
+    from inference.evaluation.harness import evaluate
+    from inference.synth.builder import build
+    build(tmp_path, pairs=4, kind="texture", split="test", workers=1, seed=0, data_root=SHARED,
+          pairs_per_shard=4, show_progress=False, contact_sheet=False)
+    report = evaluate(tmp_path, ("identity", "analytic"), ("flat prior", "analytic"), show_progress=False)
+    text = report.markdown()
+    assert "| identity |" in text and "| analytic |" in text and "PBR maps" in text
+    for scores in report.flatten:
+        assert len(scores.values["ssim"]) == 4
+        assert -1 <= scores.mean("ssim") <= 1 and 0 <= scores.mean("flip") <= 1
+        assert scores.mean("ps") >= 0
+    analytic = report.flatten[1]
+    assert analytic.mean("seam") < report.flatten[0].mean("seam")     # the analytic output tiles, the crop not
+    d = report.to_dict()
+    assert set(d["pbr"]) == {"flat prior", "analytic"}
