@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import eval_command, extract_command, render_command, synth_command
+from . import eval_command, extract_command, render_command, synth_command, train_command
 
 
 class CommandError(Exception):
@@ -20,6 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     synth_command.add_parser(sub)
     extract_command.add_parser(sub)
     eval_command.add_parser(sub)
+    train_command.add_parser(sub)
     return parser
 
 

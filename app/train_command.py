@@ -1,0 +1,42 @@
+"""`fabricdiffusion train texture|print|pbr --data DIR --out RUN [--resume]`: train a compact model."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("train", help="train the compact texture normaliser, print model or PBR estimator",
+                       description="Train on shards built by `fabricdiffusion synth`. Multi-process: "
+                                   "torchrun --nproc_per_node N -m app.cli train ...")
+    p.add_argument("kind", choices=("texture", "print", "pbr"))
+    p.add_argument("--data", required=True, help="a training folder built by `fabricdiffusion synth`")
+    p.add_argument("--out", required=True, help="run folder (checkpoints, logs, sample sheets, weights)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out exactly where it stopped")
+    p.add_argument("--steps", type=int, default=3000)
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--lr", type=float, default=2e-4)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-minutes", type=float, help="stop and checkpoint after this much wall time")
+    p.add_argument("--checkpoint-every", type=int, default=100)
+    p.add_argument("--sample-every", type=int, default=250)
+    p.add_argument("--log-every", type=int, default=10)
+    p.add_argument("--no-bf16", action="store_true", help="train in fp32")
+    p.add_argument("--model", default="{}", help='model config overrides as JSON, e.g. \'{"block_out_channels": [32, 64, 64]}\'')
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from inference.compact.training import TrainConfig, train
+    try:
+        model = json.loads(args.model)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--model is not valid JSON ({exc})")
+    cfg = TrainConfig(kind=args.kind, steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
+                      max_minutes=args.max_minutes, checkpoint_every=args.checkpoint_every,
+                      sample_every=args.sample_every, log_every=args.log_every, bf16=not args.no_bf16,
+                      model=model)
+    result = train(cfg, args.data, args.out, resume=args.resume, print_fn=lambda m: print(m, flush=True))
+    print(f"trained to step {result['step']}; weights and model card in {result['run']}")
+    return 0

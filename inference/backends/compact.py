@@ -1,0 +1,117 @@
+"""Backend `compact`: the project's own models (inference.compact), loaded from safetensors weights whose
+sha256 the model card records. Default folder: assets/models/ (texture_normaliser, print_model,
+pbr_estimator); a run folder from `fabricdiffusion train` (model.safetensors + model_card.json) works too.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from ..extraction import CancelToken, ExtractionError, ExtractOptions, PBRMaps, ProgressFn
+
+MODELS_DIR = Path(__file__).resolve().parents[2] / "assets" / "models"
+NAMES = {"texture": "texture_normaliser", "print": "print_model", "pbr": "pbr_estimator"}
+
+_cache: dict[tuple, object] = {}
+_lock = threading.Lock()
+
+
+def _card_and_weights(folder: Path, kind: str) -> tuple[dict, Path]:
+    """The card and weights of one model: <name>.json + <name>.safetensors in a models folder, or a run
+    folder's model_card.json + model.safetensors (its card's kind must match)."""
+    named = folder / f"{NAMES[kind]}.json"
+    if named.is_file():
+        card_path = named
+    elif (folder / "model_card.json").is_file():
+        card_path = folder / "model_card.json"
+    else:
+        raise ExtractionError(f"no compact {kind} model in {folder} (expected {NAMES[kind]}.json and "
+                              f"{NAMES[kind]}.safetensors, or a training run's model_card.json); "
+                              f"train one with `fabricdiffusion train {kind} --data ... --out ...`")
+    try:
+        card = json.loads(card_path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ExtractionError(f"{card_path}: unreadable model card ({exc})") from exc
+    if card.get("kind") != kind:
+        raise ExtractionError(f"{card_path} describes a '{card.get('kind')}' model, not '{kind}'")
+    weights = card_path.parent / card.get("weights", f"{NAMES[kind]}.safetensors")
+    if not weights.is_file():
+        raise ExtractionError(f"{card_path} names weights {weights.name}, which are missing")
+    return card, weights
+
+
+def load_compact(kind: str, folder=None, device: str = "cpu"):
+    """(model, config, card) with the checksum verified; cached per (folder, kind, device)."""
+    from safetensors.torch import load_file
+    from ..compact.training import load_model, sha256
+    folder = Path(folder) if folder else MODELS_DIR
+    key = (str(folder), kind, device)
+    with _lock:
+        if key in _cache:
+            return _cache[key]
+        card, weights = _card_and_weights(folder, kind)
+        digest = sha256(weights)
+        if digest != card.get("sha256"):
+            raise ExtractionError(f"{weights}: checksum {digest[:12]}… does not match its model card "
+                                  f"({str(card.get('sha256'))[:12]}…); the file is damaged or was replaced")
+        try:
+            model, config = load_model(kind, card["model"], load_file(str(weights)), device)
+        except Exception as exc:          # wrong shapes, missing keys
+            raise ExtractionError(f"{weights}: does not fit its model card ({type(exc).__name__}: {exc})") from exc
+        _cache[key] = (model, config, card)
+        return _cache[key]
+
+
+def _device(name: str) -> str:
+    import torch
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    return name
+
+
+class CompactBackend:
+    name = "compact"
+
+    def __init__(self, checkpoint=None, device: str = "auto"):
+        self.folder = Path(checkpoint) if checkpoint else MODELS_DIR
+        self.device = _device(device)
+
+    def flatten(self, crop, *, kind, samples, seed, steps, guidance, progress: ProgressFn, cancel: CancelToken):
+        import cv2
+        from ..compact.sampling import sample
+        model, config, card = load_compact(kind, self.folder, self.device)
+        size = config.image_size
+        x = cv2.resize(np.asarray(crop, np.float32), (size, size),
+                       interpolation=cv2.INTER_AREA if max(crop.shape[:2]) > size else cv2.INTER_CUBIC)
+        out = sample(model, np.clip(x, 0, 1), samples=samples, steps=steps, guidance=guidance, seed=seed,
+                     progress=progress, cancel=cancel, autocast=self.device == "cpu")
+        return out, {"confidence": None, "model": card.get("weights"), "steps_trained": card.get("steps"),
+                     "tile_fraction": (1.0, 1.0), "device": self.device}
+
+
+def estimate_pbr_compact(texture: np.ndarray, options: ExtractOptions) -> PBRMaps | None:
+    """PBR maps from the compact estimator; None when its weights are not installed."""
+    import torch
+    try:
+        model, config, _ = load_compact("pbr", options.checkpoint, _device(options.device))
+    except ExtractionError:
+        return None
+    from ..lattice import resize_periodic
+    h, w = texture.shape[:2]
+    m = model.multiple
+    size = (max(m, round(h / m) * m), max(m, round(w / m) * m))       # the net's grid; periodic resizes
+    x = resize_periodic(np.asarray(texture, np.float32), size) if size != (h, w) else np.asarray(texture, np.float32)
+    device = next(model.parameters()).device
+    with torch.no_grad():
+        out = model(torch.from_numpy(np.ascontiguousarray(x.transpose(2, 0, 1)))[None].to(device))
+    maps = {k: v[0].float().cpu().numpy().transpose(1, 2, 0) for k, v in out.items()}
+    if size != (h, w):
+        maps = {k: np.clip(resize_periodic(v, (h, w)), 0, 1).reshape(h, w, -1) for k, v in maps.items()}
+        n = maps["normal"] * 2 - 1                                       # resampling shortens normals
+        maps["normal"] = n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-6) * 0.5 + 0.5
+    return PBRMaps(albedo=maps["albedo"], normal=maps["normal"], roughness=maps["roughness"][:, :, 0],
+                   metallic=maps["metallic"][:, :, 0])

@@ -1,0 +1,101 @@
+"""The compact texture normaliser (and print model): an image-conditioned denoising diffusion model, the
+paper's section 3.3 scaled to a 2-core CPU.
+
+Space: a lossless pixel-unshuffle (space-to-depth) of the 256² sRGB image into a 32² grid of 192-channel
+cells, so no autoencoder has to be trained; the grid size is that of SD 1.5's latents for a 256² input.
+Model: diffusers' UNet2DModel on that grid. The condition (the crop, unshuffled the same way) is
+concatenated to the noisy input along channels, its input weights zero-initialised (InstructPix2Pix);
+no text. Texture models use circular padding in every convolution, so what they output tiles; print models
+do not. Classifier-free guidance: the condition is replaced by zeros in ~10% of training steps.
+
+Notation (code → paper): z0 → the flat texture's encoding E(x0); c → E(x), the crop; zt → the noisy
+latent at timestep t; v → the velocity target (Salimans & Ho 2022), the network's output.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from ..circular_padding import make_conv2d_circular
+
+
+@dataclass
+class DenoiserConfig:
+    kind: str = "texture"                    # 'texture' (circular padding, tiles) or 'print'
+    image_size: int = 256
+    patch: int = 8                           # unshuffle factor: 256² x 3 -> 32² x 192, lossless
+    block_out_channels: tuple = (64, 128, 128)
+    layers_per_block: int = 2
+    attention_levels: tuple = (False, False, True)   # self-attention only on the coarsest (8²) grid
+    num_train_timesteps: int = 1000
+    beta_schedule: str = "squaredcos_cap_v2"  # cosine: keeps fine texture detail at low noise levels
+    prediction_type: str = "v_prediction"
+    condition_dropout: float = 0.1           # classifier-free guidance (paper: 10% of steps)
+
+    @property
+    def channels(self) -> int:
+        return 3 * self.patch * self.patch
+
+    @property
+    def grid(self) -> int:
+        return self.image_size // self.patch
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "DenoiserConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise ValueError(f"unknown denoiser config keys: {sorted(unknown)}")
+        values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+        return cls(**values)
+
+    def to_dict(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+def encode(images: torch.Tensor, patch: int) -> torch.Tensor:
+    """(B, 3, H, W) sRGB in [0, 1] → (B, 3·p², H/p, W/p) in [-1, 1]: lossless space-to-depth."""
+    return F.pixel_unshuffle(images * 2.0 - 1.0, patch)
+
+
+def decode(z: torch.Tensor, patch: int) -> torch.Tensor:
+    return ((F.pixel_shuffle(z, patch) + 1.0) / 2.0).clamp(0.0, 1.0)
+
+
+class ConditionalDenoiser(nn.Module):
+    """v = net([zt, c], t). A zero condition means 'unconditional' (classifier-free guidance)."""
+
+    def __init__(self, config: DenoiserConfig):
+        super().__init__()
+        from diffusers import UNet2DModel
+        self.config = config
+        c = config.channels
+        down = tuple("AttnDownBlock2D" if a else "DownBlock2D" for a in config.attention_levels)
+        up = tuple("AttnUpBlock2D" if a else "UpBlock2D" for a in reversed(config.attention_levels))
+        self.unet = UNet2DModel(sample_size=config.grid, in_channels=2 * c, out_channels=c,
+                                block_out_channels=tuple(config.block_out_channels),
+                                layers_per_block=config.layers_per_block, down_block_types=down,
+                                up_block_types=up, attention_head_dim=32, norm_num_groups=32,
+                                num_train_timesteps=config.num_train_timesteps)
+        with torch.no_grad():                    # the condition's input weights start at zero
+            self.unet.conv_in.weight[:, c:].zero_()
+        self.circular_convs = make_conv2d_circular(self.unet) if config.kind == "texture" else 0
+
+    def forward(self, zt: torch.Tensor, t: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        return self.unet(torch.cat([zt, c], dim=1), t).sample
+
+
+def make_scheduler(config: DenoiserConfig):
+    """DDIM with trailing timesteps, so the first of 20 sampling steps starts at the last training step."""
+    from diffusers import DDIMScheduler
+    return DDIMScheduler(num_train_timesteps=config.num_train_timesteps, beta_schedule=config.beta_schedule,
+                         prediction_type=config.prediction_type, clip_sample=False, set_alpha_to_one=False,
+                         timestep_spacing="trailing")
+
+
+def parameter_count(module: nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters())

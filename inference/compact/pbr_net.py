@@ -1,0 +1,97 @@
+"""The compact PBR estimator: flat texture → albedo, normal, roughness, metallic, in one forward pass.
+
+The paper fine-tunes MatFusion (unreleased); here a small fully convolutional UNet, trained on the real
+PBR sets and the procedural families with real relief, works on a 4x pixel-unshuffled grid so a 1024²
+texture costs a 256² grid. Every convolution pads circularly, so every map keeps the texture's tiling,
+and the network runs at any size that is a multiple of 16.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+MAPS = (("albedo", 3), ("normal", 3), ("roughness", 1), ("metallic", 1))
+
+
+@dataclass
+class PBRConfig:
+    patch: int = 4                        # 4x unshuffle: a 256² texture becomes a 64² x 48 grid
+    widths: tuple = (32, 64, 96)          # channels per level; each level halves the grid
+    blocks_per_level: int = 1
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "PBRConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise ValueError(f"unknown PBR config keys: {sorted(unknown)}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+
+    def to_dict(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+def conv(cin: int, cout: int, k: int = 3) -> nn.Conv2d:
+    return nn.Conv2d(cin, cout, k, padding=k // 2, padding_mode="circular")
+
+
+class ResBlock(nn.Module):
+    def __init__(self, cin: int, cout: int):
+        super().__init__()
+        self.norm1 = nn.GroupNorm(8, cin)
+        self.conv1 = conv(cin, cout)
+        self.norm2 = nn.GroupNorm(8, cout)
+        self.conv2 = conv(cout, cout)
+        self.skip = nn.Conv2d(cin, cout, 1) if cin != cout else nn.Identity()
+
+    def forward(self, x):
+        h = self.conv1(F.silu(self.norm1(x)))
+        h = self.conv2(F.silu(self.norm2(h)))
+        return h + self.skip(x)
+
+
+class PBREstimator(nn.Module):
+    def __init__(self, config: PBRConfig = PBRConfig()):
+        super().__init__()
+        self.config = config
+        p2 = config.patch ** 2
+        w = config.widths
+        self.stem = conv(3 * p2, w[0])
+        self.down = nn.ModuleList()
+        for i in range(len(w)):
+            cin = w[i - 1] if i else w[0]
+            self.down.append(nn.Sequential(*[ResBlock(cin if j == 0 else w[i], w[i])
+                                             for j in range(config.blocks_per_level)]))
+        self.up = nn.ModuleList()
+        for i in reversed(range(len(w) - 1)):
+            self.up.append(nn.Sequential(*[ResBlock(w[i + 1] + w[i] if j == 0 else w[i], w[i])
+                                           for j in range(config.blocks_per_level)]))
+        self.head = nn.Sequential(nn.GroupNorm(8, w[0]), nn.SiLU(), conv(w[0], 8 * p2))
+
+    def forward(self, texture: torch.Tensor) -> dict[str, torch.Tensor]:
+        """texture (B, 3, H, W) sRGB in [0, 1], H and W multiples of patch * 2^(levels-1)."""
+        p = self.config.patch
+        x = self.stem(F.pixel_unshuffle(texture * 2 - 1, p))
+        skips = []
+        for i, block in enumerate(self.down):
+            if i:
+                x = F.avg_pool2d(x, 2)
+            x = block(x)
+            skips.append(x)
+        for block, skip in zip(self.up, reversed(skips[:-1])):
+            x = F.interpolate(x, scale_factor=2, mode="nearest")
+            x = block(torch.cat([x, skip], dim=1))
+        out = F.pixel_shuffle(self.head(x), p)                                   # (B, 8, H, W)
+        albedo = torch.sigmoid(out[:, 0:3])
+        n = torch.cat([torch.tanh(out[:, 3:5]), F.softplus(out[:, 5:6]) + 1e-3], dim=1)
+        normal = F.normalize(n, dim=1) * 0.5 + 0.5                                # encoded, z > 0
+        return {"albedo": albedo, "normal": normal, "roughness": torch.sigmoid(out[:, 6:7]),
+                "metallic": torch.sigmoid(out[:, 7:8])}
+
+    @property
+    def multiple(self) -> int:
+        return self.config.patch * 2 ** (len(self.config.widths) - 1)

@@ -1,0 +1,52 @@
+"""Sampling the compact normaliser: DDIM, classifier-free guidance on the image condition, and the released
+recipe's latent-inversion start (the crop's encoding, standardised per image, noised to the first timestep)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from ..extraction import CancelToken, ProgressFn, no_progress
+from .denoiser import ConditionalDenoiser, decode, encode, make_scheduler
+
+
+@torch.no_grad()
+def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, steps: int = 20,
+           guidance: float = 1.5, seed: int = 0, progress: ProgressFn = no_progress,
+           cancel: CancelToken | None = None, autocast: bool = False) -> list[np.ndarray]:
+    """crop: size x size x 3 sRGB float in [0, 1] at the model's image size. Returns `samples` images."""
+    cfg = model.config
+    device = next(model.parameters()).device
+    scheduler = make_scheduler(cfg)
+    scheduler.set_timesteps(steps)
+    generator = torch.Generator().manual_seed(int(seed))
+
+    # 1. Condition: the crop's encoding, the same for every sample; zeros for the unconditional rows.
+    image = torch.from_numpy(np.ascontiguousarray(crop.transpose(2, 0, 1)))[None].float().to(device)
+    c = encode(image, cfg.patch).repeat(samples, 1, 1, 1)                     # (n, C, g, g)
+    guided = guidance != 1.0
+    cond = torch.cat([c, torch.zeros_like(c)]) if guided else c
+
+    # 2. Initial latent by inversion: standardise the crop's encoding, noise it to the first timestep.
+    z = (c - c.mean(dim=(1, 2, 3), keepdim=True)) / c.std(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
+    noise = torch.randn(z.shape, generator=generator).to(device)
+    zt = scheduler.add_noise(z, noise, scheduler.timesteps[:1].repeat(samples))
+
+    # 3. Denoising loop: v from the conditional and unconditional rows, guided.
+    progress("flatten", 0, steps)
+    for i, t in enumerate(scheduler.timesteps):
+        if cancel is not None:
+            cancel.raise_if_cancelled()
+        rows = torch.cat([zt, zt]) if guided else zt
+        tt = t.repeat(rows.shape[0]).to(device)
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
+            v = model(rows, tt, cond).float()
+        if guided:
+            v_cond, v_uncond = v.chunk(2)
+            v = v_uncond + guidance * (v_cond - v_uncond)
+        zt = scheduler.step(v, t, zt, generator=generator).prev_sample
+        progress("flatten", i + 1, steps)
+
+    # 4. Decode: pixel shuffle back to the image.
+    images = decode(zt, cfg.patch).cpu().numpy().transpose(0, 2, 3, 1)
+    return [np.ascontiguousarray(im, dtype=np.float32) for im in images]

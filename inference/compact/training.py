@@ -1,0 +1,355 @@
+"""`fabricdiffusion train texture|print|pbr --data DIR --out RUN [--resume]`.
+
+One loop for the three models. Seeds everything from (seed, step, rank), so the data order, the noise and
+the condition dropout of step s are the same whether a run went straight through or was resumed at s;
+checkpoints are written atomically (temporary file, then rename). Runs on CPU (bf16 autocast, native on
+this CPU) or a GPU unchanged, and scales out with torchrun (DistributedDataParallel; gloo on CPU, NCCL on
+GPU): each process takes its share of every global batch.
+
+The run folder holds config.json, log.jsonl (loss, learning rate, images/s), samples/step_NNNNNN.png,
+checkpoint.pt (model, EMA, optimiser, step) and, at every checkpoint, model.safetensors (EMA weights) with
+model_card.json (data, steps, wall time, hardware, sha256).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import platform
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .data_stream import PairStream
+from .denoiser import ConditionalDenoiser, DenoiserConfig, encode, make_scheduler, parameter_count
+from .pbr_net import PBRConfig, PBREstimator
+
+KINDS = ("texture", "print", "pbr")
+
+
+@dataclass
+class TrainConfig:
+    kind: str = "texture"
+    steps: int = 3000
+    batch_size: int = 32
+    lr: float = 2e-4
+    warmup_steps: int = 100
+    weight_decay: float = 0.0
+    ema_decay: float = 0.999
+    grad_clip: float = 1.0
+    seed: int = 0
+    bf16: bool = True                 # autocast; 1.85x faster than fp32 on this CPU (reference_facts.md)
+    log_every: int = 10
+    checkpoint_every: int = 100
+    sample_every: int = 250
+    max_minutes: float | None = None  # stop (and checkpoint) after this much wall time
+    threads: int | None = None        # torch CPU threads (default: all cores / processes)
+    model: dict = field(default_factory=dict)   # overrides of DenoiserConfig / PBRConfig
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "TrainConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise ValueError(f"unknown training config keys: {sorted(unknown)}")
+        return cls(**values)
+
+
+def model_config(cfg: TrainConfig):
+    if cfg.kind == "pbr":
+        return PBRConfig.from_dict(cfg.model)
+    return DenoiserConfig.from_dict({"kind": cfg.kind, **cfg.model})
+
+
+def build_model(cfg: TrainConfig):
+    mc = model_config(cfg)
+    return (PBREstimator(mc) if cfg.kind == "pbr" else ConditionalDenoiser(mc)), mc
+
+
+# ---- batches -------------------------------------------------------------------------------------------
+
+def _flip_maps(unit: dict, flip_x: bool, flip_y: bool) -> dict:
+    """Mirror every image of a unit; a mirrored normal map's x (or y) component changes sign."""
+    out = {}
+    for k, v in unit.items():
+        if not isinstance(v, np.ndarray):
+            continue
+        a = v[:, ::-1] if flip_x else v
+        a = a[::-1] if flip_y else a
+        if k == "normal":
+            a = a.copy()
+            if flip_x:
+                a[:, :, 0] = 1 - a[:, :, 0]
+            if flip_y:
+                a[:, :, 1] = 1 - a[:, :, 1]
+        out[k] = np.ascontiguousarray(a)
+    return out
+
+
+def _tensor(images: list[np.ndarray]) -> torch.Tensor:
+    a = np.stack([im if im.ndim == 3 else im[:, :, None] for im in images]).astype(np.float32)
+    return torch.from_numpy(a.transpose(0, 3, 1, 2))
+
+
+def make_batch(kind: str, units: list[dict], rng: np.random.Generator) -> dict[str, torch.Tensor]:
+    flipped = [_flip_maps(u, bool(rng.random() < 0.5), bool(rng.random() < 0.5)) for u in units]
+    if kind == "texture":
+        return {"x": _tensor([u["x"] for u in flipped]), "target": _tensor([u["x0"] for u in flipped])}
+    if kind == "print":
+        return {"x": _tensor([u["x"] for u in flipped]), "target": _tensor([u["print_on_black"] for u in flipped])}
+    return {"texture": _tensor([u["x0"] for u in flipped]),
+            **{m: _tensor([u[m] for u in flipped]) for m in ("albedo", "normal", "roughness", "metallic")}}
+
+
+# ---- losses --------------------------------------------------------------------------------------------
+
+def diffusion_loss(model, scheduler, batch, generator, condition_dropout: float, autocast: bool):
+    """v-prediction MSE at a uniform timestep; the condition is zeroed for a `condition_dropout` share."""
+    patch = (model.module if hasattr(model, "module") else model).config.patch
+    z0, c = encode(batch["target"], patch), encode(batch["x"], patch)
+    b = z0.shape[0]
+    t = torch.randint(0, scheduler.config.num_train_timesteps, (b,), generator=generator)
+    noise = torch.randn(z0.shape, generator=generator)
+    keep = (torch.rand(b, generator=generator) >= condition_dropout).float().view(b, 1, 1, 1)
+    zt = scheduler.add_noise(z0, noise, t)
+    v = scheduler.get_velocity(z0, noise, t)
+    with torch.autocast("cpu" if not z0.is_cuda else "cuda", dtype=torch.bfloat16, enabled=autocast):
+        pred = model(zt, t, c * keep)
+    return F.mse_loss(pred.float(), v)
+
+
+def pbr_loss(model, batch, autocast: bool):
+    """MSE (what the paper's table reports) plus L1 per map, equal weights."""
+    with torch.autocast("cpu" if not batch["texture"].is_cuda else "cuda", dtype=torch.bfloat16, enabled=autocast):
+        out = model(batch["texture"])
+    loss = 0.0
+    for m in ("albedo", "normal", "roughness", "metallic"):
+        p = out[m].float()
+        loss = loss + F.mse_loss(p, batch[m]) + 0.5 * F.l1_loss(p, batch[m])
+    return loss
+
+
+# ---- checkpoints ---------------------------------------------------------------------------------------
+
+def _atomic_save(obj, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def export_weights(ema_state: dict, run: Path, card: dict) -> Path:
+    """EMA weights as safetensors plus a model card that records their sha256 (the loader checks it)."""
+    from safetensors.torch import save_file
+    path = run / "model.safetensors"
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    save_file({k: v.detach().float().contiguous() for k, v in ema_state.items()}, str(tmp))
+    os.replace(tmp, path)
+    card = {**card, "weights": path.name, "sha256": sha256(path), "bytes": path.stat().st_size}
+    _atomic_text(run / "model_card.json", json.dumps(card, indent=1))
+    return path
+
+
+def hardware() -> str:
+    if torch.cuda.is_available():
+        return torch.cuda.get_device_name(0)
+    return f"{platform.processor() or platform.machine()} CPU, {os.cpu_count()} cores, torch {torch.__version__}"
+
+
+# ---- the loop ------------------------------------------------------------------------------------------
+
+def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = False,
+          print_fn=print, stop_at: int | None = None) -> dict:
+    """stop_at: checkpoint and return at that step (the schedule still runs to cfg.steps), as a kill
+    would, so a later --resume continues exactly."""
+    if cfg.kind not in KINDS:
+        raise ValueError(f"unknown model kind '{cfg.kind}' (choose from {', '.join(KINDS)})")
+    rank, world = int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1))
+    distributed = world > 1
+    device = torch.device(f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}" if torch.cuda.is_available() else "cpu")
+    if distributed:
+        import torch.distributed as dist
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    if device.type == "cpu":
+        torch.set_num_threads(cfg.threads or max(1, (os.cpu_count() or 2) // world))
+    autocast = cfg.bf16 and (device.type == "cpu" or torch.cuda.is_bf16_supported())
+
+    run = Path(out)
+    run.mkdir(parents=True, exist_ok=True)
+    (run / "samples").mkdir(exist_ok=True)
+    checkpoint_path = run / "checkpoint.pt"
+    if checkpoint_path.exists() and not resume:
+        raise ValueError(f"{run} already holds a run; pass --resume to continue it, or use another folder")
+
+    torch.manual_seed(cfg.seed)                          # identical initial weights on every rank
+    model, mc = build_model(cfg)
+    model.to(device)
+    ema = {k: v.detach().clone() for k, v in model.state_dict().items()}
+    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    start_step, elapsed_before = 0, 0.0
+    if resume and checkpoint_path.exists():
+        state = torch.load(checkpoint_path, map_location=device, weights_only=False)
+        may_change = ("steps", "max_minutes", "log_every", "checkpoint_every", "sample_every", "threads")
+        saved = {k: v for k, v in state["config"].items() if k not in may_change}
+        now = {k: v for k, v in asdict(cfg).items() if k not in may_change}
+        if saved != now:
+            changed = sorted(k for k in now if saved.get(k) != now[k])
+            raise ValueError(f"{run} was trained with a different configuration ({', '.join(changed)}); "
+                             f"resume with the same one")
+        model.load_state_dict(state["model"])
+        ema = {k: v.to(device) for k, v in state["ema"].items()}
+        optimizer.load_state_dict(state["optimizer"])
+        start_step, elapsed_before = int(state["step"]), float(state["elapsed_s"])
+    if rank == 0:
+        _atomic_text(run / "config.json", json.dumps({"train": asdict(cfg), "model": mc.to_dict(),
+                                                      "data": str(data)}, indent=1))
+    net = model
+    if distributed:
+        from torch.nn.parallel import DistributedDataParallel
+        net = DistributedDataParallel(model)
+
+    unit = "target" if cfg.kind == "pbr" else "pair"
+    stream = PairStream(data, seed=cfg.seed, unit=unit, rank=rank, world=world)
+    expected = {"texture": "texture", "print": "print", "pbr": "texture"}[cfg.kind]
+    if stream.kind != expected:
+        raise ValueError(f"{data} holds {stream.kind} pairs; the {cfg.kind} model trains on {expected} pairs")
+    scheduler = make_scheduler(mc) if cfg.kind != "pbr" else None
+    preview = _preview_units(data, cfg.kind)
+    params = parameter_count(model)
+    if rank == 0 and start_step == 0:
+        print_fn(f"{cfg.kind} model: {params / 1e6:.2f} M parameters; {stream.epoch_length} {unit}s per epoch; "
+                 f"{world} process(es) on {device}")
+
+    t_start = time.perf_counter()
+    step = start_step
+    last_log_t, last_log_step = time.perf_counter(), start_step
+    log = open(run / "log.jsonl", "a") if rank == 0 else None
+    loss_sum, loss_n = 0.0, 0
+    done = start_step
+
+    def save(step_now: int) -> None:
+        if rank != 0:
+            return
+        elapsed = elapsed_before + time.perf_counter() - t_start
+        _atomic_save({"model": model.state_dict(), "ema": ema, "optimizer": optimizer.state_dict(),
+                      "step": step_now, "elapsed_s": elapsed, "config": asdict(cfg)}, checkpoint_path)
+        export_weights(ema, run, {"kind": cfg.kind, "model": mc.to_dict(), "steps": step_now,
+                                  "batch_size": cfg.batch_size, "data": str(data),
+                                  "data_units": stream.epoch_length, "wall_time_s": round(elapsed, 1),
+                                  "hardware": hardware(), "processes": world, "parameters": params,
+                                  "train": asdict(cfg)})
+
+    try:
+        for step, units in stream.batches(cfg.batch_size, start_step):
+            if step >= cfg.steps or (stop_at is not None and step >= stop_at):
+                break
+            if cfg.max_minutes is not None and (time.perf_counter() - t_start) / 60 > cfg.max_minutes:
+                break
+            rng = np.random.default_rng([cfg.seed, step, rank])
+            generator = torch.Generator().manual_seed(int(rng.integers(2 ** 62)))
+            batch = {k: v.to(device) for k, v in make_batch(cfg.kind, units, rng).items()}
+            lr = cfg.lr * min(1.0, (step + 1) / max(1, cfg.warmup_steps))
+            lr *= 0.5 * (1 + math.cos(math.pi * min(1.0, step / max(1, cfg.steps))))   # cosine decay
+            lr = max(lr, cfg.lr * 0.05)
+            for g in optimizer.param_groups:
+                g["lr"] = lr
+            if cfg.kind == "pbr":
+                loss = pbr_loss(net, batch, autocast)
+            else:
+                loss = diffusion_loss(net, scheduler, batch, generator, mc.condition_dropout, autocast)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+            optimizer.step()
+            decay = min(cfg.ema_decay, (1 + step) / (10 + step))
+            with torch.no_grad():
+                for k, v in model.state_dict().items():
+                    if v.dtype.is_floating_point:
+                        ema[k].mul_(decay).add_(v.detach(), alpha=1 - decay)
+                    else:
+                        ema[k].copy_(v)
+            loss_sum += float(loss.detach())
+            loss_n += 1
+            done = step + 1
+            if rank == 0 and done % cfg.log_every == 0:
+                now = time.perf_counter()
+                rate = (done - last_log_step) * cfg.batch_size / max(now - last_log_t, 1e-9)
+                record = {"step": done, "loss": loss_sum / loss_n, "lr": lr, "images_per_s": round(rate, 2),
+                          "elapsed_s": round(elapsed_before + now - t_start, 1)}
+                log.write(json.dumps(record) + "\n")
+                log.flush()
+                print_fn(f"step {done}/{cfg.steps}  loss {record['loss']:.4f}  lr {lr:.2e}  {rate:.1f} img/s")
+                last_log_t, last_log_step = now, done
+                loss_sum, loss_n = 0.0, 0
+            if done % cfg.checkpoint_every == 0:
+                save(done)
+            if rank == 0 and cfg.sample_every and done % cfg.sample_every == 0:
+                write_sample_sheet(cfg.kind, mc, ema, preview, run / "samples" / f"step_{done:06d}.png", device)
+    finally:
+        if log:
+            log.close()
+    final_step = done
+    if final_step % cfg.checkpoint_every:
+        save(final_step)
+    if rank == 0 and cfg.sample_every and final_step % cfg.sample_every:
+        write_sample_sheet(cfg.kind, mc, ema, preview, run / "samples" / f"step_{final_step:06d}.png", device)
+    if distributed:
+        import torch.distributed as dist
+        dist.barrier()
+        dist.destroy_process_group()
+    return {"step": final_step, "run": str(run)}
+
+
+def _preview_units(data, kind: str, count: int = 4) -> list[dict]:
+    from ..synth.shards import iter_pairs
+    units = []
+    for r in iter_pairs(data, limit=count):
+        units.append({"x": r.x, **r.target})
+    return units
+
+
+def load_model(kind: str, model_dict: dict, state: dict, device="cpu"):
+    cfg = TrainConfig(kind=kind, model={k: v for k, v in model_dict.items() if k != "kind"})
+    model, mc = build_model(cfg)
+    model.load_state_dict(state)
+    return model.to(device).eval(), mc
+
+
+def write_sample_sheet(kind: str, mc, ema: dict, units: list[dict], path: Path, device) -> None:
+    """Rows: input | model output | ground truth, from the EMA weights."""
+    from renderer.image_io import write_image
+    model, _ = load_model(kind, mc.to_dict(), ema, device)
+    rows = []
+    for u in units:
+        if kind == "pbr":
+            with torch.no_grad():
+                out = model(_tensor([u["x0"]]).to(device))
+            pred = [out[m][0].cpu().numpy().transpose(1, 2, 0) for m in ("albedo", "normal", "roughness")]
+            pred[2] = np.repeat(pred[2], 3, axis=2)
+            truth = [u["albedo"], u["normal"], np.repeat(u["roughness"][:, :, None], 3, axis=2)]
+            rows.append(np.concatenate([u["x0"], *pred, *truth], axis=1))
+        else:
+            from .sampling import sample
+            out = sample(model, u["x"], samples=1, steps=20, guidance=1.5, seed=0)[0]
+            target = u["x0"] if kind == "texture" else u["print_on_black"]
+            rows.append(np.concatenate([u["x"], out, target], axis=1))
+    write_image(path, np.concatenate(rows, axis=0))

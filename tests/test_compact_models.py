@@ -1,0 +1,131 @@
+"""The compact models' training code on tiny configurations: exact resume, two-process DDP (gloo), circular
+padding that makes texture outputs tile, weights that load only with their checksum, prompt cancellation."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import ROOT, SHARED
+
+pytestmark = pytest.mark.skipif(not SHARED.is_dir(), reason="needs ../shared/data")
+TINY = {"block_out_channels": [32, 32, 32]}
+TINY_PBR = {"widths": [16, 16, 16]}
+
+
+@pytest.fixture(scope="module")
+def pairs(tmp_path_factory):
+    from inference.synth.builder import build
+    folder = tmp_path_factory.mktemp("pairs")
+    build(folder, pairs=8, kind="texture", split="test", workers=1, seed=0, data_root=SHARED, pairs_per_shard=4,
+          show_progress=False, contact_sheet=False)
+    return folder
+
+
+def _train(data, out, steps, kind="texture", resume=False, model=None, stop_at=None):
+    from inference.compact.training import TrainConfig, train
+    cfg = TrainConfig(kind=kind, steps=steps, batch_size=2, warmup_steps=1, log_every=1, checkpoint_every=2,
+                      sample_every=0, model=model or (TINY_PBR if kind == "pbr" else TINY), threads=2)
+    return train(cfg, data, out, resume=resume, print_fn=lambda m: None, stop_at=stop_at)
+
+
+@pytest.mark.parametrize("kind", ["texture", "pbr"])
+def test_resume_is_exact(pairs, tmp_path, kind):
+    _train(pairs, tmp_path / "straight", 4, kind)
+    _train(pairs, tmp_path / "resumed", 4, kind, stop_at=2)           # as if killed after step 2
+    _train(pairs, tmp_path / "resumed", 4, kind, resume=True)
+    a = torch.load(tmp_path / "straight" / "checkpoint.pt", weights_only=False)
+    b = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=False)
+    assert a["step"] == b["step"] == 4
+    for key in a["model"]:
+        torch.testing.assert_close(a["model"][key], b["model"][key], rtol=0, atol=0)
+        torch.testing.assert_close(a["ema"][key], b["ema"][key], rtol=0, atol=0)
+    losses = [json.loads(line)["loss"] for line in open(tmp_path / "resumed" / "log.jsonl")]
+    assert len(losses) == 4 and all(np.isfinite(losses))
+    with pytest.raises(ValueError, match="already holds a run"):
+        _train(pairs, tmp_path / "straight", 4, kind)
+
+
+def test_two_process_ddp_on_cpu(pairs, tmp_path):
+    torchrun = shutil.which("torchrun", path=os.path.dirname(sys.executable))
+    assert torchrun, "torchrun not installed beside the interpreter"
+    cmd = [torchrun, "--standalone", "--nproc_per_node", "2", "-m", "app.cli", "train", "texture", "--data",
+           str(pairs), "--out", str(tmp_path / "ddp"), "--steps", "2", "--batch-size", "4", "--log-every", "1",
+           "--checkpoint-every", "2", "--sample-every", "0", "--model", json.dumps(TINY)]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert r.returncode == 0, r.stderr[-3000:]
+    state = torch.load(tmp_path / "ddp" / "checkpoint.pt", weights_only=False)
+    assert state["step"] == 2
+    card = json.loads((tmp_path / "ddp" / "model_card.json").read_text())
+    assert card["processes"] == 2
+
+
+def test_texture_denoiser_is_circular_and_print_is_not():
+    from inference.compact.denoiser import ConditionalDenoiser, DenoiserConfig
+    torch.manual_seed(0)
+    for kind, circular in (("texture", True), ("print", False)):
+        net = ConditionalDenoiser(DenoiserConfig(kind=kind, block_out_channels=(32, 32, 32))).eval()
+        with torch.no_grad():
+            for p in net.parameters():               # the condition weights start at zero: wake them up
+                p.add_(torch.randn_like(p) * 0.02)
+            z, c = torch.randn(1, 192, 32, 32), torch.randn(1, 192, 32, 32)
+            t = torch.tensor([500])
+            out = net(z, t, c)
+            shifted = net(torch.roll(z, (4, 4), (2, 3)), t, torch.roll(c, (4, 4), (2, 3)))
+        error = float((torch.roll(out, (4, 4), (2, 3)) - shifted).abs().max())
+        assert (error < 1e-4) == circular, (kind, error)
+
+
+def _install(run, folder, kind):
+    from inference.backends.compact import NAMES
+    folder.mkdir(exist_ok=True)
+    card = json.loads((run / "model_card.json").read_text())
+    shutil.copy(run / "model.safetensors", folder / f"{NAMES[kind]}.safetensors")
+    card["weights"] = f"{NAMES[kind]}.safetensors"
+    (folder / f"{NAMES[kind]}.json").write_text(json.dumps(card))
+
+
+def test_compact_backend_loads_verified_weights(pairs, tmp_path):
+    from inference.backends import compact
+    from inference.extraction import CancelToken, Cancelled, ExtractionError, ExtractOptions
+    from inference.tileability import wrap_seam_ratio
+    _train(pairs, tmp_path / "tex", 2)
+    _train(pairs, tmp_path / "pbr", 2, kind="pbr")
+    models = tmp_path / "models"
+    _install(tmp_path / "tex", models, "texture")
+    _install(tmp_path / "pbr", models, "pbr")
+    backend = compact.CompactBackend(models, device="cpu")
+    crop = np.random.default_rng(0).random((300, 200, 3)).astype(np.float32)
+    seen = []
+    out, info = backend.flatten(crop, kind="texture", samples=2, seed=1, steps=3, guidance=1.5,
+                                progress=lambda s, d, t: seen.append(d), cancel=CancelToken())
+    assert len(out) == 2 and out[0].shape == (256, 256, 3) and seen == [0, 1, 2, 3]
+    assert not np.allclose(out[0], out[1])
+    token = CancelToken()
+    with pytest.raises(Cancelled):
+        backend.flatten(crop, kind="texture", samples=1, seed=1, steps=5, guidance=1.5,
+                        progress=lambda s, d, t: token.cancel() if d == 1 else None, cancel=token)
+    maps = compact.estimate_pbr_compact(out[0][:200, :248], ExtractOptions(backend="compact", checkpoint=str(models)))
+    assert maps.albedo.shape == (200, 248, 3) and maps.roughness.shape == (200, 248)
+    n = maps.normal * 2 - 1
+    np.testing.assert_allclose(np.linalg.norm(n, axis=2), 1.0, atol=0.05)
+    # a tampered weights file is refused
+    weights = models / "texture_normaliser.safetensors"
+    data = bytearray(weights.read_bytes())
+    data[-1] ^= 0xFF
+    weights.write_bytes(bytes(data))
+    compact._cache.clear()
+    with pytest.raises(ExtractionError, match="checksum"):
+        compact.CompactBackend(models, device="cpu").flatten(crop, kind="texture", samples=1, seed=0, steps=2,
+                                                             guidance=1.5, progress=lambda *a: None,
+                                                             cancel=CancelToken())
+    with pytest.raises(ExtractionError, match="no compact print model"):
+        compact.CompactBackend(models, device="cpu").flatten(crop, kind="print", samples=1, seed=0, steps=2,
+                                                             guidance=1.5, progress=lambda *a: None,
+                                                             cancel=CancelToken())
