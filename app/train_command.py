@@ -23,12 +23,22 @@ def add_parser(sub) -> None:
     p.add_argument("--sample-every", type=int, default=250)
     p.add_argument("--log-every", type=int, default=10)
     p.add_argument("--no-bf16", action="store_true", help="train in fp32")
+    p.add_argument("--init-from", help="start from another run's weights (folder or .safetensors), e.g. the "
+                                        "print model from the texture normaliser")
+    p.add_argument("--ship", metavar="MODELS_DIR",
+                   help="do not train: copy the run's EMA weights (fp16) and model card into MODELS_DIR "
+                        "(assets/models for the product)")
     p.add_argument("--model", default="{}", help='model config overrides as JSON, e.g. \'{"block_out_channels": [32, 64, 64]}\'')
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from inference.compact.training import TrainConfig, train
+    from inference.compact.training import TrainConfig, ship, train
+    if args.ship:
+        from inference.backends.compact import NAMES
+        path = ship(args.out, args.ship, NAMES[args.kind])
+        print(f"shipped {path} ({path.stat().st_size / 1e6:.1f} MB) with its model card")
+        return 0
     try:
         model = json.loads(args.model)
     except json.JSONDecodeError as exc:
@@ -36,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = TrainConfig(kind=args.kind, steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
                       max_minutes=args.max_minutes, checkpoint_every=args.checkpoint_every,
                       sample_every=args.sample_every, log_every=args.log_every, bf16=not args.no_bf16,
-                      model=model)
+                      model=model, init_from=args.init_from)
     result = train(cfg, args.data, args.out, resume=args.resume, print_fn=lambda m: print(m, flush=True))
     print(f"trained to step {result['step']}; weights and model card in {result['run']}")
     return 0

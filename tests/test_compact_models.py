@@ -83,12 +83,12 @@ def test_texture_denoiser_is_circular_and_print_is_not():
 
 
 def _install(run, folder, kind):
+    """As the product ships them: fp16 safetensors + model card with the sha256 (train --ship)."""
     from inference.backends.compact import NAMES
-    folder.mkdir(exist_ok=True)
-    card = json.loads((run / "model_card.json").read_text())
-    shutil.copy(run / "model.safetensors", folder / f"{NAMES[kind]}.safetensors")
-    card["weights"] = f"{NAMES[kind]}.safetensors"
-    (folder / f"{NAMES[kind]}.json").write_text(json.dumps(card))
+    from inference.compact.training import ship
+    path = ship(run, folder, NAMES[kind])
+    card = json.loads((folder / f"{NAMES[kind]}.json").read_text())
+    assert card["stored_dtype"] == "float16" and path.stat().st_size < (run / "model.safetensors").stat().st_size
 
 
 def test_compact_backend_loads_verified_weights(pairs, tmp_path):

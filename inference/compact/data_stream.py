@@ -19,6 +19,13 @@ import numpy as np
 from ..synth.shards import read_index, read_shard
 
 
+def _count_targets(path: Path) -> int:
+    """Targets in a shard, from member names alone (no image is decoded)."""
+    import tarfile
+    with tarfile.open(path, "r") as tar:
+        return sum(1 for name in tar.getnames() if name.endswith(".target.json"))
+
+
 class PairStream:
     def __init__(self, folder: str | Path, seed: int = 0, unit: str = "pair", chunk_shards: int = 8,
                  rank: int = 0, world: int = 1):
@@ -38,7 +45,7 @@ class PairStream:
         self._units = {f: index["shards"][k]["pairs"] for k, f in zip(sorted(index["shards"]), self.shards)}
         if unit == "target":
             for f in self.shards:
-                self._units[f] = len({r.meta["target"] for r in read_shard(self.folder / f)})
+                self._units[f] = _count_targets(self.folder / f)
         self.epoch_length = sum(self._units.values())
         self._chunk_cache: tuple | None = None
 

@@ -8,8 +8,14 @@ concatenated to the noisy input along channels, its input weights zero-initialis
 no text. Texture models use circular padding in every convolution, so what they output tiles; print models
 do not. Classifier-free guidance: the condition is replaced by zeros in ~10% of training steps.
 
+Parameterisation: the network predicts the clean encoding z0 ("sample" prediction). The first convolution
+maps each 192-channel cell to 64 features, so the network cannot carry per-pixel noise through; trained to
+predict v (or eps) it learnt to leave fine noise in place (measured: at t=300 its x0 estimate was worse than
+the mean image, and 20-step samples stayed noisy). Predicting z0 keeps every output clean; each 8x8 cell of
+the output is then drawn from a learnt 64-dimensional basis of 8x8 patches.
+
 Notation (code → paper): z0 → the flat texture's encoding E(x0); c → E(x), the crop; zt → the noisy
-latent at timestep t; v → the velocity target (Salimans & Ho 2022), the network's output.
+latent at timestep t; the network's output → its estimate of z0.
 """
 
 from __future__ import annotations
@@ -33,7 +39,7 @@ class DenoiserConfig:
     attention_levels: tuple = (False, False, True)   # self-attention only on the coarsest (8²) grid
     num_train_timesteps: int = 1000
     beta_schedule: str = "squaredcos_cap_v2"  # cosine: keeps fine texture detail at low noise levels
-    prediction_type: str = "v_prediction"
+    prediction_type: str = "sample"          # predict z0 (see the module docstring); or v_prediction / epsilon
     condition_dropout: float = 0.1           # classifier-free guidance (paper: 10% of steps)
 
     @property
@@ -67,7 +73,7 @@ def decode(z: torch.Tensor, patch: int) -> torch.Tensor:
 
 
 class ConditionalDenoiser(nn.Module):
-    """v = net([zt, c], t). A zero condition means 'unconditional' (classifier-free guidance)."""
+    """z0_hat = net([zt, c], t). A zero condition means 'unconditional' (classifier-free guidance)."""
 
     def __init__(self, config: DenoiserConfig):
         super().__init__()

@@ -32,7 +32,8 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
     noise = torch.randn(z.shape, generator=generator).to(device)
     zt = scheduler.add_noise(z, noise, scheduler.timesteps[:1].repeat(samples))
 
-    # 3. Denoising loop: v from the conditional and unconditional rows, guided.
+    # 3. Denoising loop: the model's output (z0 estimate, or v / eps) from the conditional and unconditional
+    #    rows, guided: out = uncond + guidance * (cond - uncond).
     progress("flatten", 0, steps)
     for i, t in enumerate(scheduler.timesteps):
         if cancel is not None:
@@ -40,11 +41,11 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
         rows = torch.cat([zt, zt]) if guided else zt
         tt = t.repeat(rows.shape[0]).to(device)
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
-            v = model(rows, tt, cond).float()
+            out = model(rows, tt, cond).float()
         if guided:
-            v_cond, v_uncond = v.chunk(2)
-            v = v_uncond + guidance * (v_cond - v_uncond)
-        zt = scheduler.step(v, t, zt, generator=generator).prev_sample
+            out_cond, out_uncond = out.chunk(2)
+            out = out_uncond + guidance * (out_cond - out_uncond)
+        zt = scheduler.step(out, t, zt, generator=generator).prev_sample
         progress("flatten", i + 1, steps)
 
     # 4. Decode: pixel shuffle back to the image.

@@ -50,6 +50,7 @@ class TrainConfig:
     sample_every: int = 250
     max_minutes: float | None = None  # stop (and checkpoint) after this much wall time
     threads: int | None = None        # torch CPU threads (default: all cores / processes)
+    init_from: str | None = None      # start from another run's EMA weights of the same shapes (fine-tuning)
     model: dict = field(default_factory=dict)   # overrides of DenoiserConfig / PBRConfig
 
     @classmethod
@@ -110,7 +111,8 @@ def make_batch(kind: str, units: list[dict], rng: np.random.Generator) -> dict[s
 # ---- losses --------------------------------------------------------------------------------------------
 
 def diffusion_loss(model, scheduler, batch, generator, condition_dropout: float, autocast: bool):
-    """v-prediction MSE at a uniform timestep; the condition is zeroed for a `condition_dropout` share."""
+    """MSE against the configured target (z0, v or eps) at a uniform timestep; the condition is zeroed for
+    a `condition_dropout` share of the batch (classifier-free guidance)."""
     patch = (model.module if hasattr(model, "module") else model).config.patch
     z0, c = encode(batch["target"], patch), encode(batch["x"], patch)
     b = z0.shape[0]
@@ -118,10 +120,13 @@ def diffusion_loss(model, scheduler, batch, generator, condition_dropout: float,
     noise = torch.randn(z0.shape, generator=generator)
     keep = (torch.rand(b, generator=generator) >= condition_dropout).float().view(b, 1, 1, 1)
     zt = scheduler.add_noise(z0, noise, t)
-    v = scheduler.get_velocity(z0, noise, t)
+    kind = scheduler.config.prediction_type
+    target = {"sample": z0, "epsilon": noise}.get(kind)
+    if target is None:
+        target = scheduler.get_velocity(z0, noise, t)
     with torch.autocast("cpu" if not z0.is_cuda else "cuda", dtype=torch.bfloat16, enabled=autocast):
         pred = model(zt, t, c * keep)
-    return F.mse_loss(pred.float(), v)
+    return F.mse_loss(pred.float(), target)
 
 
 def pbr_loss(model, batch, autocast: bool):
@@ -169,10 +174,46 @@ def export_weights(ema_state: dict, run: Path, card: dict) -> Path:
     return path
 
 
+def ship(run: str | Path, models_dir: str | Path, name: str, metrics: dict | None = None) -> Path:
+    """Copy a run's EMA weights into the product's models folder as fp16 safetensors (half the bytes; the
+    loader computes in fp32) with its model card, the new file's sha256 and any evaluation metrics."""
+    from safetensors.torch import load_file, save_file
+    run, models_dir = Path(run), Path(models_dir)
+    card = json.loads((run / "model_card.json").read_text())
+    weights = load_file(str(run / card["weights"]))
+    if sha256(run / card["weights"]) != card["sha256"]:
+        raise ValueError(f"{run}: weights do not match their model card")
+    models_dir.mkdir(parents=True, exist_ok=True)
+    path = models_dir / f"{name}.safetensors"
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    save_file({k: v.half() if v.is_floating_point() else v for k, v in weights.items()}, str(tmp))
+    os.replace(tmp, path)
+    card = {**card, "weights": path.name, "sha256": sha256(path), "bytes": path.stat().st_size,
+            "stored_dtype": "float16", "run": str(run)}
+    from ..synth.shards import read_index
+    index = read_index(card["data"]) if Path(card["data"]).is_dir() else None
+    if index:                          # what the data was: enough to rebuild it with `fabricdiffusion synth`
+        card["data_built_with"] = {"kind": index["kind"], "split": index["split"], "seed": index["seed"],
+                                   "pairs": sum(s["pairs"] for s in index["shards"].values()),
+                                   "splits_file": "inference/synth/splits.json"}
+    if metrics:
+        card["metrics"] = metrics
+    _atomic_text(models_dir / f"{name}.json", json.dumps(card, indent=1))
+    return path
+
+
 def hardware() -> str:
     if torch.cuda.is_available():
         return torch.cuda.get_device_name(0)
-    return f"{platform.processor() or platform.machine()} CPU, {os.cpu_count()} cores, torch {torch.__version__}"
+    name = platform.processor() or platform.machine()
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{name}, {os.cpu_count()} cores, torch {torch.__version__}"
 
 
 # ---- the loop ------------------------------------------------------------------------------------------
@@ -203,6 +244,11 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
     torch.manual_seed(cfg.seed)                          # identical initial weights on every rank
     model, mc = build_model(cfg)
     model.to(device)
+    if cfg.init_from and not (resume and checkpoint_path.exists()):
+        from safetensors.torch import load_file
+        source = Path(cfg.init_from)
+        source = source / "model.safetensors" if source.is_dir() else source
+        model.load_state_dict({k: v.float() for k, v in load_file(str(source)).items()})
     ema = {k: v.detach().clone() for k, v in model.state_dict().items()}
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     start_step, elapsed_before = 0, 0.0
@@ -320,10 +366,15 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
 
 
 def _preview_units(data, kind: str, count: int = 4) -> list[dict]:
+    """The first pair of each of the first `count` scenes: different fabrics on the sample sheet."""
     from ..synth.shards import iter_pairs
-    units = []
-    for r in iter_pairs(data, limit=count):
-        units.append({"x": r.x, **r.target})
+    units, seen = [], set()
+    for r in iter_pairs(data, limit=64 * count):
+        if r.meta["target"] not in seen:
+            seen.add(r.meta["target"])
+            units.append({"x": r.x, **r.target})
+            if len(units) == count:
+                break
     return units
 
 
