@@ -97,7 +97,7 @@ class TileScale:
     width_cm: float
     height_cm: float
     sigma_cm: float                  # one-standard-deviation uncertainty of each side
-    method: str = "silhouette"       # 'silhouette' or 'default'
+    method: str = "silhouette"       # 'silhouette', 'silhouette_truncated' (garment cut by the photo edge) or 'default'
     garment_width_cm: float = 0.0
 
 

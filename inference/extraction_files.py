@@ -17,13 +17,14 @@ from pathlib import Path
 import numpy as np
 
 from .extraction import Extraction, ExtractOptions
+from .jsonable import jsonable
 
 
 def extraction_meta(result: Extraction, options: ExtractOptions, source: str | None, region) -> dict:
     scale = result.tile_scale
     return {
         "source": source,
-        "region": region.to_dict() if hasattr(region, "to_dict") else str(region),
+        "region": {"kind": region.kind, "corners_px": jsonable(np.round(region.corners(), 2))},
         "options": {k: getattr(options, k) for k in ("backend", "kind", "samples", "seed", "steps", "guidance",
                                                      "alpha_rule", "alpha_threshold", "normal_strength")},
         "chosen": result.chosen,
@@ -34,7 +35,7 @@ def extraction_meta(result: Extraction, options: ExtractOptions, source: str | N
                                                     "sigma": round(scale.sigma_cm, 3), "method": scale.method,
                                                     "garment_width_cm": round(scale.garment_width_cm, 2)},
         "timings_s": {k: round(v, 4) for k, v in result.timings.items()},
-        "info": _jsonable(result.info),
+        "info": jsonable(result.info, max_array=64),
         "normal_convention": "opengl",
     }
 
@@ -73,16 +74,3 @@ def write_extraction(out: str | Path, result: Extraction, meta: dict, bits: int 
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist() if value.size <= 64 else f"array{value.shape}"
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, (int, float, str, bool)) or value is None:
-        return value
-    return repr(value)

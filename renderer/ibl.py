@@ -100,7 +100,6 @@ class ImageBasedLighting:
         self.environment = env
 
     def _convolve_irradiance(self, src_w, src_h):
-        ctx = self.ctx
         self.source.use(location=0)
         prog = self._irradiance_program
         prog["u_sourceEnv"] = 0

@@ -64,9 +64,11 @@ class GarmentRenderer:
         # off on software GL, 8x on hardware.
         self.anisotropy = 1.0 if "llvmpipe" in ctx.info.get("GL_RENDERER", "") else 8.0
         self.texture_uploads = 0          # counted so tests can prove a tiling change uploads nothing
-        # Renderers on one context may share uploaded materials (the data builder's garment and plane views).
+        # Renderers on one context may share uploaded materials (the data builder's garment and plane views);
+        # the owner frees them, and its forget_unused_textures() must see every look the sharers show.
+        self._owns_material_textures = share_textures_with is None
         self._material_textures: dict[int, _MaterialTextures] = (
-            share_textures_with._material_textures if share_textures_with is not None else {})
+            {} if self._owns_material_textures else share_textures_with._material_textures)
         self._print_textures: dict[int, object] = {}
         self._fallback_print = self._texture(np.zeros((1, 1, 4), np.float32), srgb=True, mipmaps=False)
         self.garment: Garment | None = None
@@ -380,12 +382,13 @@ class GarmentRenderer:
         return np.ascontiguousarray(data[::-1, :, :3])
 
     def release(self) -> None:
-        for t in self._material_textures.values():
+        for t in self._material_textures.values() if self._owns_material_textures else ():
             for tex in (t.albedo, t.normal, t.metallic_roughness):
                 tex.release()
         for tex in self._print_textures.values():
             tex.release()
-        self._material_textures.clear()
+        if self._owns_material_textures:
+            self._material_textures.clear()
         self._print_textures.clear()
         for obj in (self._vao, self._unlit_vao, self._gbuffer_vao, self._vbo, self._ibo,
                     *(self._offscreen or ()), *(self._gbuffer_targets or ())):

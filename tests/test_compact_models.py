@@ -94,7 +94,6 @@ def _install(run, folder, kind):
 def test_compact_backend_loads_verified_weights(pairs, tmp_path):
     from inference.backends import compact
     from inference.extraction import CancelToken, Cancelled, ExtractionError, ExtractOptions
-    from inference.tileability import wrap_seam_ratio
     _train(pairs, tmp_path / "tex", 2)
     _train(pairs, tmp_path / "pbr", 2, kind="pbr")
     models = tmp_path / "models"

@@ -2,7 +2,6 @@
 builder is deterministic, resumes after being killed and leaves no half-written shard."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -49,7 +48,7 @@ def test_crops_lie_on_the_garment(pair_renderer):
     for _ in range(6):
         setup = pair_renderer._garment_setup(rng, PanelLook(Material.solid("grey", (0.5, 0.5, 0.5))), 6.0)
         gb = setup["gbuffer"]
-        box = pair_renderer._find_crop(rng, gb, 6.0, [])
+        box = pair_renderer._find_crop(rng, setup["layout"], 6.0, [])
         assert box is not None, setup["meta"]
         x0, y0, side = box
         region = (slice(int(np.floor(y0)), int(np.ceil(y0 + side))), slice(int(np.floor(x0)), int(np.ceil(x0 + side))))

@@ -20,13 +20,14 @@ latent at timestep t; the network's output → its estimate of z0.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
 from ..circular_padding import make_conv2d_circular
+from .config_dict import config_from_dict, config_to_dict
 
 
 @dataclass
@@ -52,15 +53,10 @@ class DenoiserConfig:
 
     @classmethod
     def from_dict(cls, values: dict) -> "DenoiserConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = set(values) - known
-        if unknown:
-            raise ValueError(f"unknown denoiser config keys: {sorted(unknown)}")
-        values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-        return cls(**values)
+        return config_from_dict(cls, values)
 
     def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        return config_to_dict(self)
 
 
 def encode(images: torch.Tensor, patch: int) -> torch.Tensor:

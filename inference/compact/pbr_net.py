@@ -8,11 +8,13 @@ and the network runs at any size that is a multiple of 16.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+
+from .config_dict import config_from_dict, config_to_dict
 
 MAPS = (("albedo", 3), ("normal", 3), ("roughness", 1), ("metallic", 1))
 
@@ -25,14 +27,10 @@ class PBRConfig:
 
     @classmethod
     def from_dict(cls, values: dict) -> "PBRConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = set(values) - known
-        if unknown:
-            raise ValueError(f"unknown PBR config keys: {sorted(unknown)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+        return config_from_dict(cls, values)
 
     def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        return config_to_dict(self)
 
 
 def conv(cin: int, cout: int, k: int = 3) -> nn.Conv2d:

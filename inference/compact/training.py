@@ -19,7 +19,7 @@ import math
 import os
 import platform
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -52,14 +52,6 @@ class TrainConfig:
     threads: int | None = None        # torch CPU threads (default: all cores / processes)
     init_from: str | None = None      # start from another run's EMA weights of the same shapes (fine-tuning)
     model: dict = field(default_factory=dict)   # overrides of DenoiserConfig / PBRConfig
-
-    @classmethod
-    def from_dict(cls, values: dict) -> "TrainConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = set(values) - known
-        if unknown:
-            raise ValueError(f"unknown training config keys: {sorted(unknown)}")
-        return cls(**values)
 
 
 def model_config(cfg: TrainConfig):
@@ -116,9 +108,10 @@ def diffusion_loss(model, scheduler, batch, generator, condition_dropout: float,
     patch = (model.module if hasattr(model, "module") else model).config.patch
     z0, c = encode(batch["target"], patch), encode(batch["x"], patch)
     b = z0.shape[0]
-    t = torch.randint(0, scheduler.config.num_train_timesteps, (b,), generator=generator)
-    noise = torch.randn(z0.shape, generator=generator)
-    keep = (torch.rand(b, generator=generator) >= condition_dropout).float().view(b, 1, 1, 1)
+    # Drawn on the CPU from the step's generator (the same on any device), then moved to the data's device.
+    t = torch.randint(0, scheduler.config.num_train_timesteps, (b,), generator=generator).to(z0.device)
+    noise = torch.randn(z0.shape, generator=generator).to(z0.device)
+    keep = (torch.rand(b, generator=generator) >= condition_dropout).float().view(b, 1, 1, 1).to(z0.device)
     zt = scheduler.add_noise(z0, noise, t)
     kind = scheduler.config.prediction_type
     target = {"sample": z0, "epsilon": noise}.get(kind)

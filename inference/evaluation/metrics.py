@@ -13,7 +13,8 @@ from ..tileability import wrap_seam_ratio
 PS_SIZE = 128          # Portilla–Simoncelli statistics on a 128² luminance image: 3 scales, 4 orientations
 
 
-def _tensor(images) -> "torch.Tensor":
+def _tensor(images):
+    """(N,)H,W(,C) float images → an (N, C, H, W) torch tensor."""
     import torch
     a = np.asarray(images, np.float32)
     if a.ndim == 2:

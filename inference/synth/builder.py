@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..jsonable import jsonable
 from .shards import (FORMAT_VERSION, ProgressLine, ShardWriter, read_index, read_shard,
                      remove_stale_temporaries, shard_name, write_index)
 
@@ -112,7 +113,7 @@ def build(out: str | Path, pairs: int, kind: str = "texture", split: str = "trai
 
     index = read_index(out)
     identity = {"format": FORMAT_VERSION, "kind": kind, "split": split, "seed": seed,
-                "pairs_per_shard": pairs_per_shard, "config": _jsonable(config_dict)}
+                "pairs_per_shard": pairs_per_shard, "config": jsonable(config_dict)}
     if index is None:
         index = {**identity, "shards": {}}
     else:
@@ -215,10 +216,3 @@ def write_contact_sheet(out: Path, kind: str, rows: int = 8) -> Path:
     sheet = np.concatenate(strips, axis=0)
     return write_image(out / "contact_sheet.png", sheet)
 
-
-def _jsonable(d):
-    if isinstance(d, dict):
-        return {k: _jsonable(v) for k, v in d.items()}
-    if isinstance(d, (list, tuple)):
-        return [_jsonable(v) for v in d]
-    return d

@@ -30,8 +30,8 @@ from renderer.scene_renderer import GarmentRenderer, GeometryBuffer
 
 from . import pseudo_brdf
 from .deformation import deform_garment
-from .fabric_sources import FabricSample, FabricSources, target_maps
-from .prints import ensure_visible_on, generate_print
+from .fabric_sources import FabricSample, FabricSources, resize_map, target_maps
+from .prints import ensure_visible_on, generate_print, print_on_black
 from .splits import GarmentSource, Split
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
@@ -86,6 +86,23 @@ class Scene:
     pairs: list[Pair]
 
 
+@dataclass
+class Layout:
+    """What crop placement needs from one layout pass, computed once per garment set-up."""
+    gbuffer: GeometryBuffer
+    valid: np.ndarray          # on the garment and facing the camera
+    valid_sum: np.ndarray      # summed-area table of valid, (H+1)x(W+1): a box is checked in O(1)
+    room: np.ndarray           # distance to the nearest invalid pixel (where a print has room)
+    cm_per_px: np.ndarray      # cloth centimetres per layout pixel, NaN where unknown
+
+    @classmethod
+    def of(cls, gbuffer: GeometryBuffer, min_facing: float) -> "Layout":
+        valid = gbuffer.coverage & (gbuffer.facing >= min_facing)
+        valid_sum = np.pad(valid.astype(np.int32), ((1, 0), (1, 0))).cumsum(0).cumsum(1)
+        room = cv2.distanceTransform(np.pad(valid, 1).astype(np.uint8), cv2.DIST_L2, 3)[1:-1, 1:-1]
+        return cls(gbuffer, valid, valid_sum, room, _cm_per_pixel(gbuffer))
+
+
 class PairRenderer:
     """Owns two GarmentRenderers on one GL context (garment view and flat plane) and the caches a worker
     needs: loaded garments, prefiltered environments, fabric sources."""
@@ -111,7 +128,6 @@ class PairRenderer:
             ibl.release()
         self._own_lighting.release()
         self.plane_view.ibl.release()
-        self.plane_view._material_textures = {}          # shared with the garment view, freed there
         self.garment_view.release()
         self.plane_view.release()
 
@@ -145,15 +161,13 @@ class PairRenderer:
         setup = self._garment_setup(rng, look, tile_cm)
         pairs = []
         boxes: list[tuple[float, float, float]] = []
-        for index in range(3 * cfg.crops_per_scene):
+        for _ in range(3 * cfg.crops_per_scene):           # some crops are refused (mirrored views)
             if len(pairs) == cfg.crops_per_scene:
                 break
-            box = self._find_crop(rng, setup["gbuffer"], tile_cm, boxes)
+            box = self._find_crop(rng, setup["layout"], tile_cm, boxes)
             if box is None:
                 break
             boxes.append(box)
-            if len(boxes) > 3 * cfg.crops_per_scene:
-                break
             cx, cy = int(box[0] + box[2] / 2), int(box[1] + box[2] / 2)
             panel_index = int(setup["gbuffer"].panel[cy, cx])
             local = _screen_jacobian(setup["garment"], panel_index, setup["gbuffer"].position[cy, cx],
@@ -169,8 +183,7 @@ class PairRenderer:
             x, light = self._render_crop(rng, setup, box)
             meta = {**setup["meta"], **light, "kind": "texture", "crop_index": len(pairs),
                     "crop_box_px": [round(v, 2) for v in box], "layout_size": cfg.gbuffer_size,
-                    "tile_cm": round(tile_cm, 4), "panel": setup["garment"].panels[
-                        int(setup["gbuffer"].panel[int(box[1] + box[2] / 2), int(box[0] + box[2] / 2)])].name,
+                    "tile_cm": round(tile_cm, 4), "panel": setup["garment"].panels[panel_index].name,
                     "material_id": fabric.material_id, "material_source": fabric.source,
                     "tiling": {"rotation_deg": round(rotation, 4),
                                "offset_cm": [float(v) for v in look.tiling.offset_cm]}}
@@ -231,24 +244,23 @@ class PairRenderer:
         self.garment_view.use_lighting(ibl)
         rotation = float(rng.uniform(0, 360))
         gbuffer = self.garment_view.render_gbuffer(camera, cfg.gbuffer_size, cfg.gbuffer_size)
+        layout = Layout.of(gbuffer, cfg.min_facing)
         meta = {"garment": source.name, "deformation_seed": deformation_seed,
                 "deformation_strength": round(strength, 4), "camera": {"azimuth_deg": round(azimuth, 3),
                 "elevation_deg": round(elevation, 3), "yfov_deg": 30.0,
                 "zoom": round(zoom, 4), "window": list(camera.window) if camera.window else None}, "environment": env_path.name,
                 "env_rotation_deg": round(rotation, 3)}
         return {"garment": garment, "camera": camera, "env": env, "rotation": rotation, "gbuffer": gbuffer,
-                "meta": meta}
+                "layout": layout, "meta": meta}
 
-    def _find_crop(self, rng, gb: GeometryBuffer, tile_cm: float, taken, tries: int = 300):
+    def _find_crop(self, rng, layout: "Layout", tile_cm: float, taken, tries: int = 300):
         """A square (x, y, side) in layout pixels, all on the garment and facing the camera, about one tile
         wide on screen; None if the garment offers no such place."""
         cfg = self.config
-        valid = gb.coverage & (gb.facing >= cfg.min_facing)
-        ys, xs = np.nonzero(valid)
+        gb, sat, cm_per_px = layout.gbuffer, layout.valid_sum, layout.cm_per_px
+        ys, xs = np.nonzero(layout.valid)
         if len(xs) == 0:
             return None
-        sat = np.pad(valid.astype(np.int32), ((1, 0), (1, 0))).cumsum(0).cumsum(1)
-        cm_per_px = _cm_per_pixel(gb)
         n = gb.panel.shape[0]
         for _ in range(tries):
             i = int(rng.integers(len(xs)))
@@ -308,18 +320,14 @@ class PairRenderer:
         rgba, switched = ensure_visible_on(art.rgba, background)
         roughness, metallic = pseudo_brdf.print_roughness(rng), pseudo_brdf.print_metallic(rng)
         fabric_roughness = pseudo_brdf.textile_roughness(rng)
-        base = Material("print ground", np.full((1, 1, 3), background, np.float32),
-                        roughness=np.full((1, 1), fabric_roughness))
         relief = self.fabrics.draw_relief_normal(rng)    # weave/knit relief under the plain colour, or None
-        if relief is not None:
-            base = Material("print ground", np.full((1, 1, 3), background, np.float32), normal=relief,
-                            roughness=np.full((1, 1), fabric_roughness))
+        base = Material("print ground", np.full((1, 1, 3), background, np.float32), normal=relief,
+                        roughness=np.full((1, 1), fabric_roughness))
         tile_cm = float(rng.uniform(4.0, 12.0))
         look = PanelLook(base, TilingTransform(tile_cm, tile_cm))
         setup = self._garment_setup(rng, look, float(np.mean(cfg.print_size_cm)))
-        garment, gb = setup["garment"], setup["gbuffer"]
+        garment = setup["garment"]
 
-        pairs = []
         decal = PrintDecal(rgba, (0.0, 0.0), (1.0, 1.0), roughness=roughness, metallic=metallic)
         ay, ax = np.nonzero(rgba[:, :, 3] > 0.02)
         h, w = rgba.shape[:2]
@@ -330,8 +338,9 @@ class PairRenderer:
             if placed is not None:
                 break
         self.garment_view.forget_unused_textures()
+        target = self._print_target(scene_key, rgba, art, print_seed, switched)
         if placed is None:
-            return Scene(self._print_target(scene_key, rgba, art, print_seed, switched, background), [])
+            return Scene(target, [])
         panel, decal, box = placed
         x, light = self._render_crop(rng, setup, box)
         meta = {**setup["meta"], **light, "kind": "print", "crop_box_px": [round(v, 2) for v in box],
@@ -341,12 +350,9 @@ class PairRenderer:
                 "print_roughness": roughness, "print_metallic": metallic, "background_srgb": list(map(float, background)),
                 "background_roughness": fabric_roughness, "switched_to_white": switched,
                 "material_id": f"print:{print_seed}"}
-        pairs.append(Pair(x, meta, scene_key))
-        return Scene(self._print_target(scene_key, rgba, art, print_seed, switched, background), pairs)
+        return Scene(target, [Pair(x, meta, scene_key)])
 
-    def _print_target(self, key, rgba, art, seed, switched, background) -> Target:
-        from .fabric_sources import resize_map
-        from .prints import print_on_black
+    def _print_target(self, key, rgba, art, seed, switched) -> Target:
         size = self.config.size
         small = np.dstack([resize_map(rgba[:, :, :3] * rgba[:, :, 3:], size), resize_map(rgba[:, :, 3], size)])
         alpha = small[:, :, 3:]
@@ -362,12 +368,9 @@ class PairRenderer:
         screen comes from the panel's local screen Jacobian (no extra render); the crop margin covers
         the cloth's curvature over the print."""
         cfg = self.config
-        gb: GeometryBuffer = setup["gbuffer"]
-        garment: Garment = setup["garment"]
-        valid = gb.coverage & (gb.facing >= cfg.min_facing)
-        # Room around each pixel: distance to the nearest pixel a crop may not cover.
-        room = cv2.distanceTransform(np.pad(valid, 1).astype(np.uint8), cv2.DIST_L2, 3)[1:-1, 1:-1]
-        cm_per_px = _cm_per_pixel(gb)
+        layout: Layout = setup["layout"]
+        gb, garment = layout.gbuffer, setup["garment"]
+        valid, room, cm_per_px = layout.valid, layout.room, layout.cm_per_px
         margin = cfg.print_crop_margin[1] * np.sqrt(2)       # the crop and a rotated print must both fit
         with np.errstate(invalid="ignore"):
             max_cm = 2 * room / margin * cm_per_px

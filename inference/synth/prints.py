@@ -49,6 +49,8 @@ import cv2
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from ..jsonable import jsonable
+
 __all__ = [
     "PrintArt",
     "generate_print",
@@ -1322,24 +1324,6 @@ class PrintArt:
     params: dict         # JSON-serialisable description: texts, fonts, palette, variant, ...
 
 
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating,)):
-        return float(x)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, str):
-        return str(x)
-    return x
-
-
 def generate_print(seed: int, size: int = 512) -> PrintArt:
     """A random print/logo on a transparent ``size x size`` canvas; deterministic per ``seed``."""
     if size < 16:
@@ -1363,7 +1347,7 @@ def generate_print(seed: int, size: int = 512) -> PrintArt:
         "knockouts": sum(1 for c, _ in d.layers if c is None),
     }
     params.update(d.params)
-    return PrintArt(rgba=rgba, kind=kind, params=_jsonable(params))
+    return PrintArt(rgba=rgba, kind=kind, params=jsonable(params))
 
 
 # ----------------------------------------------------------------------------------------------------
