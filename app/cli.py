@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import eval_command, extract_command, render_command, synth_command, train_command
+from . import app_command, eval_command, extract_command, render_command, synth_command, train_command
 
 
 class CommandError(Exception):
@@ -16,6 +16,7 @@ class CommandError(Exception):
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fabricdiffusion", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
+    app_command.add_parser(sub)
     render_command.add_parser(sub)
     synth_command.add_parser(sub)
     extract_command.add_parser(sub)

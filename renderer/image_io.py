@@ -52,7 +52,9 @@ def read_image(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> np.ndar
     their linear values. EXIF orientation is applied so the array is upright. Non-finite values are zeroed.
     """
     path = _checked_path(path)
-    inp = oiio.ImageInput.open(str(path))
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)     # straight alpha, as prints are stored
+    inp = oiio.ImageInput.open(str(path), config)
     if inp is None:
         raise ImageReadError(f"{path}: not a readable image ({_oiio_error()})")
     try:
@@ -109,6 +111,8 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8) -> P
         if out is None:
             raise OSError(f"{path}: no writer for '{suffix}' ({_oiio_error()})")
         spec = oiio.ImageSpec(width, height, channels, file_format)
+        if channels in (2, 4):              # straight alpha: OIIO would clip colour above alpha
+            spec.attribute("oiio:UnassociatedAlpha", 1)
         if not out.open(tmp_name, spec) or not out.write_image(np.ascontiguousarray(data)):
             err = out.geterror()
             out.close()

@@ -35,6 +35,7 @@ class GeometryBuffer:
     normal: np.ndarray       # HxWx3 unit normal turned towards the camera
     facing: np.ndarray       # HxW cosine between normal and view ray (0 where empty)
     panel: np.ndarray        # HxW int32 panel index, -1 where no garment
+    uv: np.ndarray | None = None   # HxWx2 garment UV (render_gbuffer(..., with_uv=True))
 
     @property
     def coverage(self) -> np.ndarray:
@@ -50,8 +51,12 @@ class _MaterialTextures:
 
 class GarmentRenderer:
     def __init__(self, ctx, width: int = 1280, height: int = 800, samples: int = 4,
-                 prefilter: PrefilterConfig = PrefilterConfig(), share_textures_with: "GarmentRenderer | None" = None):
+                 prefilter: PrefilterConfig = PrefilterConfig(), share_textures_with: "GarmentRenderer | None" = None,
+                 output_dtype: str = "f4"):
         self.ctx = ctx
+        # The resolved image: float for measurements and EXR; 'f1' (RGBA8) for a display, which samples it
+        # several times faster on software GL.
+        self.output_dtype = output_dtype
         self.pbr = load_program(ctx, "pbr.glsl")
         self.background = load_program(ctx, "background.glsl")
         self.unlit = load_program(ctx, "unlit.glsl")
@@ -75,6 +80,7 @@ class GarmentRenderer:
         self.looks: list[PanelLook] = []
         self._vbo = self._ibo = self._vao = self._unlit_vao = self._gbuffer_vao = None
         self._gbuffer_targets = None
+        self._gbuffer_key = None
         self._set_pbr_units()
         self.samples = min(samples, ctx.max_samples)
         self._offscreen = None
@@ -94,7 +100,7 @@ class GarmentRenderer:
         color_ms = ctx.renderbuffer((width, height), 4, samples=self.samples, dtype="f4")
         depth_ms = ctx.depth_renderbuffer((width, height), samples=self.samples)
         fbo_ms = ctx.framebuffer(color_attachments=[color_ms], depth_attachment=depth_ms)
-        resolved = ctx.texture((width, height), 4, dtype="f4")
+        resolved = ctx.texture((width, height), 4, dtype=self.output_dtype)
         fbo_resolved = ctx.framebuffer(color_attachments=[resolved])
         self._offscreen = (color_ms, depth_ms, fbo_ms, resolved, fbo_resolved)
         self.size = (width, height)
@@ -198,7 +204,7 @@ class GarmentRenderer:
         self._unlit_vao = self.ctx.vertex_array(self.unlit, unlit_attrs, index_buffer=self._ibo,
                                                 index_element_size=4)
         self._gbuffer_vao = self.ctx.vertex_array(
-            self.gbuffer, [(self._vbo, "3f 3f 2x4 4x4", "in_position", "in_normal")],
+            self.gbuffer, [(self._vbo, "3f 3f 2f 4x4", "in_position", "in_normal", "in_uv")],
             index_buffer=self._ibo, index_element_size=4)
         self.garment = garment
         look = default_look or PanelLook(Material.solid("default grey"))
@@ -330,21 +336,24 @@ class GarmentRenderer:
             if name in p:
                 p[name].write(np.asarray(values, np.float32).tobytes())
 
-    def render_gbuffer(self, camera: Camera, width: int, height: int) -> "GeometryBuffer":
+    def render_gbuffer(self, camera: Camera, width: int, height: int, aspect: float | None = None,
+                       with_uv: bool = False) -> "GeometryBuffer":
         """Per-pixel world position, camera-facing normal, |cos| to the view and panel index (-1 = no
-        garment), row 0 at the top. Not multisampled: every value belongs to one surface."""
+        garment), row 0 at the top; with_uv adds the garment UV. Not multisampled: every value belongs to one
+        surface. aspect overrides width/height (a 1x1 pick through camera.subwindow keeps the view's aspect)."""
         ctx = self.ctx
         size = (max(1, int(width)), max(1, int(height)))
-        if self._gbuffer_targets is None or self._gbuffer_targets[0].size != size:
+        key = (size, bool(with_uv))
+        if self._gbuffer_targets is None or self._gbuffer_key != key:
             if self._gbuffer_targets is not None:
                 for obj in self._gbuffer_targets:
                     obj.release()
-            position = ctx.texture(size, 4, dtype="f4")
-            normal = ctx.texture(size, 4, dtype="f4")
+            targets = [ctx.texture(size, 4, dtype="f4") for _ in range(3 if with_uv else 2)]
             depth = ctx.depth_renderbuffer(size)
-            fbo = ctx.framebuffer(color_attachments=[position, normal], depth_attachment=depth)
-            self._gbuffer_targets = (position, normal, depth, fbo)
-        position, normal, depth, fbo = self._gbuffer_targets
+            fbo = ctx.framebuffer(color_attachments=targets, depth_attachment=depth)
+            self._gbuffer_targets = (*targets, depth, fbo)
+            self._gbuffer_key = key
+        targets, fbo = self._gbuffer_targets[:-2], self._gbuffer_targets[-1]
         fbo.use()
         fbo.viewport = (0, 0, *size)
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
@@ -353,19 +362,28 @@ class GarmentRenderer:
         g = self.gbuffer
         w, h = size
         if self.garment is not None:
-            g["u_viewProjection"].write(camera.view_projection(w / h).T.astype(np.float32).tobytes())
+            g["u_viewProjection"].write(camera.view_projection(aspect or w / h).T.astype(np.float32).tobytes())
             g["u_cameraPosition"] = tuple(float(c) for c in camera.position)
             g["u_orthographic"] = bool(camera.orthographic)
             g["u_cameraForward"] = tuple(float(c) for c in camera.forward)
             for index, panel in enumerate(self.garment.panels):
                 g["u_panelIndex"] = float(index)
                 self._gbuffer_vao.render(first=panel.face_start * 3, vertices=panel.face_count * 3)
-        pos = np.frombuffer(position.read(), np.float32).reshape(h, w, 4)[::-1]
-        nrm = np.frombuffer(normal.read(), np.float32).reshape(h, w, 4)[::-1]
+        pos, nrm, *rest = [np.frombuffer(t.read(), np.float32).reshape(h, w, 4)[::-1] for t in targets]
         return GeometryBuffer(position=np.ascontiguousarray(pos[:, :, :3]),
                               normal=np.ascontiguousarray(nrm[:, :, :3]),
                               facing=np.ascontiguousarray(nrm[:, :, 3]),
-                              panel=np.round(pos[:, :, 3]).astype(np.int32) - 1)
+                              panel=np.round(pos[:, :, 3]).astype(np.int32) - 1,
+                              uv=np.ascontiguousarray(rest[0][:, :, :2]) if rest else None)
+
+    def pick(self, camera: Camera, x: float, y: float, width: int, height: int):
+        """What is under pixel (x, y) of a width x height view (top-left origin): (panel index or -1,
+        world position, UV), from a 1x1 geometry buffer through a camera subwindow (no full-size render)."""
+        nx, ny = (x + 0.5) / width * 2 - 1, 1 - (y + 0.5) / height * 2
+        dx, dy = 1.0 / width, 1.0 / height
+        g = self.render_gbuffer(camera.subwindow(nx - dx, ny - dy, nx + dx, ny + dy), 1, 1,
+                                aspect=width / max(height, 1), with_uv=True)
+        return int(g.panel[0, 0]), g.position[0, 0].copy(), g.uv[0, 0].copy()
 
     def render_offscreen(self, camera: Camera, settings: RenderSettings, unlit: bool = False):
         color_ms, depth_ms, fbo_ms, resolved, fbo_resolved = self._offscreen

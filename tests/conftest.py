@@ -33,3 +33,30 @@ def checker(size_px: int, squares: int, a=(0.0, 0.0, 0.0), b=(1.0, 1.0, 1.0)) ->
     idx = (np.arange(size_px) * squares // size_px)
     mask = (idx[:, None] + idx[None, :]) % 2 == 0
     return np.where(mask[:, :, None], np.asarray(a, np.float32), np.asarray(b, np.float32)).astype(np.float32)
+
+
+@pytest.fixture(scope="session")
+def display():
+    """An X display for window tests: the one we have, or a private Xvfb started for the session."""
+    import shutil
+    import subprocess
+
+    if os.environ.get("DISPLAY"):
+        yield os.environ["DISPLAY"]
+        return
+    if shutil.which("Xvfb") is None:
+        pytest.skip("no DISPLAY and no Xvfb (apt-get install xvfb)")
+    read_fd, write_fd = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", "1600x1000x24", "-nolisten", "tcp"],
+                            pass_fds=(write_fd,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write_fd)
+    with os.fdopen(read_fd) as f:
+        number = f.readline().strip()
+    if not number:
+        proc.kill()
+        pytest.skip("Xvfb did not start")
+    os.environ["DISPLAY"] = f":{number}"
+    yield os.environ["DISPLAY"]
+    del os.environ["DISPLAY"]
+    proc.terminate()
+    proc.wait(timeout=10)

@@ -1,0 +1,353 @@
+"""The desktop app's frame loop: window, docked panes, menus, shortcuts, status bar, file dialog, autosave
+and crash recovery around one FabricApp. `DesktopApp.frame()` draws one frame, so the tests and the
+benchmark drive the same app a designer uses."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Optional
+
+from .window import AppWindow  # imports imgui_bundle before glfw
+
+from imgui_bundle import imgui  # noqa: E402
+
+from .fabric_app import GARMENT_EXTENSIONS, PHOTO_EXTENSIONS, FabricApp  # noqa: E402
+from .gl_images import ImageTextures  # noqa: E402
+from .ui_environment import draw_environment_pane  # noqa: E402
+from .ui_file_dialog import draw_file_dialog, open_dialog  # noqa: E402
+from .ui_image_pane import draw_image_pane  # noqa: E402
+from .ui_materials import draw_materials_pane  # noqa: E402
+from .ui_panels import draw_panels_pane  # noqa: E402
+from .ui_state import UiState  # noqa: E402
+from .ui_viewport_pane import draw_viewport_pane  # noqa: E402
+
+PANES = ("Photo", "Viewport", "Materials", "Panels", "Lighting")
+
+
+def default_state_dir() -> Path:
+    base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(base) / "fabricdiffusion"
+
+
+class DesktopApp:
+    def __init__(self, width: int = 1280, height: int = 800, visible: bool = True, state_dir: Path | None = None,
+                 sample: bool = True, autosave_s: float = 30.0):
+        self.window = AppWindow(width, height, visible=visible)
+        self.state_dir = Path(state_dir) if state_dir else default_state_dir()
+        self.app = FabricApp(self.window.ctx, viewport_size=(max(width // 2, 64), max(height - 80, 64)),
+                             state_dir=self.state_dir)
+        self.ui = UiState()
+        self.textures = ImageTextures(self.window.ctx)
+        self._layout_done = False
+        self._last = time.perf_counter()
+        self._frame_times: list[float] = []
+        self.frames = 0
+        from .project_files import Autosaver, RecentFiles, find_recoverable, new_session_folder
+        self.recent = RecentFiles(self.state_dir / "recent.json")
+        autosave_root = self.state_dir / "autosave"
+        self.recoverable = find_recoverable(autosave_root)
+        self.autosaver = Autosaver(new_session_folder(autosave_root), interval_s=autosave_s, save_in_background=True)
+        self.app.saved_listeners.append(lambda: self.autosaver.mark_saved(self.app.doc, self.app.store))
+        if sample and not self.recoverable:
+            self.app.load_sample()
+
+    # ---- one frame -----------------------------------------------------------------------------------
+
+    def frame(self, capture: bool = False, wait_s: float = 0.0):
+        self.window.begin_frame(wait_s)
+        now = time.perf_counter()
+        dt = now - self._last
+        self._last = now
+        self._frame_times = (self._frame_times + [dt])[-60:]
+        self.ui.fps = len(self._frame_times) / max(sum(self._frame_times), 1e-9)
+        for path in self.window.dropped_files:
+            self.app.open_any(path)
+            self._remember(path)
+        self.window.dropped_files.clear()
+        self.app.update()
+        dock_id = imgui.dock_space_over_viewport()
+        if not self._layout_done:
+            self._default_layout(dock_id)
+        self._menu_bar()
+        self._shortcuts()
+        draw_image_pane(self.app, self.ui, self.textures)
+        draw_viewport_pane(self.app, self.ui, dt)
+        draw_materials_pane(self.app, self.ui, self.textures)
+        draw_panels_pane(self.app, self.ui)
+        draw_environment_pane(self.app, self.ui, self.textures)
+        self._status_bar()
+        self._dialog()
+        self._recovery_popup()
+        if self.ui.show_demo:
+            self.ui.show_demo = imgui.show_demo_window(True) is not False
+        pixels = self.window.end_frame(capture=capture)
+        self.textures.end_frame()
+        self._autosave()
+        self.window.set_title(self._title())
+        self.frames += 1
+        return pixels
+
+    def run(self) -> None:
+        try:
+            while not self.window.should_close and not self.ui.quit_requested:
+                self.frame(wait_s=self._idle_wait())
+        finally:
+            self.close(clean=True)
+
+    def _idle_wait(self) -> float:
+        """How long the next frame may wait for input: not at all while something moves (a drag, the
+        turntable, a key held), a little while a job reports progress, longer when nothing happens."""
+        io = imgui.get_io()
+        active = (self.app.doc.view.turntable or any(io.mouse_down[i] for i in range(3))
+                  or io.want_text_input or self.ui.viewport_drag.kind or self.ui.drag.kind)
+        if active:
+            return 0.0
+        if self.app.worker.busy:
+            return 1 / 20
+        return 0.5
+
+    def close(self, clean: bool = True) -> None:
+        if clean:
+            self.autosaver.clear()
+        self.app.close()
+        self.textures.release()
+        self.window.close()
+
+    # ---- layout and chrome -------------------------------------------------------------------------------
+
+    def _default_layout(self, dock_id: int) -> None:
+        internal = imgui.internal
+        self._layout_done = True
+        node = internal.dock_builder_get_node(dock_id)
+        if node is not None and node.is_split_node():
+            return                                   # the user's saved layout
+        internal.dock_builder_remove_node(dock_id)
+        internal.dock_builder_add_node(dock_id, imgui.DockNodeFlags_.none | (1 << 10))
+        internal.dock_builder_set_node_size(dock_id, imgui.get_main_viewport().size)
+        split = internal.dock_builder_split_node(dock_id, imgui.Dir.left, 0.30)
+        left, rest = split.id_at_dir, split.id_at_opposite_dir
+        split = internal.dock_builder_split_node(rest, imgui.Dir.right, 0.32)
+        right, centre = split.id_at_dir, split.id_at_opposite_dir
+        split = internal.dock_builder_split_node(right, imgui.Dir.down, 0.45)
+        right_bottom, right_top = split.id_at_dir, split.id_at_opposite_dir
+        split = internal.dock_builder_split_node(left, imgui.Dir.down, 0.30)
+        left_bottom, left_top = split.id_at_dir, split.id_at_opposite_dir
+        internal.dock_builder_dock_window("Photo", left_top)
+        internal.dock_builder_dock_window("Lighting", left_bottom)
+        internal.dock_builder_dock_window("Viewport", centre)
+        internal.dock_builder_dock_window("Materials", right_top)
+        internal.dock_builder_dock_window("Panels", right_bottom)
+        internal.dock_builder_finish(dock_id)
+
+    def _title(self) -> str:
+        folder = self.app.project_folder.name if self.app.project_folder else "untitled"
+        return f"FabricDiffusion — {folder}{' •' if self.app.history.dirty else ''}"
+
+    def _remember(self, path) -> None:
+        p = Path(path)
+        if p.is_dir():
+            self.recent.add(p)
+
+    def _menu_bar(self) -> None:
+        if not imgui.begin_main_menu_bar():
+            return
+        d = self.ui.dialog
+        if imgui.begin_menu("File"):
+            if imgui.menu_item_simple("Open photo...", "Ctrl+O"):
+                open_dialog(d, "photo", "Open photo", PHOTO_EXTENSIONS)
+            if imgui.menu_item_simple("Open garment..."):
+                open_dialog(d, "garment", "Open garment", GARMENT_EXTENSIONS)
+            if imgui.begin_menu("Bundled garments"):
+                from renderer.assets import bundled_garments
+                if imgui.menu_item_simple("T-shirt (default, sewing panels)"):
+                    self.app.set_garment_file("")
+                for g in bundled_garments():
+                    if imgui.menu_item_simple(g.parent.name + " / " + g.name):
+                        self.app.set_garment_file(str(g))
+                imgui.end_menu()
+            imgui.separator()
+            if imgui.menu_item_simple("Open project..."):
+                open_dialog(d, "project_open", "Open project", (), pick_folder=True)
+            if imgui.begin_menu("Recent projects", bool(self.recent.items())):
+                for r in self.recent.items():
+                    if imgui.menu_item_simple(str(r)):
+                        if self.app.open_project(r):
+                            self.recent.add(r)
+                imgui.end_menu()
+            if imgui.menu_item_simple("Save project", "Ctrl+S"):
+                self._save()
+            if imgui.menu_item_simple("Save project as..."):
+                open_dialog(d, "project_save", "Save project as", (), name="my_garment.fabric")
+            imgui.separator()
+            if imgui.begin_menu("Export"):
+                _, self.ui.export_mode = self._choice("GLB tiling", self.ui.export_mode, ("auto", "transform", "baked"))
+                _, self.ui.export_bake = self._choice("Bake size", self.ui.export_bake, (1024, 2048, 4096))
+                if imgui.menu_item_simple("Garment as GLB..."):
+                    open_dialog(d, "glb", "Export GLB", (".glb",), name="garment.glb")
+                imgui.separator()
+                _, self.ui.export_preset = self._choice("Texture names", self.ui.export_preset,
+                                                        ("blender", "unreal", "unity"))
+                _, self.ui.export_bits = self._choice("PNG bits", self.ui.export_bits, (8, 16))
+                _, self.ui.export_format = self._choice("Format", self.ui.export_format, ("png", "exr"))
+                _, self.ui.export_directx = imgui.menu_item("DirectX normals", "", self.ui.export_directx)
+                if imgui.menu_item_simple("Texture set of the selected material...", "", False,
+                                          bool(self.app.selection.capture)):
+                    open_dialog(d, "texture_set", "Export texture set", (), pick_folder=True)
+                imgui.end_menu()
+            imgui.separator()
+            if imgui.menu_item_simple("Quit", "Ctrl+Q"):
+                self.ui.quit_requested = True
+            imgui.end_menu()
+        if imgui.begin_menu("Edit"):
+            h = self.app.history
+            if imgui.menu_item_simple(f"Undo {h.undo_label or ''}", "Ctrl+Z", False, h.can_undo):
+                self.app.undo()
+            if imgui.menu_item_simple(f"Redo {h.redo_label or ''}", "Ctrl+Shift+Z", False, h.can_redo):
+                self.app.redo()
+            imgui.separator()
+            if imgui.menu_item_simple("Delete selected capture", "Del", False, bool(self.app.selection.capture)):
+                self.app.remove_capture(self.app.selection.capture)
+            imgui.end_menu()
+        if imgui.begin_menu("View"):
+            for name in PANES:
+                imgui.menu_item_simple(name)
+            _, self.ui.show_demo = imgui.menu_item("ImGui demo", "", self.ui.show_demo)
+            imgui.end_menu()
+        imgui.end_main_menu_bar()
+
+    @staticmethod
+    def _choice(label: str, value, options):
+        changed = False
+        if imgui.begin_menu(f"{label}: {value}"):
+            for o in options:
+                if imgui.menu_item(str(o), "", o == value)[0]:
+                    value, changed = o, True
+            imgui.end_menu()
+        return changed, value
+
+    def _shortcuts(self) -> None:
+        io = imgui.get_io()
+        if io.want_text_input:
+            return
+        ctrl = io.key_ctrl
+        if ctrl and imgui.is_key_pressed(imgui.Key.z):
+            self.app.redo() if io.key_shift else self.app.undo()
+        elif ctrl and imgui.is_key_pressed(imgui.Key.y):
+            self.app.redo()
+        elif ctrl and imgui.is_key_pressed(imgui.Key.s):
+            self._save()
+        elif ctrl and imgui.is_key_pressed(imgui.Key.o):
+            open_dialog(self.ui.dialog, "photo", "Open photo", PHOTO_EXTENSIONS)
+        elif ctrl and imgui.is_key_pressed(imgui.Key.q):
+            self.ui.quit_requested = True
+        elif imgui.is_key_pressed(imgui.Key.delete) and self.app.selection.capture:
+            self.app.remove_capture(self.app.selection.capture)
+
+    def _save(self) -> None:
+        if self.app.project_folder is None:
+            open_dialog(self.ui.dialog, "project_save", "Save project as", (), name="my_garment.fabric")
+        elif self.app.save_project(self.app.project_folder):
+            self.recent.add(self.app.project_folder)
+
+    def _dialog(self) -> None:
+        d = self.ui.dialog
+        purpose = d.purpose
+        path = draw_file_dialog(d, [str(r) for r in self.recent.items()] if purpose == "project_open" else ())
+        if path is None:
+            return
+        app, ui = self.app, self.ui
+        if purpose == "photo":
+            app.open_photo(path)
+        elif purpose == "garment":
+            app.set_garment_file(path)
+        elif purpose == "project_open":
+            if app.open_project(path):
+                self.recent.add(path)
+        elif purpose == "project_save":
+            if app.save_project(path):
+                self.recent.add(path)
+        elif purpose == "glb":
+            app.export_glb(path, mode=ui.export_mode, bake_size=int(ui.export_bake))
+        elif purpose == "texture_set":
+            app.export_texture_set(path, app.selection.capture, preset=ui.export_preset, bits=int(ui.export_bits),
+                                   fmt=ui.export_format, normal_convention="directx" if ui.export_directx else None)
+
+    def _status_bar(self) -> None:
+        vp = imgui.get_main_viewport()
+        height = imgui.get_frame_height() + 6
+        imgui.set_next_window_pos(imgui.ImVec2(vp.pos.x, vp.pos.y + vp.size.y - height))
+        imgui.set_next_window_size(imgui.ImVec2(vp.size.x, height))
+        flags = (imgui.WindowFlags_.no_decoration | imgui.WindowFlags_.no_move | imgui.WindowFlags_.no_docking
+                 | imgui.WindowFlags_.no_saved_settings | imgui.WindowFlags_.no_focus_on_appearing
+                 | imgui.WindowFlags_.no_nav)
+        imgui.begin("##status", None, flags)
+        progress = self.app.worker.progress()
+        if progress is not None:
+            frac = progress.done / progress.total if progress.total else 0.0
+            imgui.progress_bar(frac, imgui.ImVec2(220, 0), f"{progress.label} · {progress.stage}")
+            imgui.same_line()
+            if imgui.small_button("Cancel##job"):
+                self.app.worker.cancel(lambda j: j.id == progress.job_id)
+            imgui.same_line()
+        msgs = self.app.messages
+        if msgs:
+            m = msgs[-1]
+            colour = {"error": imgui.ImVec4(1, 0.45, 0.45, 1), "warning": imgui.ImVec4(1, 0.8, 0.4, 1)}.get(
+                m.level, imgui.ImVec4(0.8, 0.8, 0.8, 1))
+            imgui.text_colored(colour, m.text.splitlines()[0][:160])
+            if imgui.is_item_hovered():
+                imgui.set_tooltip("\n".join(f"[{x.level}] {x.text.splitlines()[0]}" for x in msgs[-12:]))
+            imgui.same_line()
+        imgui.set_cursor_pos_x(max(imgui.get_cursor_pos_x(), vp.size.x - 120))
+        imgui.text_disabled(f"{self.ui.fps:5.1f} fps")
+        imgui.end()
+
+    def _recovery_popup(self) -> None:
+        if not self.recoverable:
+            return
+        imgui.open_popup("Recover unsaved work?")
+        opened, _ = imgui.begin_popup_modal("Recover unsaved work?", None, imgui.WindowFlags_.always_auto_resize)
+        if not opened:
+            return
+        cand = self.recoverable[0]
+        when = time.strftime("%Y-%m-%d %H:%M", time.localtime(cand.saved_at))
+        imgui.text(f"FabricDiffusion did not close cleanly. An autosave from {when} is available "
+                   f"({cand.photo_name or 'no photo'}, {cand.captures} capture(s)).")
+        if imgui.button("Recover"):
+            from .project_files import recover
+            try:
+                doc, store = recover(cand)
+                self.app.store = store
+                self.app._replace_document(doc)
+                self.app.history.reset(self.app.doc)
+                self.app.say("Recovered the autosaved document")
+            except Exception as exc:  # a damaged autosave must not stop the app from starting
+                self.app.say(f"Could not recover: {exc}", "error")
+            self.recoverable = []
+            imgui.close_current_popup()
+        imgui.same_line()
+        if imgui.button("Discard"):
+            from .project_files import discard_recoverable
+            discard_recoverable(cand)
+            self.recoverable = []
+            self.app.load_sample()
+            imgui.close_current_popup()
+        imgui.end_popup()
+
+    def _autosave(self) -> None:
+        try:
+            self.autosaver.maybe_save(self.app.doc, self.app.store)
+        except Exception as exc:  # autosave must never take the app down; say it once
+            if not getattr(self, "_autosave_warned", False):
+                self.app.say(f"Autosave failed: {exc}", "warning")
+                self._autosave_warned = True
+
+
+def run_desktop(args) -> int:
+    app = DesktopApp(args.width, args.height, sample=not args.empty)
+    for path in args.open or ():
+        app.app.open_any(path)
+    app.run()
+    return 0

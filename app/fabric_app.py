@@ -1,0 +1,681 @@
+"""The app: one document, its undo history and pixels, the worker thread, the garment renderer, and every
+action a designer can take (the UI's buttons and the tests call the same methods). Only the main thread
+calls in here; results from the worker arrive through `poll_jobs` once per frame."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from inference.extraction import ExtractionError, ExtractOptions
+from inference.region import Region
+from renderer.assets import ASSETS_DIR, DEFAULT_GARMENT, DEFAULT_MATERIAL, DEFAULT_TILE_CM, bundled_environments
+from renderer.environment import load_environment
+from renderer.garment import Garment, load_garment
+from renderer.render_settings import RenderSettings
+from renderer.scene_renderer import GarmentRenderer
+from renderer.texture_set import load_texture_set
+
+from .document import Capture, CaptureSettings, Document, PanelState, PrintPlacement
+from .history import History
+from .jobs import Job, JobOutcome, Worker
+from .results import ResultStore, RunResult
+from .scene_looks import SceneLooks
+from .viewport import OrbitView
+
+SAMPLE_PHOTO = ASSETS_DIR / "photos" / "sample_tee_check.png"
+PHOTO_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".hdr", ".webp", ".bmp")
+GARMENT_EXTENSIONS = (".obj", ".glb", ".gltf", ".ply")
+
+
+@dataclass
+class Message:
+    text: str
+    level: str = "info"          # 'info', 'warning', 'error'
+    time: float = field(default_factory=time.monotonic)
+
+
+@dataclass
+class Selection:
+    capture: str = ""            # capture id
+    panel: str = ""              # panel name
+    print_index: int = -1        # index into the selected panel's prints
+
+
+class FabricApp:
+    def __init__(self, ctx, viewport_size=(800, 640), samples: int = 4, state_dir: Path | None = None):
+        self.ctx = ctx
+        self.doc = Document()
+        self.history = History(self.doc.to_dict())
+        self.store = ResultStore()
+        self.worker = Worker()
+        self.selection = Selection()
+        self.messages: list[Message] = []
+        self.view = OrbitView()
+        self.project_folder: Optional[Path] = None
+        self.state_dir = state_dir
+        self.photo: Optional[np.ndarray] = None          # HxWx3 float32 sRGB
+        self.photo_version = 0                           # bumps when the photo pixels change (UI re-uploads)
+        self.mask: Optional[np.ndarray] = None           # HxW bool garment mask
+        self.mask_version = 0
+        self.environments = bundled_environments()
+        self._env_cache: dict[str, object] = {}
+        self._loaded_env = ""
+        self.renderer = GarmentRenderer(ctx, *viewport_size, samples=samples, output_dtype="f1")
+        default = load_texture_set(DEFAULT_MATERIAL, max_size=1024)
+        default.name = "Fabric048 (bundled)"
+        self.looks = SceneLooks(default)
+        self.garment: Optional[Garment] = None
+        self.render_count = 0
+        self.saved_listeners: list = []               # called after a save or an open (the autosaver resets)
+        self._last_signature = None
+        self._pending_print_moves = 0
+        self.set_garment_file("")
+
+    # ---- messages and history ----------------------------------------------------------------------------
+
+    def say(self, text: str, level: str = "info") -> None:
+        self.messages.append(Message(text, level))
+        del self.messages[:-50]
+
+    def commit(self, label: str, merge_key: str | None = None) -> None:
+        self.history.commit(self.doc, label, merge_key=merge_key)
+
+    def undo(self) -> None:
+        doc = self.history.undo()
+        if doc is not None:
+            self._replace_document(doc)
+
+    def redo(self) -> None:
+        doc = self.history.redo()
+        if doc is not None:
+            self._replace_document(doc)
+
+    def _replace_document(self, doc: Document) -> None:
+        photo_changed = doc.photo != self.doc.photo
+        garment_changed = doc.garment != self.doc.garment
+        strokes_changed = doc.strokes != self.doc.strokes
+        self.doc = doc
+        if photo_changed:
+            self._load_photo_pixels(doc.photo)
+        elif strokes_changed:
+            self.refresh_mask()
+        if garment_changed:
+            self._load_garment(doc.garment)
+        if self.selection.capture and doc.capture(self.selection.capture) is None:
+            self.selection.capture = ""
+
+    # ---- photo and mask ----------------------------------------------------------------------------------
+
+    def open_photo(self, path: str | Path) -> bool:
+        path = Path(path)
+        if not self._load_photo_pixels(str(path)):
+            return False
+        self.doc.photo = str(path)
+        self.doc.strokes.strokes = []
+        self.commit(f"Open photo {path.name}")
+        return True
+
+    def _load_photo_pixels(self, path: str) -> bool:
+        from inference.pipeline import load_photo
+        if not path:
+            self.photo, self.mask = None, None
+            self.photo_version += 1
+            self.mask_version += 1
+            return True
+        resolved = self.resolve_path(path)
+        try:
+            self.photo = load_photo(resolved)
+        except (ExtractionError, OSError, ValueError) as exc:
+            self.say(f"Could not open the photo: {exc}", "error")
+            return False
+        self.photo_version += 1
+        self.mask = None
+        self.mask_version += 1
+        self.refresh_mask()
+        return True
+
+    def resolve_path(self, path: str) -> str:
+        p = Path(path)
+        if not p.is_absolute() and self.project_folder is not None and (self.project_folder / p).exists():
+            return str(self.project_folder / p)
+        return str(p)
+
+    def refresh_mask(self) -> None:
+        """Re-run GrabCut (with the refine strokes) on the worker thread."""
+        if self.photo is None:
+            return
+        from inference.segmentation import garment_mask
+        image = self.photo
+        strokes = [([tuple(p) for p in s["points"]], float(s["radius"]), bool(s["foreground"]))
+                   for s in self.doc.strokes.strokes]
+        version = self.photo_version
+        self.worker.cancel(lambda j: j.kind == "mask")
+        self.worker.submit(Job("mask", "Garment mask", lambda progress, cancel: garment_mask(image, strokes=strokes),
+                               key={"photo_version": version}))
+
+    def add_stroke(self, points, radius: float, foreground: bool) -> None:
+        self.doc.strokes.strokes.append({"points": [[float(x), float(y)] for x, y in points],
+                                         "radius": float(radius), "foreground": bool(foreground)})
+        self.commit("Refine mask")
+        self.refresh_mask()
+
+    def clear_strokes(self) -> None:
+        if self.doc.strokes.strokes:
+            self.doc.strokes.strokes = []
+            self.commit("Clear mask strokes")
+            self.refresh_mask()
+
+    # ---- captures ----------------------------------------------------------------------------------------
+
+    def add_capture(self, kind: str, corners, quad: bool = False, settings: CaptureSettings | None = None,
+                    run: bool = True) -> Optional[Capture]:
+        if self.photo is None:
+            self.say("Open a photo first (File > Open photo, or drop one on the window).", "warning")
+            return None
+        corners = [[float(x), float(y)] for x, y in corners]
+        try:
+            region = self._region(corners, quad)
+            if not quad:
+                region, note = region.clipped_to(self.photo.shape[1], self.photo.shape[0])
+                if note:
+                    self.say(note, "warning")
+                corners = [[float(x), float(y)] for x, y in region.corners()]
+            region.validate(self.photo.shape[1], self.photo.shape[0])
+        except ExtractionError as exc:
+            self.say(f"That region cannot be captured: {exc}", "error")
+            return None
+        capture = self.doc.new_capture(kind, corners, quad, settings)
+        self.selection.capture = capture.id
+        if run:
+            self._queue_extraction(capture)
+        self.commit(f"Capture {capture.name}")
+        return capture
+
+    @staticmethod
+    def _region(corners, quad: bool) -> Region:
+        if quad:
+            return Region.from_quad(corners)
+        xs, ys = [p[0] for p in corners], [p[1] for p in corners]
+        return Region.box(min(xs), min(ys), max(xs) - min(xs), max(ys) - min(ys))
+
+    def move_capture(self, capture_id: str, corners, quad: Optional[bool] = None) -> None:
+        c = self.doc.capture(capture_id)
+        if c is None:
+            return
+        c.corners = [[float(x), float(y)] for x, y in corners]
+        if quad is not None:
+            c.quad = quad
+        self._queue_extraction(c)
+        self.commit(f"Move {c.name}")
+
+    def remove_capture(self, capture_id: str) -> None:
+        c = self.doc.capture(capture_id)
+        if c is None:
+            return
+        self.worker.cancel(lambda j: j.key.get("capture") == capture_id)
+        self.doc.remove_capture(capture_id)
+        if self.selection.capture == capture_id:
+            self.selection.capture = ""
+        self.commit(f"Delete {c.name}")
+
+    def edit_capture(self, capture_id: str, merge_key: str | None = None, rerun: bool = False, **changes) -> None:
+        c = self.doc.capture(capture_id)
+        if c is None:
+            return
+        for name, value in changes.items():
+            if name in CaptureSettings.__dataclass_fields__:
+                setattr(c.settings, name, value)
+            else:
+                setattr(c, name, value)
+        if rerun:
+            self._queue_extraction(c)
+        self.commit(f"Edit {c.name}", merge_key=merge_key)
+
+    def run_capture(self, capture_id: str) -> None:
+        c = self.doc.capture(capture_id)
+        if c is not None:
+            self._queue_extraction(c)
+            self.commit(f"Run {c.name}")
+
+    def cancel_capture(self, capture_id: str) -> None:
+        if self.worker.cancel(lambda j: j.key.get("capture") == capture_id):
+            self.say("Cancelling...")
+
+    def _queue_extraction(self, c: Capture) -> None:
+        self.worker.cancel(lambda j: j.kind == "extract" and j.key.get("capture") == c.id)
+        try:
+            options = ExtractOptions(backend=c.settings.backend, kind=c.kind, samples=int(c.settings.samples),
+                                     seed=int(c.settings.seed), steps=int(c.settings.steps),
+                                     guidance=float(c.settings.guidance),
+                                     checkpoint=c.settings.checkpoint or None, pbr=True)
+            region = self._region(c.corners, c.quad)
+        except ExtractionError as exc:
+            c.status, c.message = "failed", str(exc)
+            self.say(f"{c.name}: {exc}", "error")
+            return
+        run = self.doc.next_run
+        self.doc.next_run += 1
+        photo, mask, width_cm = self.photo, self.mask, (self.doc.garment_width_cm or None)
+        c.status, c.message = "queued", ""
+
+        def work(progress, cancel):
+            from inference.pipeline import extract
+            result = extract(photo, region, options, progress=progress, cancel=cancel, garment_mask=mask,
+                             garment_width_cm=width_cm)
+            return result
+
+        self.worker.submit(Job("extract", f"{c.name}: {options.backend}", work,
+                               key={"capture": c.id, "run": run, "options": options}))
+
+    def choose_candidate(self, capture_id: str, index: int) -> None:
+        c = self.doc.capture(capture_id)
+        result = self.store.get(c.run) if c and c.run else None
+        if result is None or not 0 <= index < len(result.candidates):
+            return
+        c.chosen = int(index)
+        self.commit(f"Pick sample {index + 1} of {c.name}")
+        if result.kind == "texture" and result.pbr_for(index) is None:
+            self._queue_pbr(c, result, index)
+
+    def _queue_pbr(self, c: Capture, result: RunResult, index: int) -> None:
+        from inference.pipeline import estimate_pbr
+        texture = result.candidates[index]
+        options = ExtractOptions(backend=c.settings.backend, kind="texture")
+        self.worker.submit(Job("pbr", f"{c.name}: PBR of sample {index + 1}",
+                               lambda progress, cancel: estimate_pbr(texture, options),
+                               key={"capture": c.id, "run": c.run, "index": index}))
+
+    # ---- worker results ----------------------------------------------------------------------------------
+
+    def poll_jobs(self) -> list[JobOutcome]:
+        outcomes = self.worker.collect()
+        for o in outcomes:
+            if o.job.kind == "mask":
+                self._mask_arrived(o)
+            elif o.job.kind == "extract":
+                self._extraction_arrived(o)
+            elif o.job.kind == "pbr":
+                if o.status == "done":
+                    self.store.add_pbr(o.job.key["run"], o.job.key["index"], o.result)
+                elif o.status == "failed":
+                    self.say(f"PBR estimation failed: {o.message}", "error")
+        self._running_status()
+        return outcomes
+
+    def _running_status(self) -> None:
+        progress = self.worker.progress()
+        if progress is not None:
+            for c in self.doc.captures:
+                if c.status == "queued" and progress.label.startswith(f"{c.name}:"):
+                    c.status = "running"
+
+    def _mask_arrived(self, o: JobOutcome) -> None:
+        if o.status == "done" and o.job.key.get("photo_version") == self.photo_version:
+            self.mask = np.asarray(o.result, bool)
+            self.mask_version += 1
+        elif o.status == "failed":
+            self.say(f"The garment mask failed: {o.message}", "warning")
+
+    def _extraction_arrived(self, o: JobOutcome) -> None:
+        key = o.job.key
+        c = self.doc.capture(key["capture"])
+        if c is None:
+            return
+        if o.status != "done":
+            if o.status == "failed":
+                self.say(f"{c.name}: {o.message.splitlines()[0] if o.message else 'failed'}", "error")
+            # A superseded job (the capture was moved or re-run) says nothing.
+            if not any(j.key.get("capture") == c.id for j in self.worker.queued()):
+                self._set_in_history(c.id, status=o.status, message=o.message)
+            return
+        ex = o.result
+        kind = key["options"].kind
+        result = RunResult(kind=kind, candidates=ex.candidates, crop=ex.crop,
+                           info={"timings": ex.timings, "confidence": ex.confidence, "backend": key["options"].backend})
+        if kind == "texture" and ex.pbr is not None:
+            result.pbr[ex.chosen] = ex.pbr
+        if kind == "print":
+            from inference.print_alpha import print_from_generated
+            result.prints[ex.chosen] = ex.print_rgba
+            for k, cand in enumerate(ex.candidates):
+                if k not in result.prints:
+                    result.prints[k] = print_from_generated(cand, rule=key["options"].alpha_rule,
+                                                            threshold=key["options"].alpha_threshold)
+        self.store.put(key["run"], result)
+        scale = ex.tile_scale
+        fields = dict(run=key["run"], status="done", message="", chosen=int(ex.chosen),
+                      scale_cm=None if scale is None else [round(scale.width_cm, 3), round(scale.height_cm, 3),
+                                                           round(scale.sigma_cm, 3)],
+                      scale_method="" if scale is None else scale.method)
+        self._set_in_history(c.id, **fields)
+        total = sum(ex.timings.values())
+        self.say(f"{c.name}: {len(ex.candidates)} sample(s) in {total:.2f} s ({key['options'].backend})")
+
+    def _set_in_history(self, capture_id: str, **fields) -> None:
+        """A job's result belongs to the capture that asked for it: write it into the live document and into
+        every undo snapshot holding that capture's pending state, so undo/redo never resurrects 'queued'."""
+        c = self.doc.capture(capture_id)
+        if c is not None:
+            for k, v in fields.items():
+                setattr(c, k, v)
+
+        def patch(snapshot: dict) -> None:
+            for cd in snapshot.get("captures", []):
+                if cd.get("id") == capture_id and cd.get("status") in ("queued", "running", "new"):
+                    cd.update(fields)
+
+        self.history.rewrite(patch)
+
+    # ---- garment and panels ------------------------------------------------------------------------------
+
+    def set_garment_file(self, path: str) -> bool:
+        if not self._load_garment(path):
+            return False
+        if self.doc.garment != path:
+            self.doc.garment = path
+            self.commit(f"Open garment {Path(path).name if path else 'default'}")
+        return True
+
+    def _load_garment(self, path: str) -> bool:
+        try:
+            garment = load_garment(self.resolve_path(path) if path else DEFAULT_GARMENT)
+            self.renderer.set_garment(garment)
+        except (ValueError, OSError) as exc:
+            self.say(f"Could not open the garment: {exc}", "error")
+            return False
+        self.garment = garment
+        for p in garment.panels:
+            if p.name not in self.doc.panels:
+                self.doc.panels[p.name] = PanelState(tiling=self._default_tiling())
+        self.view.frame_all()
+        self._last_signature = None
+        if garment.unwrapped:
+            self.say(f"{garment.name} had no UVs: unwrapped with xatlas into {len(garment.panels)} panels")
+        return True
+
+    @staticmethod
+    def _default_tiling():
+        from .document import PanelTiling
+        return PanelTiling(width_cm=DEFAULT_TILE_CM[0], height_cm=DEFAULT_TILE_CM[1])
+
+    @property
+    def panel_names(self) -> list[str]:
+        return [p.name for p in self.garment.panels] if self.garment else []
+
+    def assign(self, panel_names, capture_id: str) -> None:
+        names = [panel_names] if isinstance(panel_names, str) else list(panel_names)
+        for n in names:
+            self.doc.panel(n).material = capture_id
+        c = self.doc.capture(capture_id)
+        self.commit(f"Use {c.name if c else 'default fabric'} on {len(names)} panel(s)")
+
+    def set_tiling(self, panel_name: str, merge_key: str | None = None, **changes) -> None:
+        t = self.doc.panel(panel_name).tiling
+        if "width_cm" in changes and t.linked and "height_cm" not in changes and t.width_cm > 0:
+            changes["height_cm"] = t.height_cm * float(changes["width_cm"]) / t.width_cm
+        elif "height_cm" in changes and t.linked and "width_cm" not in changes and t.height_cm > 0:
+            changes["width_cm"] = t.width_cm * float(changes["height_cm"]) / t.height_cm
+        for k, v in changes.items():
+            if k in ("width_cm", "height_cm"):
+                v = float(np.clip(v, 0.1, 500.0))
+            setattr(t, k, v)
+        self.commit(f"Tiling of {panel_name}", merge_key=merge_key)
+
+    def scale_from_photo(self, panel_names) -> bool:
+        """Set the panels' tile size from their material's silhouette-based estimate."""
+        names = [panel_names] if isinstance(panel_names, str) else list(panel_names)
+        done = 0
+        for n in names:
+            c = self.doc.capture(self.doc.panel(n).material)
+            if c is None or not c.scale_cm:
+                continue
+            t = self.doc.panel(n).tiling
+            t.width_cm, t.height_cm = float(c.scale_cm[0]), float(c.scale_cm[1])
+            done += 1
+        if done:
+            self.commit(f"Scale from photo on {done} panel(s)")
+        else:
+            self.say("No estimate yet: the panel's material has no scale from the photo.", "warning")
+        return bool(done)
+
+    def add_print(self, panel_name: str, capture_id: str, center_cm=None, width_cm: float = 12.0) -> None:
+        from renderer.material import PanelLook
+        state = self.doc.panel(panel_name)
+        if len(state.prints) >= PanelLook.MAX_PRINTS:
+            self.say(f"A panel holds at most {PanelLook.MAX_PRINTS} prints.", "warning")
+            return
+        if center_cm is None:
+            panel = self.garment.panels[self.garment.panel_index(panel_name)]
+            w, h = panel.size_cm
+            center_cm = [w / 2, h / 2]
+        state.prints.append(PrintPlacement(capture_id, [float(center_cm[0]), float(center_cm[1])], float(width_cm)))
+        self.selection.panel, self.selection.print_index = panel_name, len(state.prints) - 1
+        self.commit(f"Place print on {panel_name}")
+
+    def edit_print(self, panel_name: str, index: int, merge_key: str | None = None, **changes) -> None:
+        prints = self.doc.panel(panel_name).prints
+        if 0 <= index < len(prints):
+            for k, v in changes.items():
+                setattr(prints[index], k, v)
+            self.commit(f"Edit print on {panel_name}", merge_key=merge_key)
+
+    def move_print_to(self, panel_name: str, index: int, target_panel: str, center_cm) -> None:
+        prints = self.doc.panel(panel_name).prints
+        if not 0 <= index < len(prints):
+            return
+        placement = prints[index]
+        placement.center_cm = [float(center_cm[0]), float(center_cm[1])]
+        if target_panel != panel_name:
+            target = self.doc.panel(target_panel).prints
+            from renderer.material import PanelLook
+            if len(target) >= PanelLook.MAX_PRINTS:
+                return
+            prints.pop(index)
+            target.append(placement)
+            self.selection.panel, self.selection.print_index = target_panel, len(target) - 1
+        self.commit("Move print", merge_key="move-print")
+
+    def remove_print(self, panel_name: str, index: int) -> None:
+        prints = self.doc.panel(panel_name).prints
+        if 0 <= index < len(prints):
+            prints.pop(index)
+            self.selection.print_index = -1
+            self.commit(f"Remove print from {panel_name}")
+
+    def panel_cm_at(self, panel_index: int, uv) -> list[float]:
+        panel = self.garment.panels[panel_index]
+        return [float((uv[0] - panel.uv_min[0]) * panel.cm_per_uv), float((uv[1] - panel.uv_min[1]) * panel.cm_per_uv)]
+
+    # ---- environment and view ----------------------------------------------------------------------------
+
+    def set_view(self, merge_key: str | None = None, **changes) -> None:
+        for k, v in changes.items():
+            setattr(self.doc.view, k, v)
+        self.commit("View", merge_key=merge_key or "view:" + ",".join(sorted(changes)))
+
+    def environment_path(self, name: str) -> Optional[Path]:
+        for p in self.environments:
+            if p.stem == name or p.stem.startswith(name + "_") or str(p) == name:
+                return p
+        p = Path(name)
+        return p if p.exists() else None
+
+    def _sync_environment(self) -> None:
+        name = self.doc.view.environment
+        if name == self._loaded_env:
+            return
+        path = self.environment_path(name)
+        if path is None:
+            self.say(f"Environment '{name}' not found; using {self.environments[0].stem}", "warning")
+            self.doc.view.environment = name = self.environments[0].stem
+            path = self.environments[0]
+        try:
+            env = self._env_cache.get(str(path)) or load_environment(path)
+        except (ValueError, OSError) as exc:
+            self.say(f"Could not load the environment: {exc}", "error")
+            self._loaded_env = name
+            return
+        self._env_cache[str(path)] = env
+        self.renderer.set_environment(env)
+        self._loaded_env = name
+
+    def render_settings(self) -> RenderSettings:
+        v = self.doc.view
+        return RenderSettings(exposure=float(v.exposure), env_rotation_deg=float(v.rotation_deg),
+                              env_exposure=float(v.env_exposure), background=v.background)
+
+    def camera(self):
+        return self.view.camera(*self.garment.bounds)
+
+    def render_viewport(self, width: int, height: int, force: bool = False):
+        """Bring the renderer up to date and draw if anything visible changed; returns the image texture."""
+        self._sync_environment()
+        looks = self.looks.looks(self.doc, self.store, self.panel_names)
+        for i, look in enumerate(looks):
+            self.renderer.set_look(i, look)
+        self.renderer.resize(width, height)
+        v = self.doc.view
+        signature = (self.view.signature(), (width, height), self._loaded_env, v.rotation_deg, v.env_exposure,
+                     v.exposure, v.background, id(self.garment),
+                     tuple((lk.material.uid, lk.material.normal_scale, lk.tiling.tile_width_cm, lk.tiling.tile_height_cm,
+                            lk.tiling.rotation_deg, lk.tiling.offset_cm,
+                            tuple((d.uid, d.center_cm, d.size_cm, d.rotation_deg, d.opacity) for d in lk.prints))
+                           for lk in looks))
+        if force or signature != self._last_signature:
+            self.renderer.render_offscreen(self.camera(), self.render_settings())
+            self.render_count += 1
+            self._last_signature = signature
+            self.renderer.forget_unused_textures()
+        return self.renderer.output_texture
+
+    def pick(self, x: float, y: float, width: int, height: int):
+        """(panel index or -1, panel name, uv) under viewport pixel (x, y)."""
+        index, _, uv = self.renderer.pick(self.camera(), x, y, width, height)
+        name = self.garment.panels[index].name if 0 <= index < len(self.garment.panels) else ""
+        return index, name, uv
+
+    # ---- files -------------------------------------------------------------------------------------------
+
+    def save_project(self, folder: str | Path) -> bool:
+        from .project_files import ProjectError, save_project
+        try:
+            path = save_project(folder, self.doc, self.store)
+        except (ProjectError, OSError) as exc:
+            self.say(f"Could not save: {exc}", "error")
+            return False
+        self.project_folder = Path(path)
+        self.doc.photo = self._saved_photo_name(path) or self.doc.photo
+        self.history.mark_saved()
+        for listener in self.saved_listeners:
+            listener()
+        self.say(f"Saved {path}")
+        return True
+
+    @staticmethod
+    def _saved_photo_name(folder) -> str:
+        try:
+            return json.loads((Path(folder) / "project.json").read_text())["document"]["photo"]
+        except (OSError, KeyError, ValueError):
+            return ""
+
+    def open_project(self, folder: str | Path) -> bool:
+        from .project_files import ProjectError, open_project
+        try:
+            doc, store = open_project(folder)
+        except (ProjectError, OSError) as exc:
+            self.say(f"Could not open the project: {exc}", "error")
+            return False
+        self.worker.cancel()
+        self.project_folder = Path(folder)
+        self.store = store
+        old = self.doc
+        self.doc = Document()
+        self._replace_document(doc)
+        if old.garment == doc.garment:
+            self._load_garment(doc.garment)
+        self.history.reset(self.doc)
+        for listener in self.saved_listeners:
+            listener()
+        self.say(f"Opened {folder}")
+        return True
+
+    def export_glb(self, path: str | Path, mode: str = "auto", bake_size: int = 2048):
+        from .export import ExportError, export_glb
+        looks = self.looks.looks(self.doc, self.store, self.panel_names)
+        try:
+            report = export_glb(path, self.garment, looks, mode=mode, bake_size=bake_size)
+        except (ExportError, OSError) as exc:
+            self.say(f"Export failed: {exc}", "error")
+            return None
+        self.say(f"Exported {report.path} ({report.mode})")
+        for w in report.warnings:
+            self.say(w, "warning")
+        return report
+
+    def export_texture_set(self, folder: str | Path, capture_id: str, preset: str = "blender", bits: int = 8,
+                           fmt: str = "png", normal_convention: str | None = None):
+        from .export import ExportError, export_texture_set
+        c = self.doc.capture(capture_id)
+        material = self.looks.material(self.doc, self.store, capture_id) if c else None
+        if c is None or material is self.looks.default_material:
+            self.say("Pick a fabric capture that has finished to export its texture set.", "warning")
+            return None
+        try:
+            report = export_texture_set(folder, c.name.replace(" ", "_"), material, preset=preset, bits=bits,
+                                        fmt=fmt, normal_convention=normal_convention)
+        except (ExportError, OSError) as exc:
+            self.say(f"Export failed: {exc}", "error")
+            return None
+        self.say(f"Exported {c.name} to {report.path} ({preset})")
+        return report
+
+    def open_any(self, path: str | Path) -> bool:
+        """What a dropped file means: a photo, a garment or a project folder."""
+        p = Path(path)
+        if p.is_dir() and (p / "project.json").exists():
+            return self.open_project(p)
+        if p.suffix.lower() in PHOTO_EXTENSIONS:
+            return self.open_photo(p)
+        if p.suffix.lower() in GARMENT_EXTENSIONS:
+            return self.set_garment_file(str(p))
+        self.say(f"Cannot open {p.name}: not a photo ({', '.join(PHOTO_EXTENSIONS)}), a garment "
+                 f"({', '.join(GARMENT_EXTENSIONS)}) or a project folder", "error")
+        return False
+
+    # ---- the embedded default ----------------------------------------------------------------------------
+
+    def load_sample(self) -> Optional[Capture]:
+        """The bundled product photo with one capture on its check fabric, to be used on every panel."""
+        meta = json.loads(SAMPLE_PHOTO.with_suffix(".json").read_text())
+        if not self.open_photo(SAMPLE_PHOTO):
+            return None
+        x, y, w, h = meta["crop_box_xywh"]
+        c = self.add_capture("texture", [[x, y], [x + w, y], [x + w, y + h], [x, y + h]])
+        if c is not None:
+            self.assign(self.panel_names, c.id)
+            self._apply_scale_when_ready = c.id
+        return c
+
+    _apply_scale_when_ready = ""
+
+    def update(self) -> None:
+        """Once per frame, before drawing: results in, deferred actions."""
+        self.poll_jobs()
+        cid = self._apply_scale_when_ready
+        if cid:
+            c = self.doc.capture(cid)
+            if c is None or c.status in ("failed", "cancelled"):
+                self._apply_scale_when_ready = ""
+            elif c.status == "done":
+                self._apply_scale_when_ready = ""
+                self.scale_from_photo([n for n in self.panel_names if self.doc.panel(n).material == cid])
+
+    def close(self) -> None:
+        self.worker.stop()
+        self.renderer.release()

@@ -1,0 +1,62 @@
+"""numpy images → GL textures the UI can show (imgui.image wants a GL texture name). Cached by a key the
+caller chooses (what the pixels depend on), so a thumbnail is uploaded once, and released when unused."""
+
+from __future__ import annotations
+
+import numpy as np
+
+MAX_SIDE = 4096
+
+
+def to_rgba8(image: np.ndarray) -> np.ndarray:
+    a = np.asarray(image)
+    if a.dtype != np.uint8:
+        a = np.round(np.clip(np.nan_to_num(a.astype(np.float32)), 0, 1) * 255).astype(np.uint8)
+    if a.ndim == 2:
+        a = a[:, :, None]
+    if a.shape[2] == 1:
+        a = np.repeat(a, 3, axis=2)
+    if a.shape[2] == 3:
+        a = np.concatenate([a, np.full(a.shape[:2] + (1,), 255, np.uint8)], axis=2)
+    return np.ascontiguousarray(a[:, :, :4])
+
+
+def fit(image: np.ndarray, max_side: int) -> np.ndarray:
+    import cv2
+    h, w = image.shape[:2]
+    s = max(h, w) / max_side
+    if s <= 1:
+        return image
+    return cv2.resize(image, (max(1, round(w / s)), max(1, round(h / s))), interpolation=cv2.INTER_AREA)
+
+
+class ImageTextures:
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self._cache: dict = {}
+        self._used: set = set()
+
+    def get(self, key, make_pixels, max_side: int = MAX_SIDE, repeat: bool = False) -> tuple[int, tuple[int, int]]:
+        """(GL texture name, (width, height)) for key; make_pixels() is called only on a miss."""
+        self._used.add(key)
+        hit = self._cache.get(key)
+        if hit is None:
+            pixels = to_rgba8(fit(np.asarray(make_pixels()), max_side))
+            h, w = pixels.shape[:2]
+            tex = self.ctx.texture((w, h), 4, pixels.tobytes())
+            tex.build_mipmaps()
+            tex.filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
+            tex.repeat_x = tex.repeat_y = repeat
+            hit = self._cache[key] = (tex, (w, h))
+        return hit[0].glo, hit[1]
+
+    def end_frame(self) -> None:
+        """Release what was not shown this frame (a closed list, a replaced photo)."""
+        for key in [k for k in self._cache if k not in self._used]:
+            self._cache.pop(key)[0].release()
+        self._used.clear()
+
+    def release(self) -> None:
+        for tex, _ in self._cache.values():
+            tex.release()
+        self._cache.clear()

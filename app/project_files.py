@@ -1,0 +1,862 @@
+"""A project on disk, autosave with crash recovery, and the recent-projects list.
+
+A project is one folder:
+
+    project.json                 format and version, the Document dict, an index of the runs saved
+    photo.<ext>                  a copy of the photo (the document names it by this relative name)
+    runs/<run>/                  one ResultStore entry as plain images:
+        candidate_<k>.png        sRGB, 8-bit
+        pbr_<k>_albedo.png       sRGB, 8-bit         pbr_<k>_normal.png     encoded normal, 16-bit
+        pbr_<k>_roughness.png    16-bit              pbr_<k>_metallic.png   8-bit
+        pbr_<k>_height.png       16-bit (when the maps have one)
+        print_<k>.png            RGBA straight alpha, 8-bit
+        crop.png                 what the backend saw, 8-bit
+        info.json                RunResult.info
+
+Why a whole-folder swap: a save is written into a hidden sibling folder and renamed into place, so a crash
+at any moment leaves the old project or the new one, never a mix of both; opening a folder finishes or
+undoes a swap a crash cut short. Runs never change once made, so a save hard-links the files of runs it
+already wrote (or read) instead of encoding their pixels again, which keeps saves and autosaves fast.
+
+Autosave is the same save into a per-session folder with a lock file naming the process; a folder whose
+process is gone is what a crashed session left behind, and can be recovered.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import re
+import secrets
+import shutil
+import socket
+import tempfile
+import threading
+import time
+import weakref
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from inference.extraction import PBRMaps
+from inference.jsonable import jsonable
+from renderer.image_io import ImageReadError, read_image, to_grey, to_rgb, write_image
+
+from .document import Document
+from .results import ResultStore, RunResult
+
+FORMAT = "fabricdiffusion-project"
+FORMAT_VERSION = 1
+PROJECT_JSON = "project.json"
+RUNS_DIR = "runs"
+DURABLE = True          # fsync what a save wrote before swapping it in (a power cut then keeps a whole project)
+
+
+class ProjectError(ValueError):
+    """A project that cannot be opened or saved; the message says which folder and what to do."""
+
+
+# ================================================================================================
+# saving
+# ================================================================================================
+
+def save_project(folder: str | os.PathLike, doc: Document, store: ResultStore, runs: set[int] | None = None,
+                 *, photo_base: str | os.PathLike | None = None) -> Path:
+    """Write doc and the pixels of `runs` (default: the runs doc's captures hold) as the project `folder`.
+
+    The photo is copied in as photo.<ext> and project.json names it by that relative name. A relative
+    doc.photo is looked up in photo_base (default: the project last opened or saved here), then in `folder`.
+    Returns the folder's absolute path. Raises ProjectError; on any failure the old project is untouched.
+    """
+    folder = _absolute(folder)
+    doc_dict = doc.to_dict()
+    wanted = _runs_of(doc_dict) if runs is None else {int(r) for r in runs}
+    available = store.runs()
+    results = {r: available[r] for r in sorted(wanted) if r in available}
+    base = _absolute(photo_base) if photo_base is not None else _last_project.get()
+    doc_dict["photo"] = _resolve_photo(doc_dict.get("photo", ""), base, folder)
+    _save(folder, doc_dict, results)
+    _last_project.set(folder)
+    return folder
+
+
+def _save(folder: Path, doc_dict: dict, results: dict[int, RunResult]) -> None:
+    try:
+        with _folder_lock(folder):
+            _settle(folder)
+            if folder.exists() and not folder.is_dir():
+                raise ProjectError(f"{folder}: is a file; choose a folder to save the project in")
+            if folder.is_dir() and not (folder / PROJECT_JSON).is_file() and any(folder.iterdir()):
+                raise ProjectError(f"{folder}: the folder is not empty and is not a FabricDiffusion project; "
+                                   "choose an empty or new folder")
+            folder.parent.mkdir(parents=True, exist_ok=True)
+            staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.new-{os.getpid()}-", dir=folder.parent))
+            try:
+                written = _write_project(staging, folder, doc_dict, results)
+                _swap_in(staging, folder)
+            finally:
+                if staging.exists():
+                    shutil.rmtree(staging, ignore_errors=True)
+            _registry.replace_folder(folder, written)
+    except OSError as exc:
+        raise ProjectError(f"could not save the project {folder}: {exc.strerror or exc}"
+                           f"{' (' + exc.filename + ')' if isinstance(exc.filename, str) else ''}") from exc
+
+
+def _write_project(staging: Path, old: Path, doc_dict: dict,
+                   results: dict[int, RunResult]) -> list[tuple[np.ndarray, int, str]]:
+    """Everything into `staging`, project.json last: its presence marks the folder complete."""
+    old_meta = _read_json_quietly(old / PROJECT_JSON)
+    photo_name, photo_source = _write_photo(staging, old, old_meta, doc_dict.get("photo", ""))
+    doc_dict = dict(doc_dict, photo=photo_name)
+    index, written = {}, []
+    for run, result in results.items():
+        rel_dir = f"{RUNS_DIR}/{run}"
+        (staging / rel_dir).mkdir(parents=True)
+        entry = {"kind": result.kind, "candidates": len(result.candidates),
+                 "pbr": {str(k): {"height": m.height is not None} for k, m in sorted(result.pbr.items())},
+                 "prints": sorted(int(k) for k in result.prints), "crop": result.crop is not None, "files": []}
+        for name, pixels, bits in _run_images(result):
+            rel = f"{rel_dir}/{name}"
+            if not _reuse(pixels, bits, staging / rel, prefer=old):
+                _encode(staging / rel, pixels, bits)
+                _fsync(staging / rel)
+            written.append((pixels, bits, rel))
+            entry["files"].append(name)
+        _write_json_atomic(staging / rel_dir / "info.json", jsonable(result.info))
+        entry["files"].append("info.json")
+        _fsync(staging / rel_dir)
+        index[str(run)] = entry
+    meta = {"format": FORMAT, "version": FORMAT_VERSION, "saved_at": time.time(),
+            "photo_source": photo_source, "document": jsonable(doc_dict), "runs": index}
+    _write_json_atomic(staging / PROJECT_JSON, meta)
+    _fsync(staging)
+    return written
+
+
+def _run_images(result: RunResult) -> list[tuple[str, np.ndarray, int]]:
+    """(file name, pixels, bits) of every image a run is saved as."""
+    images = [(f"candidate_{k}.png", c) for k, c in enumerate(result.candidates)]
+    for k, maps in sorted(result.pbr.items()):
+        images += [(f"pbr_{k}_albedo.png", maps.albedo), (f"pbr_{k}_normal.png", maps.normal),
+                   (f"pbr_{k}_roughness.png", maps.roughness), (f"pbr_{k}_metallic.png", maps.metallic)]
+        if maps.height is not None:
+            images.append((f"pbr_{k}_height.png", maps.height))
+    images += [(f"print_{k}.png", rgba) for k, rgba in sorted(result.prints.items())]
+    if result.crop is not None:
+        images.append(("crop.png", result.crop))
+    return [(name, pixels, _bits_of(name)) for name, pixels in images]
+
+
+def _encode(path: Path, pixels: np.ndarray, bits: int) -> None:
+    write_image(path, pixels, bits=bits)        # RGBA prints keep straight alpha (renderer.image_io)
+
+
+def _read_straight_rgba(path: Path) -> np.ndarray:
+    return _to_rgba(read_image(path))
+
+
+def _bits_of(name: str) -> int:
+    """16 bits where 8 would band: normals and the linear maps; colour is fine at 8."""
+    return 16 if name.endswith(("_normal.png", "_roughness.png", "_height.png")) else 8
+
+
+def _write_photo(staging: Path, old: Path, old_meta: Optional[dict], photo: str) -> tuple[str, Optional[dict]]:
+    """Copy the photo in as photo.<ext>; returns that name and where it came from (path, size, mtime) so
+    the next save can reuse the old copy instead of copying again, even after the original is gone."""
+    if not photo:
+        return "", None
+    source = Path(photo)
+    old_source = (old_meta or {}).get("photo_source") if isinstance(old_meta, dict) else None
+    old_name = _dict_get(old_meta, "document", "photo")
+    old_copy = old / old_name if isinstance(old_name, str) and old_name else None
+    name = "photo" + source.suffix.lower()
+    same_as_before = isinstance(old_source, dict) and old_source.get("path") == str(source)
+    if source.is_file():
+        stat = source.stat()
+        record = {"path": str(source), "size": stat.st_size, "mtime_ns": stat.st_mtime_ns}
+        if (same_as_before and old_copy is not None and old_copy.is_file()
+                and (old_source.get("size"), old_source.get("mtime_ns")) == (stat.st_size, stat.st_mtime_ns)
+                and _link(old_copy, staging / name)):
+            return name, record
+        if source.name.startswith("photo.") and (source.parent / PROJECT_JSON).is_file():
+            # a project's own copy: never edited in place, so a link is as good as a copy
+            if not _link(source, staging / name):
+                shutil.copyfile(source, staging / name)
+        else:
+            # the user's original: copy it, so editing it later cannot change the project
+            shutil.copyfile(source, staging / name)
+        _fsync(staging / name)
+        return name, record
+    if same_as_before and old_copy is not None and old_copy.is_file() and _link(old_copy, staging / name):
+        return name, old_source
+    raise ProjectError(f"the photo {source} is missing, so the project cannot include it; "
+                       "open the photo again or choose another")
+
+
+def _resolve_photo(photo: str, base: Optional[Path], folder: Path) -> str:
+    """An absolute path for doc.photo (or '' for none): relative names belong to the project the document
+    came from, which is `base` when known, else the folder being saved to."""
+    if not photo:
+        return ""
+    p = Path(photo).expanduser()
+    if p.is_absolute():
+        return str(p)
+    for root in (base, folder, Path.cwd()):
+        if root is not None and (root / p).is_file():
+            return str(_absolute(root / p))
+    return str(_absolute((base or folder) / p))
+
+
+def _swap_in(staging: Path, folder: Path) -> None:
+    """Replace `folder` by `staging` with two renames; on failure put the old folder back."""
+    old = None
+    if folder.exists():
+        old = folder.parent / f".{folder.name}.old-{os.getpid()}-{secrets.token_hex(4)}"
+        os.rename(folder, old)
+    try:
+        os.rename(staging, folder)
+    except BaseException:
+        if old is not None and not folder.exists():
+            try:
+                os.rename(old, folder)
+            except OSError:
+                pass            # _settle puts one of the two complete folders back on the next open or save
+        raise
+    _fsync(folder.parent)
+    if old is not None:
+        try:
+            shutil.rmtree(old, ignore_errors=True)
+        except OSError:
+            pass                # the new project is in place; _settle removes the old one later
+
+
+_LEFTOVER = re.compile(r"\.(?P<name>.+)\.(?P<stage>new|old)-(?P<pid>\d+)-[0-9a-z_]+")
+
+
+def _settle(folder: Path) -> None:
+    """Finish what a crashed save left: if `folder` is gone, rename back the complete project beside it (a
+    complete new one before an old one); then remove the leftovers. Leftovers of a save another live process
+    is making are left alone."""
+    parent = folder.parent
+    if not parent.is_dir():
+        return
+    leftovers = []
+    for p in parent.iterdir():
+        m = _LEFTOVER.fullmatch(p.name)
+        if not m or m["name"] != folder.name or not p.is_dir():
+            continue
+        pid = int(m["pid"])
+        if pid != os.getpid() and _pid_alive(pid):
+            continue
+        leftovers.append((m["stage"], p))
+    if not leftovers:
+        return
+    if not folder.exists():
+        complete = [(stage == "new", p.stat().st_mtime, p) for stage, p in leftovers if (p / PROJECT_JSON).is_file()]
+        if complete:
+            best = max(complete)[2]
+            os.rename(best, folder)
+            leftovers = [(s, p) for s, p in leftovers if p != best]
+    for _, p in leftovers:
+        shutil.rmtree(p, ignore_errors=True)
+
+
+# ================================================================================================
+# opening
+# ================================================================================================
+
+def open_project(folder: str | os.PathLike) -> tuple[Document, ResultStore]:
+    """Read a project folder. doc.photo is the relative name of its photo copy.
+
+    A run whose files are missing or damaged does not stop the open: its captures come back 'failed' with a
+    message and no run, so they can be run again. Captures that were queued or running come back 'cancelled'.
+    """
+    folder = _absolute(folder)
+    doc, store, _ = _open(folder)
+    _last_project.set(folder)
+    return doc, store
+
+
+def _open(folder: Path) -> tuple[Document, ResultStore, dict]:
+    with _folder_lock(folder):
+        try:
+            _settle(folder)
+        except OSError:
+            pass                # a read-only place: open what is there
+        meta = _read_meta(folder)
+        try:
+            doc = Document.from_dict(copy.deepcopy(meta["document"]))
+        except (TypeError, ValueError, AttributeError, KeyError) as exc:
+            raise ProjectError(f"{folder}: the document in {PROJECT_JSON} is damaged ({exc})") from exc
+        if doc.photo:
+            photo = Path(doc.photo) if os.path.isabs(doc.photo) else folder / doc.photo
+            if not photo.is_file():
+                raise ProjectError(f"{folder}: the project's photo '{doc.photo}' is missing; "
+                                   "copy the photo back into the folder under that name")
+        store = ResultStore()
+        failures, loaded = {}, []
+        index = meta.get("runs") if isinstance(meta.get("runs"), dict) else {}
+        for key, entry in index.items():
+            try:
+                run = int(key)
+            except ValueError:
+                continue
+            try:
+                result, files = _load_run(folder, run, entry)
+            except _RunUnreadable as exc:
+                failures[run] = str(exc)
+                continue
+            store.put(run, result)
+            loaded += files
+        _settle_captures(doc, store, failures)
+        _registry.replace_folder(folder, loaded)
+    return doc, store, meta
+
+
+def _read_meta(folder: Path) -> dict:
+    if not folder.exists():
+        raise ProjectError(f"{folder}: no such project folder")
+    if not folder.is_dir():
+        raise ProjectError(f"{folder}: is a file, not a project folder")
+    path = folder / PROJECT_JSON
+    if not path.is_file():
+        raise ProjectError(f"{folder}: not a FabricDiffusion project ({PROJECT_JSON} is missing)")
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ProjectError(f"{folder}: {PROJECT_JSON} is damaged and cannot be read ({exc})") from exc
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise ProjectError(f"{folder}: {PROJECT_JSON} is not a FabricDiffusion project file")
+    version = meta.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise ProjectError(f"{folder}: {PROJECT_JSON} is damaged (format version {version!r})")
+    if version > FORMAT_VERSION:
+        raise ProjectError(f"{folder}: the project was saved by a newer FabricDiffusion (project format "
+                           f"{version}; this version opens format {FORMAT_VERSION} and older); update to open it")
+    if not isinstance(meta.get("document"), dict):
+        raise ProjectError(f"{folder}: {PROJECT_JSON} is damaged (it holds no document)")
+    return meta
+
+
+class _RunUnreadable(Exception):
+    """One run's files are missing or damaged; the message goes on its captures."""
+
+
+def _load_run(folder: Path, run: int, entry) -> tuple[RunResult, list[tuple[np.ndarray, int, str]]]:
+    rel_dir = f"{RUNS_DIR}/{run}"
+    try:
+        kind = str(entry["kind"])
+        n = int(entry["candidates"])
+        pbr_keys = {int(k): bool(v.get("height")) for k, v in dict(entry.get("pbr") or {}).items()}
+        print_keys = [int(k) for k in entry.get("prints") or []]
+        has_crop = bool(entry.get("crop"))
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise _RunUnreadable(f"the project's record of run {run} is damaged ({exc}); run it again") from exc
+    names = [f"candidate_{k}.png" for k in range(n)]
+    for k, height in sorted(pbr_keys.items()):
+        names += [f"pbr_{k}_{m}.png" for m in ("albedo", "normal", "roughness", "metallic")]
+        names += [f"pbr_{k}_height.png"] if height else []
+    names += [f"print_{k}.png" for k in sorted(print_keys)] + (["crop.png"] if has_crop else []) + ["info.json"]
+    missing = [name for name in names if not (folder / rel_dir / name).is_file()]
+    if missing:
+        shown = ", ".join(missing[:3]) + (f" and {len(missing) - 3} more" if len(missing) > 3 else "")
+        raise _RunUnreadable(f"the results of this capture are missing from the project ({rel_dir}/: {shown}); "
+                             "run it again")
+    files: list[tuple[np.ndarray, int, str]] = []
+
+    def image(name: str, reader) -> np.ndarray:
+        try:
+            pixels = reader(folder / rel_dir / name)
+        except (ImageReadError, OSError) as exc:
+            raise _RunUnreadable(f"the file {rel_dir}/{name} is damaged ({exc}); run the capture again") from exc
+        files.append((pixels, _bits_of(name), f"{rel_dir}/{name}"))
+        return pixels
+
+    result = RunResult(kind=kind, candidates=[image(f"candidate_{k}.png", _rgb) for k in range(n)])
+    for k, height in sorted(pbr_keys.items()):
+        result.pbr[k] = PBRMaps(albedo=image(f"pbr_{k}_albedo.png", _rgb),
+                                normal=image(f"pbr_{k}_normal.png", _rgb),
+                                roughness=image(f"pbr_{k}_roughness.png", _grey),
+                                metallic=image(f"pbr_{k}_metallic.png", _grey),
+                                height=image(f"pbr_{k}_height.png", _grey) if height else None)
+    for k in sorted(print_keys):
+        result.prints[k] = image(f"print_{k}.png", _read_straight_rgba)
+    if has_crop:
+        result.crop = image("crop.png", _rgb)
+    try:
+        info = json.loads((folder / rel_dir / "info.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise _RunUnreadable(f"the file {rel_dir}/info.json is damaged ({exc}); run the capture again") from exc
+    result.info = info if isinstance(info, dict) else {}
+    return result, files
+
+
+def _rgb(path: Path) -> np.ndarray:
+    return to_rgb(read_image(path))
+
+
+def _grey(path: Path) -> np.ndarray:
+    return to_grey(read_image(path))
+
+
+def _to_rgba(pixels: np.ndarray) -> np.ndarray:
+    if pixels.ndim == 3 and pixels.shape[2] >= 4:
+        return np.ascontiguousarray(pixels[:, :, :4])
+    rgb = to_rgb(pixels)
+    return np.concatenate([rgb, np.ones(rgb.shape[:2] + (1,), np.float32)], axis=2)
+
+
+def _settle_captures(doc: Document, store: ResultStore, failures: dict[int, str]) -> None:
+    """What a capture's status means once no job is running for it."""
+    for c in doc.captures:
+        if c.status in ("queued", "running"):
+            c.status, c.message = "cancelled", "stopped: the project was saved before this capture finished"
+            if c.run and store.get(c.run) is None:
+                c.run = 0
+        elif c.run and store.get(c.run) is None:
+            c.message = failures.get(c.run, f"the results of run {c.run} were not saved with the project; "
+                                            "run it again")
+            c.status, c.run = "failed", 0
+
+
+# ================================================================================================
+# reusing files already written
+# ================================================================================================
+
+class _FileRegistry:
+    """Which pixel arrays already sit in which project file, so a save links that file instead of encoding
+    the array again. Keyed by the array object itself (runs never change their arrays in place)."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        # (id(array), bits) -> [(weakref to the array, folder, file inside it)]
+        self._files: dict[tuple[int, int], list[tuple[weakref.ref, Path, str]]] = {}
+
+    def replace_folder(self, folder: Path, files: list[tuple[np.ndarray, int, str]]) -> None:
+        """`folder` now holds exactly these files (array, bits it was written with, relative path)."""
+        with self._lock:
+            for key in list(self._files):
+                kept = [e for e in self._files[key] if e[1] != folder and e[0]() is not None]
+                if kept:
+                    self._files[key] = kept
+                else:
+                    del self._files[key]
+            for pixels, bits, rel in files:
+                self._files.setdefault((id(pixels), bits), []).append((weakref.ref(pixels), folder, rel))
+
+    def forget_folder(self, folder: Path) -> None:
+        self.replace_folder(folder, [])
+
+    def places(self, pixels: np.ndarray, bits: int, prefer: Path) -> list[Path]:
+        with self._lock:
+            entries = [e for e in self._files.get((id(pixels), bits), []) if e[0]() is pixels]
+        entries.sort(key=lambda e: e[1] != prefer)
+        return [folder / rel for _, folder, rel in entries]
+
+
+_registry = _FileRegistry()
+
+
+def _reuse(pixels: np.ndarray, bits: int, dest: Path, prefer: Path) -> bool:
+    """Link (or copy) a file that already holds exactly these pixels at this bit depth; False if none does."""
+    for source in _registry.places(pixels, bits, prefer):
+        if _link(source, dest):
+            return True
+        try:
+            shutil.copyfile(source, dest)
+            return True
+        except OSError:
+            continue            # moved away by a save of that folder meanwhile: try the next, or encode
+    return False
+
+
+def _link(source: Path, dest: Path) -> bool:
+    try:
+        os.link(source, dest)
+        return True
+    except OSError:
+        return False
+
+
+# ================================================================================================
+# autosave and recovery
+# ================================================================================================
+
+LOCK_JSON = "session.json"
+AUTOSAVE_PROJECT = "project"
+
+
+def default_autosave_root() -> Path:
+    """$XDG_STATE_HOME/fabricdiffusion/autosave, by default ~/.local/state/fabricdiffusion/autosave."""
+    state = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(state) / "fabricdiffusion" / "autosave"
+
+
+def new_session_folder(autosave_root: str | os.PathLike) -> Path:
+    """A fresh folder name for this session's autosaves (not created)."""
+    return _absolute(autosave_root) / f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}-{secrets.token_hex(3)}"
+
+
+class Autosaver:
+    """Saves the document every interval_s while it changes, into `folder`/project, beside a lock file that
+    names this process; clear() on a clean exit removes both, so what is left belongs to a crashed session.
+
+    With save_in_background the save runs on a thread that works on a deep copy of the document dict and
+    on copies of the store's RunResults (their arrays are shared: runs never change them), so the UI does
+    not wait for PNG encoding. A failed autosave never raises: it is kept in last_error and retried later.
+    """
+
+    def __init__(self, folder: str | os.PathLike, interval_s: float = 30.0, save_in_background: bool = False):
+        self.folder = _absolute(folder)
+        self.project_folder = self.folder / AUTOSAVE_PROJECT
+        self.interval_s = float(interval_s)
+        self.save_in_background = save_in_background
+        self.last_error = ""
+        self.saves = 0                                  # completed autosaves
+        self._last_attempt: Optional[float] = None
+        self._last_signature = (Document().to_dict(), ())     # an untouched new document is not worth keeping
+        self._thread: Optional[threading.Thread] = None
+        self._closed = False
+        self._write_lock()
+
+    def _write_lock(self) -> None:
+        """The session folder appears with its lock file already in it, so find_recoverable never takes a
+        starting session for a dead one."""
+        lock = {"pid": os.getpid(), "host": socket.gethostname(), "process_start": _process_start(os.getpid()),
+                "started_at": time.time()}
+        if self.folder.is_dir():
+            _write_json_atomic(self.folder / LOCK_JSON, lock)
+            return
+        self.folder.parent.mkdir(parents=True, exist_ok=True)
+        starting = Path(tempfile.mkdtemp(prefix=".starting-", dir=self.folder.parent))
+        try:
+            _write_json_atomic(starting / LOCK_JSON, lock)
+            os.rename(starting, self.folder)
+        except OSError:
+            if not self.folder.is_dir():
+                raise
+            _write_json_atomic(self.folder / LOCK_JSON, lock)
+        finally:
+            shutil.rmtree(starting, ignore_errors=True)
+
+    def maybe_save(self, doc: Document, store: ResultStore, now: float | None = None) -> bool:
+        """Autosave when interval_s passed since the last one and the document (or its runs) changed since.
+        True when a save was made (or started, in the background)."""
+        now = time.monotonic() if now is None else float(now)
+        if self._closed or self.busy:
+            return False
+        if self._last_attempt is not None and now - self._last_attempt < self.interval_s:
+            return False
+        signature = _signature(doc, store)
+        if signature == self._last_signature:
+            return False
+        self._last_attempt, self._last_signature = now, signature
+        doc_dict = copy.deepcopy(signature[0])
+        doc_dict["photo"] = _resolve_photo(doc_dict.get("photo", ""), _last_project.get(), self.project_folder)
+        available = store.runs()
+        results = {r: _frozen_copy(available[r]) for r in sorted(_runs_of(doc_dict)) if r in available}
+        if self.save_in_background:
+            self._thread = threading.Thread(target=self._save, args=(doc_dict, results), daemon=True,
+                                            name="autosave")
+            self._thread.start()
+        else:
+            self._save(doc_dict, results)
+        return True
+
+    @property
+    def busy(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def wait(self, timeout: float | None = None) -> None:
+        """Until a background save in flight has finished."""
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def mark_saved(self, doc: Document, store: ResultStore) -> None:
+        """The user saved (or opened) the project: the autosave of older state is of no use to a recovery, so
+        remove it, and autosave again only once the document changes."""
+        self.wait()
+        self._last_signature = _signature(doc, store)
+        _remove_tree(self.project_folder)
+        _registry.forget_folder(self.project_folder)
+
+    def clear(self) -> None:
+        """On a clean exit: remove this session's autosave and lock file."""
+        self._closed = True
+        self.wait()
+        _remove_tree(self.folder)
+        _registry.forget_folder(self.project_folder)
+
+    def _save(self, doc_dict: dict, results: dict[int, RunResult]) -> None:
+        try:
+            _save(self.project_folder, doc_dict, results)
+            self.last_error = ""
+            self.saves += 1
+        except Exception as exc:          # an autosave must never take the app down
+            self.last_error = f"autosave failed: {exc}"
+            self._last_signature = None   # try again at the next interval
+
+
+def _signature(doc: Document, store: ResultStore):
+    """What an autosave holds: the document dict and, per run it uses, which result and maps it has."""
+    doc_dict = doc.to_dict()
+    runs = store.runs()
+    used = tuple((r, id(runs[r]), tuple(sorted(runs[r].pbr)), tuple(sorted(runs[r].prints)))
+                 for r in sorted(_runs_of(doc_dict)) if r in runs)
+    return doc_dict, used
+
+
+def _frozen_copy(result: RunResult) -> RunResult:
+    """A RunResult whose dicts the main thread can no longer change (ResultStore.add_pbr adds maps to a run
+    in place); the arrays are shared."""
+    return replace(result, candidates=list(result.candidates), pbr=dict(result.pbr), prints=dict(result.prints),
+                   info=copy.deepcopy(result.info))
+
+
+@dataclass(frozen=True)
+class RecoveryCandidate:
+    """An autosave a session left when it did not exit cleanly."""
+    session_folder: Path
+    project_folder: Path
+    saved_at: float              # seconds since the epoch
+    photo_name: str              # the file name of the photo the document was made from ('' if none)
+    captures: int
+    pid: int
+
+
+def find_recoverable(autosave_root: str | os.PathLike) -> list[RecoveryCandidate]:
+    """Autosaves of sessions whose process is gone, newest first. Sessions of live processes (this one
+    included) are skipped; dead sessions that left no autosave are removed."""
+    root = _absolute(autosave_root)
+    if not root.is_dir():
+        return []
+    found = []
+    for session in root.iterdir():
+        if not session.is_dir() or session.name.startswith("."):
+            if session.is_dir() and (session.name.startswith(".trash-") or (
+                    session.name.startswith(".starting-") and time.time() - session.stat().st_mtime > 3600)):
+                shutil.rmtree(session, ignore_errors=True)
+            continue
+        lock = _read_json_quietly(session / LOCK_JSON)
+        if isinstance(lock, dict) and _session_alive(lock):
+            continue
+        project = session / AUTOSAVE_PROJECT
+        try:
+            with _folder_lock(project):
+                _settle(project)
+            meta = _read_meta(project)
+        except (OSError, ProjectError):
+            if not project.exists():
+                _remove_tree(session)
+            continue
+        source = meta.get("photo_source") if isinstance(meta.get("photo_source"), dict) else {}
+        photo = str(source.get("path") or meta["document"].get("photo") or "")     # the name the user knows
+        captures = meta["document"].get("captures")
+        saved_at = meta.get("saved_at")
+        if not isinstance(saved_at, (int, float)):
+            saved_at = (project / PROJECT_JSON).stat().st_mtime
+        pid = lock.get("pid") if isinstance(lock, dict) else None
+        found.append(RecoveryCandidate(session_folder=session, project_folder=project, saved_at=float(saved_at),
+                                       photo_name=Path(photo).name if photo else "",
+                                       captures=len(captures) if isinstance(captures, list) else 0,
+                                       pid=pid if isinstance(pid, int) else 0))
+    found.sort(key=lambda c: c.saved_at, reverse=True)
+    return found
+
+
+def recover(candidate: RecoveryCandidate) -> tuple[Document, ResultStore]:
+    """Open a crashed session's autosave. doc.photo is an absolute path: the original photo when it is still
+    where it was, else the autosave's copy (so save the document before discard_recoverable())."""
+    doc, store, meta = _open(candidate.project_folder)
+    source = meta.get("photo_source")
+    if doc.photo:
+        original = Path(source["path"]) if isinstance(source, dict) and isinstance(source.get("path"), str) else None
+        if original is not None and original.is_file() and original.stat().st_size == source.get("size"):
+            doc.photo = str(original)
+        else:
+            doc.photo = str(candidate.project_folder / doc.photo)
+    return doc, store
+
+
+def discard_recoverable(candidate: RecoveryCandidate) -> None:
+    """The user declined the recovery (or has saved what was recovered)."""
+    _remove_tree(candidate.session_folder)
+    _registry.forget_folder(candidate.project_folder)
+
+
+def _session_alive(lock: dict) -> bool:
+    host = lock.get("host")
+    if isinstance(host, str) and host and host != socket.gethostname():
+        return True             # another machine's session (a shared home): not ours to take
+    pid = lock.get("pid")
+    if not isinstance(pid, int):
+        return False
+    return _pid_alive(pid, lock.get("process_start"))
+
+
+def _pid_alive(pid: int, process_start: Optional[str] = None) -> bool:
+    """The process exists, and, when its start time is known, is the same process (pids get reused)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass                    # exists, owned by someone else
+    except OSError:
+        return False
+    if process_start:
+        now_start = _process_start(pid)
+        if now_start is not None and now_start != process_start:
+            return False
+    return True
+
+
+def _process_start(pid: int) -> Optional[str]:
+    """The process's start time in clock ticks since boot (Linux /proc), which tells a reused pid apart."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return stat.rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+# ================================================================================================
+# recent projects
+# ================================================================================================
+
+class RecentFiles:
+    """The projects opened or saved lately, newest first, in a small JSON file shared by all sessions."""
+
+    def __init__(self, path: str | os.PathLike, limit: int = 10):
+        self.path = _absolute(path)
+        self.limit = int(limit)
+
+    def add(self, folder: str | os.PathLike) -> None:
+        folder = str(_absolute(folder))
+        entries = [folder] + [e for e in self._read() if e != folder]
+        _write_json_atomic(self.path, {"version": 1, "projects": entries[:self.limit]}, durable=False)
+
+    def items(self) -> list[Path]:
+        """The folders that still exist."""
+        return [Path(e) for e in self._read() if Path(e).is_dir()][:self.limit]
+
+    def _read(self) -> list[str]:
+        data = _read_json_quietly(self.path)
+        entries = data.get("projects") if isinstance(data, dict) else None
+        if not isinstance(entries, list):
+            return []
+        seen, out = set(), []
+        for e in entries:
+            if isinstance(e, str) and e not in seen:
+                seen.add(e)
+                out.append(e)
+        return out
+
+
+# ================================================================================================
+# small helpers
+# ================================================================================================
+
+class _LastProject:
+    """The project this process last opened or saved: where relative photo names point."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._folder: Optional[Path] = None
+
+    def get(self) -> Optional[Path]:
+        with self._lock:
+            return self._folder
+
+    def set(self, folder: Path) -> None:
+        with self._lock:
+            self._folder = folder
+
+
+_last_project = _LastProject()
+_folder_locks: dict[Path, threading.Lock] = {}
+_folder_locks_guard = threading.Lock()
+
+
+@contextmanager
+def _folder_lock(folder: Path):
+    """One save or open of a folder at a time within this process (the autosave thread included)."""
+    with _folder_locks_guard:
+        lock = _folder_locks.setdefault(folder, threading.Lock())
+    with lock:
+        yield
+
+
+def _runs_of(doc_dict: dict) -> set[int]:
+    return {int(c.get("run") or 0) for c in doc_dict.get("captures", [])} - {0}
+
+
+def _absolute(path: str | os.PathLike) -> Path:
+    return Path(os.path.abspath(os.path.expanduser(os.fspath(path))))
+
+
+def _dict_get(d, *keys):
+    for k in keys:
+        if not isinstance(d, dict):
+            return None
+        d = d.get(k)
+    return d
+
+
+def _read_json_quietly(path: Path):
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+
+
+def _write_json_atomic(path: Path, data, durable: bool = True) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(data, f, indent=1)
+            f.flush()
+            if durable and DURABLE:
+                os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _fsync(path: Path) -> None:
+    """Flush a file or folder to disk (best effort: some filesystems refuse folders)."""
+    if not DURABLE:
+        return
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _remove_tree(path: Path) -> None:
+    """Rename away, then delete: a reader never sees a half-deleted folder."""
+    if not path.exists():
+        return
+    trash = path.parent / f".trash-{path.name}-{secrets.token_hex(4)}"
+    try:
+        os.rename(path, trash)
+    except OSError:
+        trash = path
+    shutil.rmtree(trash, ignore_errors=True)

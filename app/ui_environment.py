@@ -1,0 +1,59 @@
+"""The environment pane: bundled HDRIs as thumbnails, rotation, exposure, background, turntable."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from imgui_bundle import imgui
+
+from .fabric_app import FabricApp
+from .gl_images import ImageTextures
+from .ui_state import UiState
+
+BACKGROUNDS = ("sharp", "blurred", "solid")
+
+
+def environment_thumbnail(path: Path) -> np.ndarray:
+    import cv2
+    from renderer.image_io import read_image
+    radiance = np.asarray(read_image(path), np.float32)[..., :3]
+    small = cv2.resize(radiance, (128, 64), interpolation=cv2.INTER_AREA)
+    mapped = small / (1.0 + small)                       # Reinhard, then sRGB-ish gamma: a preview only
+    return np.clip(mapped, 0, 1) ** (1 / 2.2)
+
+
+def draw_environment_pane(app: FabricApp, ui: UiState, textures: ImageTextures) -> None:
+    imgui.begin("Lighting")
+    v = app.doc.view
+    per_row = max(1, int(imgui.get_content_region_avail().x // 104))
+    for i, path in enumerate(app.environments):
+        if i % per_row:
+            imgui.same_line()
+        tex, _ = textures.get(("env", str(path)), lambda p=path: environment_thumbnail(p), max_side=128)
+        selected = path.stem == v.environment or path.stem.startswith(v.environment + "_")
+        bg = imgui.ImVec4(0.3, 0.6, 1.0, 1) if selected else imgui.ImVec4(0, 0, 0, 0)
+        if imgui.image_button(f"env{i}", imgui.ImTextureRef(tex), imgui.ImVec2(96, 48), None, None, bg):
+            app.set_view(environment=path.stem)
+        if imgui.is_item_hovered():
+            imgui.set_tooltip(path.stem)
+    changed, x = imgui.slider_float("Rotation (°)", float(v.rotation_deg), -180.0, 180.0, "%.0f")
+    if changed:
+        app.set_view(rotation_deg=x)
+    changed, x = imgui.slider_float("Light (stops)", float(v.env_exposure), -4.0, 4.0, "%.2f")
+    if changed:
+        app.set_view(env_exposure=x)
+    changed, x = imgui.slider_float("Exposure (stops)", float(v.exposure), -4.0, 4.0, "%.2f")
+    if changed:
+        app.set_view(exposure=x)
+    changed, k = imgui.combo("Background", BACKGROUNDS.index(v.background) if v.background in BACKGROUNDS else 1,
+                             list(BACKGROUNDS))
+    if changed:
+        app.set_view(background=BACKGROUNDS[k])
+    changed, on = imgui.checkbox("Turntable", bool(v.turntable))
+    if changed:
+        app.set_view(turntable=on)
+    imgui.same_line()
+    if imgui.button("Frame all (F)"):
+        app.view.frame_all()
+    imgui.end()

@@ -1,0 +1,234 @@
+"""The photo pane: zoom and pan, box and four-corner captures with draggable corner handles, the GrabCut
+garment mask as an overlay with refine strokes, and every capture drawn with its name."""
+
+from __future__ import annotations
+
+import numpy as np
+from imgui_bundle import IM_COL32, imgui
+
+from .fabric_app import FabricApp
+from .gl_images import ImageTextures
+from .ui_state import TOOL_LABELS, TOOLS, UiState
+
+HANDLE_PX = 6.0
+COLOURS = {"texture": (90, 200, 255), "print": (255, 170, 60)}
+
+
+def _col(rgb, a=255):
+    return IM_COL32(int(rgb[0]), int(rgb[1]), int(rgb[2]), int(a))
+
+
+def photo_to_screen(ui: UiState, origin, p):
+    return imgui.ImVec2(origin.x + ui.image.pan[0] + p[0] * ui.image.zoom,
+                        origin.y + ui.image.pan[1] + p[1] * ui.image.zoom)
+
+
+def screen_to_photo(ui: UiState, origin, s):
+    z = max(ui.image.zoom, 1e-6)
+    return ((s.x - origin.x - ui.image.pan[0]) / z, (s.y - origin.y - ui.image.pan[1]) / z)
+
+
+def fit_photo(ui: UiState, photo_wh, area_wh) -> None:
+    pw, ph = photo_wh
+    aw, ah = area_wh
+    z = min(aw / pw, ah / ph) * 0.96
+    ui.image.zoom = z
+    ui.image.pan = [(aw - pw * z) / 2, (ah - ph * z) / 2]
+
+
+def _toolbar(app: FabricApp, ui: UiState) -> None:
+    for i, tool in enumerate(TOOLS):
+        if i:
+            imgui.same_line()
+        if imgui.radio_button(TOOL_LABELS[tool], ui.tool == tool):
+            ui.tool = tool
+            ui.quad_points = []
+    imgui.set_next_item_width(90)
+    changed, k = imgui.combo("##kind", 0 if ui.capture_kind == "texture" else 1, ["fabric", "print"])
+    if changed:
+        ui.capture_kind = "texture" if k == 0 else "print"
+    imgui.same_line()
+    _, ui.show_mask = imgui.checkbox("Mask", ui.show_mask)
+    imgui.same_line()
+    if imgui.button("Fit"):
+        ui.image.zoom = 0.0
+    if ui.tool.startswith("paint"):
+        imgui.same_line()
+        imgui.set_next_item_width(80)
+        _, ui.brush_px = imgui.slider_float("brush", ui.brush_px, 2.0, 80.0, "%.0f px")
+        imgui.same_line()
+        if imgui.button("Clear strokes"):
+            app.clear_strokes()
+
+
+def draw_image_pane(app: FabricApp, ui: UiState, textures: ImageTextures) -> None:
+    imgui.begin("Photo")
+    _toolbar(app, ui)
+    if app.photo is None:
+        imgui.text_wrapped("Open a photo of a garment (File > Open photo, or drop a JPEG/PNG/TIFF/EXR here), then "
+                           "drag a box over the fabric or a print.")
+        imgui.end()
+        return
+    h, w = app.photo.shape[:2]
+    origin = imgui.get_cursor_screen_pos()
+    ui.image.origin = (origin.x, origin.y)
+    avail = imgui.get_content_region_avail()
+    area = (max(avail.x, 50.0), max(avail.y, 50.0))
+    if ui.image.zoom <= 0 or (ui.image.auto_fit and ui.image.fitted_area != area):
+        fit_photo(ui, (w, h), area)
+        ui.image.auto_fit, ui.image.fitted_area = True, area
+    imgui.invisible_button("photo_canvas", imgui.ImVec2(*area),
+                           imgui.ButtonFlags_.mouse_button_left | imgui.ButtonFlags_.mouse_button_right
+                           | imgui.ButtonFlags_.mouse_button_middle)
+    hovered = imgui.is_item_hovered()
+    dl = imgui.get_window_draw_list()
+    dl.push_clip_rect(origin, imgui.ImVec2(origin.x + area[0], origin.y + area[1]), True)
+
+    tex, _ = textures.get(("photo", app.photo_version), lambda: app.photo)
+    dl.add_image(imgui.ImTextureRef(tex), photo_to_screen(ui, origin, (0, 0)), photo_to_screen(ui, origin, (w, h)))
+    if ui.show_mask and app.mask is not None:
+        def overlay():
+            m = app.mask
+            rgba = np.zeros(m.shape + (4,), np.uint8)
+            rgba[~m] = (10, 10, 30, 150)          # dim what is not garment
+            return rgba
+        mtex, _ = textures.get(("mask", app.mask_version), overlay, max_side=1024)
+        dl.add_image(imgui.ImTextureRef(mtex), photo_to_screen(ui, origin, (0, 0)), photo_to_screen(ui, origin, (w, h)))
+    for s in app.doc.strokes.strokes:
+        col = _col((80, 255, 120) if s["foreground"] else (255, 80, 80), 160)
+        for p in s["points"]:
+            dl.add_circle_filled(photo_to_screen(ui, origin, p), s["radius"] * ui.image.zoom, col)
+
+    _draw_captures(app, ui, dl, origin)
+    _handle_mouse(app, ui, origin, hovered, (w, h))
+    dl.pop_clip_rect()
+    imgui.end()
+
+
+def _draw_captures(app: FabricApp, ui: UiState, dl, origin) -> None:
+    for c in app.doc.captures:
+        corners = c.corners
+        if ui.drag.kind == "corner" and ui.drag.corners is not None and c.id == app.selection.capture:
+            corners = ui.drag.corners
+        pts = [photo_to_screen(ui, origin, p) for p in corners]
+        selected = c.id == app.selection.capture
+        col = _col(COLOURS[c.kind], 255 if selected else 170)
+        dl.add_quad(pts[0], pts[1], pts[2], pts[3], col, 2.5 if selected else 1.5)
+        label = c.name + ("" if c.status == "done" else f" ({c.status})")
+        dl.add_text(imgui.ImVec2(pts[0].x + 3, pts[0].y - 16), col, label)
+        if selected:
+            for p in pts:
+                dl.add_rect_filled(imgui.ImVec2(p.x - HANDLE_PX, p.y - HANDLE_PX),
+                                   imgui.ImVec2(p.x + HANDLE_PX, p.y + HANDLE_PX), col)
+    if ui.drag.kind == "box":
+        a = photo_to_screen(ui, origin, ui.drag.start)
+        b = imgui.get_mouse_pos()
+        dl.add_rect(a, b, _col(COLOURS[ui.capture_kind]), 0.0, 2.0)
+    if ui.quad_points:
+        pts = [photo_to_screen(ui, origin, p) for p in ui.quad_points] + [imgui.get_mouse_pos()]
+        for a, b in zip(pts[:-1], pts[1:]):
+            dl.add_line(a, b, _col(COLOURS[ui.capture_kind]), 2.0)
+        for p in pts[:-1]:
+            dl.add_circle_filled(p, HANDLE_PX, _col(COLOURS[ui.capture_kind]))
+
+
+def _hit_corner(app: FabricApp, ui: UiState, origin, mouse) -> int:
+    c = app.doc.capture(app.selection.capture)
+    if c is None:
+        return -1
+    for i, p in enumerate(c.corners):
+        s = photo_to_screen(ui, origin, p)
+        if abs(s.x - mouse.x) <= HANDLE_PX + 2 and abs(s.y - mouse.y) <= HANDLE_PX + 2:
+            return i
+    return -1
+
+
+def _inside(corners, p) -> bool:
+    import cv2
+    return cv2.pointPolygonTest(np.asarray(corners, np.float32), (float(p[0]), float(p[1])), False) >= 0
+
+
+def _handle_mouse(app: FabricApp, ui: UiState, origin, hovered: bool, photo_wh) -> None:
+    io = imgui.get_io()
+    mouse = imgui.get_mouse_pos()
+    p = screen_to_photo(ui, origin, mouse)
+    drag = ui.drag
+
+    if hovered and io.mouse_wheel != 0:                       # zoom about the cursor
+        z0 = ui.image.zoom
+        z1 = float(np.clip(z0 * (1.15 ** io.mouse_wheel), 0.02, 40.0))
+        ui.image.pan = [mouse.x - origin.x - p[0] * z1, mouse.y - origin.y - p[1] * z1]
+        ui.image.zoom = z1
+        ui.image.auto_fit = False
+    if hovered and (imgui.is_mouse_clicked(2) or imgui.is_mouse_clicked(1)):
+        drag.kind, drag.start = "pan", (mouse.x, mouse.y)
+    if drag.kind == "pan":
+        if imgui.is_mouse_down(2) or imgui.is_mouse_down(1):
+            ui.image.pan = [ui.image.pan[0] + io.mouse_delta.x, ui.image.pan[1] + io.mouse_delta.y]
+            ui.image.auto_fit = False
+        else:
+            drag.kind = ""
+        return
+
+    if hovered and imgui.is_mouse_clicked(0):
+        corner = _hit_corner(app, ui, origin, mouse)
+        if corner >= 0 and ui.tool in ("select", "box", "quad") and not ui.quad_points:
+            c = app.doc.capture(app.selection.capture)
+            drag.kind, drag.corner, drag.corners = "corner", corner, [list(q) for q in c.corners]
+        elif ui.tool == "box":
+            drag.kind, drag.start = "box", p
+        elif ui.tool == "quad":
+            ui.quad_points.append([p[0], p[1]])
+            if len(ui.quad_points) == 4:
+                app.add_capture(ui.capture_kind, ui.quad_points, quad=True)
+                ui.quad_points = []
+        elif ui.tool.startswith("paint"):
+            drag.kind, drag.points = "stroke", [[p[0], p[1]]]
+        else:                                                   # select the capture under the cursor
+            hits = [c for c in app.doc.captures if _inside(c.corners, p)]
+            app.selection.capture = hits[-1].id if hits else ""
+
+    if drag.kind == "corner":
+        c = app.doc.capture(app.selection.capture)
+        if c is None:
+            drag.kind = ""
+        elif imgui.is_mouse_down(0):
+            drag.corners = _moved_corners(drag.corners, drag.corner, p, c.quad)
+        else:
+            if drag.corners != c.corners:
+                app.move_capture(c.id, drag.corners)
+            drag.kind, drag.corners = "", None
+    elif drag.kind == "box" and not imgui.is_mouse_down(0):
+        x0, y0 = drag.start
+        x1, y1 = p
+        drag.kind = ""
+        if abs(x1 - x0) * ui.image.zoom >= 6 and abs(y1 - y0) * ui.image.zoom >= 6:
+            xa, xb, ya, yb = min(x0, x1), max(x0, x1), min(y0, y1), max(y0, y1)
+            app.add_capture(ui.capture_kind, [[xa, ya], [xb, ya], [xb, yb], [xa, yb]])
+    elif drag.kind == "stroke":
+        if imgui.is_mouse_down(0):
+            last = drag.points[-1]
+            if np.hypot(p[0] - last[0], p[1] - last[1]) * ui.image.zoom > 3:
+                drag.points.append([p[0], p[1]])
+            dl = imgui.get_window_draw_list()
+            col = _col((80, 255, 120) if ui.tool == "paint_garment" else (255, 80, 80), 160)
+            for q in drag.points:
+                dl.add_circle_filled(photo_to_screen(ui, origin, q), ui.brush_px, col)
+        else:
+            app.add_stroke(drag.points, ui.brush_px / max(ui.image.zoom, 1e-6), ui.tool == "paint_garment")
+            drag.kind, drag.points = "", []
+    if imgui.is_key_pressed(imgui.Key.escape):
+        ui.quad_points = []
+        drag.kind = ""
+
+
+def _moved_corners(corners, index: int, p, quad: bool):
+    out = [list(q) for q in corners]
+    if quad:
+        out[index] = [p[0], p[1]]
+        return out
+    # A box keeps its sides axis-aligned: the opposite corner stays, the two neighbours follow.
+    opposite = out[(index + 2) % 4]
+    xa, xb = sorted((opposite[0], p[0]))
+    ya, yb = sorted((opposite[1], p[1]))
+    return [[xa, ya], [xb, ya], [xb, yb], [xa, yb]]

@@ -1,0 +1,181 @@
+"""The materials pane: every capture as a material (thumbnail, status, progress, cancel), and for the
+selected one its kind, backend and sampling settings, the candidate samples to pick from, PBR previews
+with normal strength and roughness offset, a 3x3 tiled preview to judge seams, and where to use it."""
+
+from __future__ import annotations
+
+import numpy as np
+from imgui_bundle import imgui
+
+from inference.extraction import BACKENDS
+
+from .fabric_app import FabricApp
+from .gl_images import ImageTextures
+from .ui_state import UiState
+from .ui_viewport_pane import CAPTURE_PAYLOAD, capture_payload_id
+
+THUMB = 56
+
+
+def _thumbnail(app: FabricApp, textures: ImageTextures, c, size: float):
+    result = app.store.get(c.run) if c.run else None
+    if result is None:
+        return None
+    k = int(np.clip(c.chosen, 0, len(result.candidates) - 1))
+    if result.kind == "print" and result.print_for(k) is not None:
+        def pixels():
+            rgba = result.print_for(k)
+            checker = ((np.indices(rgba.shape[:2]).sum(0) // 8) % 2 * 0.25 + 0.5)[..., None]
+            return rgba[..., :3] * rgba[..., 3:] + checker * (1 - rgba[..., 3:])
+        tex, _ = textures.get(("print", c.run, k), pixels, max_side=256)
+    else:
+        tex, _ = textures.get(("cand", c.run, k), lambda: result.candidates[k], max_side=256, repeat=True)
+    return tex
+
+
+def draw_materials_pane(app: FabricApp, ui: UiState, textures: ImageTextures) -> None:
+    imgui.begin("Materials")
+    if not app.doc.captures:
+        imgui.text_wrapped("No captures yet. Drag a box over fabric in the photo (tool: Box), or click four "
+                           "corners (tool: 4 corners) for a perspective capture.")
+    progress = app.worker.progress()
+    for c in list(app.doc.captures):
+        imgui.push_id(c.id)
+        tex = _thumbnail(app, textures, c, THUMB)
+        selected = app.selection.capture == c.id
+        if tex is not None:
+            if imgui.image_button("thumb", imgui.ImTextureRef(tex), imgui.ImVec2(THUMB, THUMB)):
+                app.selection.capture = c.id
+        else:
+            if imgui.button("...", imgui.ImVec2(THUMB + 8, THUMB + 8)):
+                app.selection.capture = c.id
+        if imgui.begin_drag_drop_source():
+            imgui.set_drag_drop_payload_py_id(CAPTURE_PAYLOAD, capture_payload_id(c.id))
+            imgui.text(f"{c.name}: drop on a panel in the viewport")
+            imgui.end_drag_drop_source()
+        imgui.same_line()
+        imgui.begin_group()
+        if imgui.selectable(f"{c.name}  [{'fabric' if c.kind == 'texture' else 'print'}]", selected)[0]:
+            app.selection.capture = c.id
+        status = c.status
+        if status in ("queued", "running"):
+            if progress is not None and progress.label.startswith(f"{c.name}:"):
+                frac = progress.done / progress.total if progress.total else 0.0
+                imgui.progress_bar(frac, imgui.ImVec2(160, 0), f"{progress.stage} {progress.done}/{progress.total}")
+            else:
+                imgui.text_disabled("queued")
+            imgui.same_line()
+            if imgui.small_button("Cancel"):
+                app.cancel_capture(c.id)
+        elif status == "failed":
+            imgui.text_colored(imgui.ImVec4(1, 0.4, 0.4, 1), "failed: " + (c.message.splitlines()[0][:60] if c.message else ""))
+            if imgui.is_item_hovered() and c.message:
+                imgui.set_tooltip(c.message)
+        elif status == "done" and c.scale_cm:
+            imgui.text_disabled(f"tile ~ {c.scale_cm[0]:.1f} × {c.scale_cm[1]:.1f} cm ± {c.scale_cm[2]:.1f}")
+        else:
+            imgui.text_disabled(status)
+        imgui.end_group()
+        imgui.pop_id()
+    c = app.doc.capture(app.selection.capture)
+    if c is not None:
+        imgui.separator()
+        _details(app, ui, textures, c)
+    imgui.end()
+
+
+def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
+    imgui.push_id("details" + c.id)
+    changed, name = imgui.input_text("Name", c.name)
+    if changed and name.strip():
+        app.edit_capture(c.id, merge_key=f"name:{c.id}", name=name)
+    changed, k = imgui.combo("Kind", 0 if c.kind == "texture" else 1, ["fabric (tileable texture)", "print / logo"])
+    if changed:
+        app.edit_capture(c.id, kind="texture" if k == 0 else "print", rerun=True)
+    s = c.settings
+    changed, b = imgui.combo("Backend", BACKENDS.index(s.backend) if s.backend in BACKENDS else 0, list(BACKENDS))
+    if changed:
+        app.edit_capture(c.id, backend=BACKENDS[b])
+    if s.backend == "official":
+        changed, folder = imgui.input_text("Checkpoint folder", s.checkpoint)
+        if changed:
+            app.edit_capture(c.id, merge_key=f"ckpt:{c.id}", checkpoint=folder)
+    imgui.set_next_item_width(120)
+    changed, v = imgui.input_int("Seed", int(s.seed))
+    if changed:
+        app.edit_capture(c.id, merge_key=f"seed:{c.id}", seed=int(v))
+    imgui.set_next_item_width(120)
+    changed, v = imgui.slider_int("Samples", int(s.samples), 1, 8)
+    if changed:
+        app.edit_capture(c.id, merge_key=f"samples:{c.id}", samples=int(v))
+    if s.backend != "analytic":
+        imgui.set_next_item_width(120)
+        changed, v = imgui.slider_int("Steps", int(s.steps), 1, 50)
+        if changed:
+            app.edit_capture(c.id, merge_key=f"steps:{c.id}", steps=int(v))
+        imgui.set_next_item_width(120)
+        changed, v = imgui.slider_float("Guidance", float(s.guidance), 0.0, 8.0, "%.2f")
+        if changed:
+            app.edit_capture(c.id, merge_key=f"guidance:{c.id}", guidance=float(v))
+    busy = c.status in ("queued", "running")
+    if imgui.button("Cancel" if busy else "Run"):
+        app.cancel_capture(c.id) if busy else app.run_capture(c.id)
+    imgui.same_line()
+    if imgui.button("Delete"):
+        app.remove_capture(c.id)
+        imgui.pop_id()
+        return
+    result = app.store.get(c.run) if c.run else None
+    if result is None:
+        imgui.pop_id()
+        return
+    imgui.text("Samples (click to pick):")
+    for k in range(len(result.candidates)):
+        if k:
+            imgui.same_line()
+        tex, _ = textures.get(("cand", c.run, k), lambda k=k: result.candidates[k], max_side=256, repeat=True)
+        tint = imgui.ImVec4(1, 1, 1, 1) if k == c.chosen else imgui.ImVec4(0.6, 0.6, 0.6, 1)
+        bg = imgui.ImVec4(0.3, 0.6, 1.0, 1) if k == c.chosen else imgui.ImVec4(0, 0, 0, 0)
+        if imgui.image_button(f"cand{k}", imgui.ImTextureRef(tex), imgui.ImVec2(72, 72), None, None, bg, tint):
+            app.choose_candidate(c.id, k)
+    if c.kind == "texture":
+        _pbr_and_tiling_preview(app, textures, c, result)
+    else:
+        rgba = result.print_for(c.chosen)
+        if rgba is not None:
+            imgui.text_disabled(f"print {rgba.shape[1]}x{rgba.shape[0]} px, transparent background; "
+                                "drag it onto the garment in the viewport")
+    imgui.pop_id()
+
+
+def _pbr_and_tiling_preview(app: FabricApp, textures: ImageTextures, c, result) -> None:
+    maps = result.pbr_for(c.chosen)
+    if maps is None:
+        imgui.text_disabled("estimating PBR maps...")
+    else:
+        imgui.text("PBR maps: albedo - normal - roughness - metallic")
+        for i, (name, arr) in enumerate((("albedo", maps.albedo), ("normal", maps.normal),
+                                          ("roughness", maps.roughness), ("metallic", maps.metallic))):
+            if i:
+                imgui.same_line()
+            tex, _ = textures.get(("pbr", c.run, c.chosen, name), lambda a=arr: a, max_side=128)
+            imgui.image(imgui.ImTextureRef(tex), imgui.ImVec2(64, 64))
+            if imgui.is_item_hovered():
+                imgui.set_tooltip(name)
+        imgui.set_next_item_width(160)
+        changed, v = imgui.slider_float("Normal strength", float(c.normal_strength), 0.0, 3.0, "%.2f")
+        if changed:
+            app.edit_capture(c.id, merge_key=f"normal:{c.id}", normal_strength=float(v))
+        imgui.set_next_item_width(160)
+        changed, v = imgui.slider_float("Roughness offset", float(c.roughness_offset), -0.5, 0.5, "%+.2f")
+        if changed:
+            app.edit_capture(c.id, merge_key=f"rough:{c.id}", roughness_offset=float(v))
+    imgui.text("Tiled 3x3 (seams show here):")
+    tex, _ = textures.get(("cand", c.run, c.chosen), lambda: result.candidates[c.chosen], max_side=256, repeat=True)
+    size = min(imgui.get_content_region_avail().x, 240.0)
+    imgui.image(imgui.ImTextureRef(tex), imgui.ImVec2(size, size), imgui.ImVec2(0, 0), imgui.ImVec2(3, 3))
+    if imgui.button("Use on selected panel") and app.selection.panel:
+        app.assign(app.selection.panel, c.id)
+    imgui.same_line()
+    if imgui.button("Use on all panels"):
+        app.assign(app.panel_names, c.id)

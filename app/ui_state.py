@@ -1,0 +1,66 @@
+"""What the UI remembers between frames that is not part of the document: the active tool, the image pane's
+zoom and pan, a drag in progress, the file dialog. Passed explicitly to each pane's draw function."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+TOOLS = ("select", "box", "quad", "paint_garment", "paint_background")
+TOOL_LABELS = {"select": "Select", "box": "Box", "quad": "4 corners", "paint_garment": "Mask +",
+               "paint_background": "Mask -"}
+
+
+@dataclass
+class ImageView:
+    zoom: float = 0.0                 # screen px per photo px; 0 = fit on next frame
+    pan: list = field(default_factory=lambda: [0.0, 0.0])   # screen offset of the photo's top-left, px
+    auto_fit: bool = True             # refit when the pane resizes, until the user zooms or pans
+    fitted_area: tuple = (0.0, 0.0)
+    origin: tuple = (0.0, 0.0)        # screen position of the canvas (last frame), for tests and tools
+
+
+@dataclass
+class Drag:
+    kind: str = ""                    # 'box', 'corner', 'pan', 'stroke', 'orbit', 'pan3d', 'print'
+    start: tuple = (0.0, 0.0)         # photo px (image pane) or screen px (viewport)
+    corner: int = -1
+    corners: Optional[list] = None    # the capture's corners while one is dragged
+    points: list = field(default_factory=list)
+
+
+@dataclass
+class FileDialogState:
+    open: bool = False
+    purpose: str = ""                 # 'photo', 'garment', 'project_open', 'project_save', 'glb', 'texture_set'
+    title: str = ""
+    folder: str = ""
+    name: str = ""
+    extensions: tuple = ()
+    pick_folder: bool = False
+    error: str = ""
+
+
+@dataclass
+class UiState:
+    tool: str = "select"
+    capture_kind: str = "texture"
+    show_mask: bool = True
+    brush_px: float = 18.0
+    image: ImageView = field(default_factory=ImageView)
+    drag: Drag = field(default_factory=Drag)
+    viewport_drag: Drag = field(default_factory=Drag)
+    quad_points: list = field(default_factory=list)
+    viewport_rect: tuple = (0.0, 0.0, 0.0, 0.0)   # x, y, w, h on screen (last frame)
+    place_print: bool = False         # viewport clicks move the selected print there
+    dialog: FileDialogState = field(default_factory=FileDialogState)
+    export_mode: str = "auto"
+    export_bake: int = 2048
+    export_preset: str = "blender"
+    export_bits: int = 8
+    export_format: str = "png"
+    export_directx: bool = False
+    show_demo: bool = False
+    fps: float = 0.0
+    frame_ms: float = 0.0
+    quit_requested: bool = False

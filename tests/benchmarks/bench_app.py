@@ -1,0 +1,87 @@
+"""The desktop app's frame rate at 1280x800 on this machine's GL (llvmpipe here), measured in one run:
+
+- idle: the UI redrawn with the viewport unchanged (the 3D view is re-rendered only when something in it
+  changes);
+- while a job runs: the same, with extraction jobs (analytic, 3 samples) back to back on the worker thread
+  (goal: >= 30 fps);
+- orbiting: the viewport re-rendered every frame (the camera moves), with no job, and the same with MSAA off;
+- the unlit baseline: orbiting with the trivial unlit shader, for the ratio.
+
+Run under a display: xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python tests/benchmarks/bench_app.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+
+def measure(frame, seconds: float) -> dict:
+    times = []
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        t = time.perf_counter()
+        frame()
+        times.append(time.perf_counter() - t)
+    times = times[2:] or times
+    return {"fps_median": round(1.0 / statistics.median(times), 1), "fps_mean": round(len(times) / sum(times), 1),
+            "p95_ms": round(sorted(times)[int(0.95 * (len(times) - 1))] * 1000, 1), "frames": len(times)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=6.0)
+    args = ap.parse_args()
+    from app.desktop import DesktopApp
+
+    d = DesktopApp(1280, 800, state_dir=Path(tempfile.mkdtemp()), sample=True)
+    app = d.app
+    for _ in range(5):
+        d.frame()
+    app.worker.wait_idle(120)
+    for _ in range(5):
+        d.frame()
+    vw, vh = d.ui.viewport_rect[2:]
+    results = {"window": [1280, 800], "viewport": [int(vw), int(vh)],
+               "gl": d.window.ctx.info["GL_RENDERER"]}
+
+    results["idle"] = measure(d.frame, args.seconds)
+
+    capture = app.doc.captures[0]
+
+    def busy_frame():
+        if not app.worker.busy:
+            app.run_capture(capture.id)
+        d.frame()
+    app.run_capture(capture.id)
+    results["job_running"] = measure(busy_frame, args.seconds)
+    app.worker.wait_idle(120)
+
+    def orbit_frame():
+        app.view.orbit(4.0, 0.0)
+        d.frame()
+    results["orbit_pbr_msaa4"] = measure(orbit_frame, args.seconds)
+
+    renderer = app.renderer
+    real_render = renderer.render
+
+    def unlit_render(fbo, camera, settings, viewport=None, unlit=False):
+        return real_render(fbo, camera, settings, viewport, unlit=True)
+    renderer.render = unlit_render
+    results["orbit_unlit_msaa4"] = measure(orbit_frame, args.seconds)
+    renderer.render = real_render
+    results["ratio_pbr_over_unlit"] = round(results["orbit_pbr_msaa4"]["fps_median"]
+                                            / results["orbit_unlit_msaa4"]["fps_median"], 3)
+    d.close(clean=True)
+    print(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()

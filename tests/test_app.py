@@ -1,0 +1,203 @@
+"""The real desktop app, driven under Xvfb: a capture drawn with the mouse on the sample photo, the analytic
+backend on the worker thread, materials on panels, tile size and environment changes seen in the viewport's
+pixels, a print dropped on the garment, export, save/open, undo, bad files and a failing job."""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SAMPLE = ROOT / "assets" / "photos" / "sample_tee_check.png"
+PRINT_SAMPLE = ROOT / "assets" / "photos" / "sample_print_tee.png"
+SCREENSHOT = ROOT / "assets" / "screenshots" / "app.png"
+
+
+@pytest.fixture(scope="module")
+def desk(display, tmp_path_factory):
+    from app.desktop import DesktopApp
+    d = DesktopApp(1280, 800, state_dir=tmp_path_factory.mktemp("state"), sample=False)
+    yield d
+    d.close(clean=True)
+
+
+def frames(d, n=2):
+    for _ in range(n):
+        d.frame()
+
+
+def settle(d, timeout=120):
+    """Frames until the worker is idle and its results are filed."""
+    assert d.app.worker.wait_idle(timeout), "the worker did not finish"
+    frames(d, 3)
+
+
+def viewport_pixels(d) -> np.ndarray:
+    tex = d.app.renderer.output_texture
+    w, h = tex.size
+    if tex.dtype == "f1":
+        return np.frombuffer(tex.read(), np.uint8).reshape(h, w, 4)[::-1, :, :3].astype(np.float32) / 255.0
+    return np.frombuffer(tex.read(), np.float32).reshape(h, w, 4)[::-1, :, :3].copy()
+
+
+def drag_in_photo(d, a_px, b_px):
+    from imgui_bundle import imgui
+    im = d.ui.image
+    screen = lambda p: (im.origin[0] + im.pan[0] + p[0] * im.zoom, im.origin[1] + im.pan[1] + p[1] * im.zoom)
+    a, b = screen(a_px), screen(b_px)
+    io = imgui.get_io()
+    io.add_mouse_pos_event(*a)
+    d.frame()
+    io.add_mouse_button_event(0, True)
+    d.frame()
+    for t in (0.25, 0.5, 0.75, 1.0):
+        io.add_mouse_pos_event(a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t)
+        d.frame()
+    io.add_mouse_button_event(0, False)
+    d.frame()
+
+
+def click_viewport(d, fx, fy):
+    from imgui_bundle import imgui
+    x, y, w, h = d.ui.viewport_rect
+    io = imgui.get_io()
+    io.add_mouse_pos_event(x + fx * w, y + fy * h)
+    d.frame()
+    io.add_mouse_button_event(0, True)
+    d.frame()
+    io.add_mouse_button_event(0, False)
+    frames(d, 2)
+
+
+def test_capture_extract_assign_tile_light_export(desk, tmp_path):
+    d, app = desk, desk.app
+    assert app.open_photo(SAMPLE)
+    frames(d, 3)
+    meta = json.loads(SAMPLE.with_suffix(".json").read_text())
+    x, y, w, h = meta["crop_box_xywh"]
+    d.ui.tool, d.ui.capture_kind = "box", "texture"
+    drag_in_photo(d, (x, y), (x + w, y + h))          # the user's drag, through imgui's input
+    assert len(app.doc.captures) == 1
+    c = app.doc.captures[0]
+    assert abs(c.box()[2] - w) < 4 and abs(c.box()[3] - h) < 4
+    settle(d)
+    assert c.status == "done", c.message
+    result = app.store.get(c.run)
+    assert len(result.candidates) == 3 and result.pbr_for(c.chosen) is not None
+    assert c.scale_cm and c.scale_cm[0] > 0
+
+    app.assign(app.panel_names, c.id)
+    frames(d, 2)
+    before = viewport_pixels(d)
+    uploads = app.renderer.texture_uploads
+    for name in app.panel_names:
+        app.set_tiling(name, width_cm=16.0)
+    frames(d, 2)
+    after_tile = viewport_pixels(d)
+    assert app.renderer.texture_uploads == uploads, "a tiling change must not upload textures"
+    assert app.doc.panel("front").tiling.height_cm == pytest.approx(16.0)   # linked
+    assert np.abs(after_tile - before).mean() > 0.01, "the viewport did not change with the tile size"
+
+    app.set_view(environment="venice_sunset")
+    frames(d, 2)
+    after_env = viewport_pixels(d)
+    assert np.abs(after_env - after_tile).mean() > 0.01, "the viewport did not change with the environment"
+
+    click_viewport(d, 0.5, 0.5)                         # a click selects the panel under the cursor
+    assert app.selection.panel in app.panel_names
+
+    assert app.scale_from_photo(app.panel_names)
+    assert app.doc.panel("front").tiling.width_cm == pytest.approx(c.scale_cm[0])
+
+    report = app.export_glb(tmp_path / "tee.glb", mode="auto", bake_size=512)
+    assert report is not None
+    blob = (tmp_path / "tee.glb").read_bytes()
+    magic, version, length = struct.unpack_from("<III", blob)
+    assert magic == 0x46546C67 and version == 2 and length == len(blob)
+    ts = app.export_texture_set(tmp_path / "set", c.id, preset="unreal")
+    assert ts is not None and any(p.name.endswith("_N.png") for p in (tmp_path / "set").iterdir())
+
+    pixels = d.frame(capture=True)
+    assert pixels.shape == (800, 1280, 3) and pixels.std() > 10
+    from renderer.image_io import write_image
+    SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+    write_image(SCREENSHOT, pixels)
+
+
+def test_print_dropped_on_the_garment(desk):
+    d, app = desk, desk.app
+    assert app.open_photo(PRINT_SAMPLE)
+    frames(d, 2)
+    meta = json.loads(PRINT_SAMPLE.with_suffix(".json").read_text())
+    x, y, w, h = meta["print"]["bbox_xywh"]
+    c = app.add_capture("print", [[x - 12, y - 12], [x + w + 12, y - 12], [x + w + 12, y + h + 12], [x - 12, y + h + 12]])
+    settle(d)
+    assert c.status == "done", c.message
+    rgba = app.store.get(c.run).print_for(c.chosen)
+    assert rgba.shape[2] == 4 and 0.02 < rgba[..., 3].mean() < 0.9
+    before = viewport_pixels(d)
+    vx, vy, vw, vh = d.ui.viewport_rect
+    index, name, uv = app.pick(vw * 0.5, vh * 0.45, int(vw), int(vh))
+    assert index >= 0
+    app.add_print(name, c.id, center_cm=app.panel_cm_at(index, uv), width_cm=20.0)
+    frames(d, 2)
+    after = viewport_pixels(d)
+    diff = np.abs(after - before).max(axis=2)
+    assert (diff > 0.05).mean() > 0.002, "the print does not show on the garment"
+    app.edit_print(name, 0, width_cm=30.0)
+    frames(d, 2)
+    assert np.abs(viewport_pixels(d) - after).mean() > 0.0005
+
+
+def test_undo_redo_save_open(desk, tmp_path):
+    d, app = desk, desk.app
+    n = len(app.doc.captures)
+    first = app.doc.captures[0]
+    app.remove_capture(first.id)
+    frames(d)
+    assert len(app.doc.captures) == n - 1
+    app.undo()
+    frames(d)
+    assert len(app.doc.captures) == n and app.doc.capture(first.id).status == "done"
+    app.redo()
+    app.undo()
+    width = app.doc.panel("front").tiling.width_cm
+    app.set_tiling("front", width_cm=width + 3)
+    app.undo()
+    assert app.doc.panel("front").tiling.width_cm == pytest.approx(width)
+
+    folder = tmp_path / "proj.fabric"
+    assert app.save_project(folder)
+    saved = app.doc.to_dict()
+    app.remove_capture(first.id)
+    assert app.open_project(folder)
+    settle(d)
+    assert app.doc.to_dict()["captures"] == saved["captures"]
+    assert app.store.get(app.doc.captures[0].run) is not None
+    frames(d, 2)
+    assert viewport_pixels(d).std() > 0.02
+
+
+def test_bad_files_and_failing_jobs_keep_the_app_running(desk, tmp_path):
+    d, app = desk, desk.app
+    junk = tmp_path / "notes.txt"
+    junk.write_text("not a photo")
+    assert not app.open_any(junk)
+    broken = tmp_path / "broken.png"
+    broken.write_bytes(b"\x89PNG\r\n\x1a\n" + b"\0" * 40)
+    photo_before = app.doc.photo
+    assert not app.open_photo(broken)
+    assert app.doc.photo == photo_before and app.messages[-1].level == "error"
+    assert not app.open_project(tmp_path / "missing")
+    # The official backend without a checkpoint folder fails with a message; the app goes on.
+    from app.document import CaptureSettings
+    c = app.add_capture("texture", [[300, 500], [500, 500], [500, 700], [300, 700]],
+                        settings=CaptureSettings(backend="official"))
+    settle(d)
+    assert c.status == "failed" and c.message
+    frames(d, 3)
+    assert app.add_capture("texture", [[-50, -50], [-10, -50], [-10, -10], [-50, -10]]) is None
