@@ -5,6 +5,7 @@ benchmark drive the same app a designer uses."""
 from __future__ import annotations
 
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Optional
@@ -34,6 +35,9 @@ def default_state_dir() -> Path:
 class DesktopApp:
     def __init__(self, width: int = 1280, height: int = 800, visible: bool = True, state_dir: Path | None = None,
                  sample: bool = True, autosave_s: float = 30.0):
+        # The worker thread's Python holds the GIL in 5 ms slices by default; the UI thread hands it over at
+        # every ctypes call, so a frame can wait several slices. 1 ms slices keep frames short while a job runs.
+        sys.setswitchinterval(0.001)
         self.window = AppWindow(width, height, visible=visible)
         self.state_dir = Path(state_dir) if state_dir else default_state_dir()
         self.app = FabricApp(self.window.ctx, viewport_size=(max(width // 2, 64), max(height - 80, 64)),
@@ -67,7 +71,8 @@ class DesktopApp:
             self._remember(path)
         self.window.dropped_files.clear()
         self.app.update()
-        dock_id = imgui.dock_space_over_viewport()
+        # Passthru: the host window paints no background under the panes (software GL pays for every pixel twice).
+        dock_id = imgui.dock_space_over_viewport(0, None, imgui.DockNodeFlags_.passthru_central_node)
         if not self._layout_done:
             self._default_layout(dock_id)
         self._menu_bar()

@@ -22,7 +22,7 @@ def capture_payload_id(capture_id: str) -> int:
 
 def draw_viewport_pane(app: FabricApp, ui: UiState, dt: float) -> None:
     imgui.push_style_var(imgui.StyleVar_.window_padding, imgui.ImVec2(0, 0))
-    imgui.begin("Viewport")
+    imgui.begin("Viewport", None, imgui.WindowFlags_.no_background | imgui.WindowFlags_.no_scrollbar)
     imgui.pop_style_var()
     avail = imgui.get_content_region_avail()
     w, h = max(int(avail.x), 16), max(int(avail.y), 16)

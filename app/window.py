@@ -100,7 +100,7 @@ class AppWindow:
         screen = self.ctx.screen
         screen.use()
         screen.viewport = (0, 0, w, h)
-        # No clear: the dock space's host window paints the whole window every frame.
+        self.ctx.clear(0.09, 0.09, 0.1, 1.0)
         imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
         pixels = None
         if capture:

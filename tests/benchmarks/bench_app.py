@@ -23,16 +23,27 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 
-def measure(frame, seconds: float) -> dict:
-    times = []
+def summary(times: list) -> dict:
+    if not times:
+        return {"frames": 0}
+    return {"fps_median": round(1.0 / statistics.median(times), 1), "fps_mean": round(len(times) / sum(times), 1),
+            "p95_ms": round(sorted(times)[int(0.95 * (len(times) - 1))] * 1000, 1), "frames": len(times)}
+
+
+def measure(frame, seconds: float, split=None) -> dict:
+    """Frame times; with split() (true for frames where a job's result arrived: its textures are uploaded
+    and the viewport re-rendered once), those frames are reported apart from the others."""
+    times, marked = [], []
     end = time.perf_counter() + seconds
     while time.perf_counter() < end:
         t = time.perf_counter()
         frame()
-        times.append(time.perf_counter() - t)
-    times = times[2:] or times
-    return {"fps_median": round(1.0 / statistics.median(times), 1), "fps_mean": round(len(times) / sum(times), 1),
-            "p95_ms": round(sorted(times)[int(0.95 * (len(times) - 1))] * 1000, 1), "frames": len(times)}
+        dt = time.perf_counter() - t
+        (marked if split and split() else times).append(dt)
+    out = summary(times[2:] or times)
+    if split:
+        out["result_frames"] = summary(marked)
+    return out
 
 
 def main() -> None:
@@ -55,13 +66,22 @@ def main() -> None:
     results["idle"] = measure(d.frame, args.seconds)
 
     capture = app.doc.captures[0]
+    arrived = []
+    real_poll = app.poll_jobs
+
+    def poll_and_mark():
+        outcomes = real_poll()
+        arrived.append(bool(outcomes))
+        return outcomes
+    app.poll_jobs = poll_and_mark
 
     def busy_frame():
         if not app.worker.busy:
             app.run_capture(capture.id)
         d.frame()
     app.run_capture(capture.id)
-    results["job_running"] = measure(busy_frame, args.seconds)
+    results["job_running"] = measure(busy_frame, args.seconds, split=lambda: arrived[-1])
+    app.poll_jobs = real_poll
     app.worker.wait_idle(120)
 
     def orbit_frame():
