@@ -74,7 +74,7 @@ class FabricApp:
         self.render_count = 0
         self.saved_listeners: list = []               # called after a save or an open (the autosaver resets)
         self._last_signature = None
-        self._pending_print_moves = 0
+        self._last_multisampled = True
         self.set_garment_file("")
 
     # ---- messages and history ----------------------------------------------------------------------------
@@ -527,14 +527,17 @@ class FabricApp:
 
     def render_settings(self) -> RenderSettings:
         v = self.doc.view
+        background = {"sharp": "environment", "blurred": "blurred", "solid": "color"}.get(v.background, "blurred")
         return RenderSettings(exposure=float(v.exposure), env_rotation_deg=float(v.rotation_deg),
-                              env_exposure=float(v.env_exposure), background=v.background)
+                              env_exposure=float(v.env_exposure), background=background)
 
     def camera(self):
         return self.view.camera(*self.garment.bounds)
 
-    def render_viewport(self, width: int, height: int, force: bool = False):
-        """Bring the renderer up to date and draw if anything visible changed; returns the image texture."""
+    def render_viewport(self, width: int, height: int, force: bool = False, moving: bool = False):
+        """Bring the renderer up to date and draw if anything visible changed; returns the image texture.
+        While the view moves (orbit, pan, turntable) frames are drawn without MSAA; once it stops, one
+        multisampled frame replaces the last fast one."""
         self._sync_environment()
         looks = self.looks.looks(self.doc, self.store, self.panel_names)
         for i, look in enumerate(looks):
@@ -547,10 +550,12 @@ class FabricApp:
                             lk.tiling.rotation_deg, lk.tiling.offset_cm,
                             tuple((d.uid, d.center_cm, d.size_cm, d.rotation_deg, d.opacity) for d in lk.prints))
                            for lk in looks))
-        if force or signature != self._last_signature:
-            self.renderer.render_offscreen(self.camera(), self.render_settings())
+        settled_after_motion = not moving and not self._last_multisampled
+        if force or signature != self._last_signature or settled_after_motion:
+            self.renderer.render_offscreen(self.camera(), self.render_settings(), multisample=not moving)
             self.render_count += 1
             self._last_signature = signature
+            self._last_multisampled = not moving
             self.renderer.forget_unused_textures()
         return self.renderer.output_texture
 

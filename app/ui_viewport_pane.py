@@ -28,7 +28,10 @@ def draw_viewport_pane(app: FabricApp, ui: UiState, dt: float) -> None:
     w, h = max(int(avail.x), 16), max(int(avail.y), 16)
     if app.doc.view.turntable:
         app.view.turn(dt)
-    texture = app.render_viewport(w, h)
+    io = imgui.get_io()
+    moving = (app.doc.view.turntable or ui.viewport_drag.kind in ("orbit", "pan3d", "print")
+              or (imgui.is_window_hovered() and io.mouse_wheel != 0))
+    texture = app.render_viewport(w, h, moving=moving)
     origin = imgui.get_cursor_screen_pos()
     ui.viewport_rect = (origin.x, origin.y, w, h)
     imgui.invisible_button("viewport_canvas", imgui.ImVec2(w, h),

@@ -20,6 +20,16 @@ from .material import Material, PanelLook, PrintDecal
 from .render_settings import BACKGROUNDS, DEBUG_VIEWS, LIGHT_KINDS, TONE_MAPPERS, RenderSettings
 from .shader_library import load_program
 
+
+def _set(program, name: str, value) -> None:
+    """Set a uniform the program uses (a variant compiles out what its features do not need)."""
+    if name not in program:
+        return
+    if isinstance(value, bytes):
+        program[name].write(value)
+    else:
+        program[name].value = value
+
 SRGB8_ALPHA8 = 0x8C43
 MAX_MATERIAL_TEXTURE = 4096  # larger maps are area-downsampled on upload: a viewport never needs more
 
@@ -57,11 +67,13 @@ class GarmentRenderer:
         # The resolved image: float for measurements and EXR; 'f1' (RGBA8) for a display, which samples it
         # several times faster on software GL.
         self.output_dtype = output_dtype
-        self.pbr = load_program(ctx, "pbr.glsl")
-        self.background = load_program(ctx, "background.glsl")
+        # PBR and background programs are built per combination of features in use (shader defines, as
+        # glTF-Sample-Viewer does): software GL runs both sides of a uniform `if`, so a print slot, a light
+        # or a debug view that is off must not be in the program at all.
+        self._programs: dict[tuple, object] = {}
+        self._program_vaos: dict[int, object] = {}
         self.unlit = load_program(ctx, "unlit.glsl")
         self.gbuffer = load_program(ctx, "gbuffer.glsl")
-        self._background_vao = ctx.vertex_array(self.background, [])
         self.ibl = ImageBasedLighting(ctx, prefilter)
         self.ibl.set_environment(uniform_environment(1.0))
         self.max_texture_size = min(MAX_MATERIAL_TEXTURE, int(ctx.info["GL_MAX_TEXTURE_SIZE"]))
@@ -75,13 +87,11 @@ class GarmentRenderer:
         self._material_textures: dict[int, _MaterialTextures] = (
             {} if self._owns_material_textures else share_textures_with._material_textures)
         self._print_textures: dict[int, object] = {}
-        self._fallback_print = self._texture(np.zeros((1, 1, 4), np.float32), srgb=True, mipmaps=False)
         self.garment: Garment | None = None
         self.looks: list[PanelLook] = []
-        self._vbo = self._ibo = self._vao = self._unlit_vao = self._gbuffer_vao = None
+        self._vbo = self._ibo = self._unlit_vao = self._gbuffer_vao = None
         self._gbuffer_targets = None
         self._gbuffer_key = None
-        self._set_pbr_units()
         self.samples = min(samples, ctx.max_samples)
         self._offscreen = None
         self.resize(width, height)
@@ -89,7 +99,8 @@ class GarmentRenderer:
     # ---- resources ---------------------------------------------------------------------------------
 
     def resize(self, width: int, height: int) -> None:
-        """(Re)create the offscreen targets: multisampled float colour + depth, resolved to a float texture."""
+        """(Re)create the offscreen targets: multisampled colour + depth resolved into the output texture, and
+        a single-sample depth buffer for drawing straight into it (render_offscreen(multisample=False))."""
         width, height = max(1, int(width)), max(1, int(height))
         if self._offscreen and self.size == (width, height):
             return
@@ -97,12 +108,14 @@ class GarmentRenderer:
             for obj in self._offscreen:
                 obj.release()
         ctx = self.ctx
-        color_ms = ctx.renderbuffer((width, height), 4, samples=self.samples, dtype="f4")
+        color_ms = ctx.renderbuffer((width, height), 4, samples=self.samples, dtype=self.output_dtype)
         depth_ms = ctx.depth_renderbuffer((width, height), samples=self.samples)
         fbo_ms = ctx.framebuffer(color_attachments=[color_ms], depth_attachment=depth_ms)
         resolved = ctx.texture((width, height), 4, dtype=self.output_dtype)
         fbo_resolved = ctx.framebuffer(color_attachments=[resolved])
-        self._offscreen = (color_ms, depth_ms, fbo_ms, resolved, fbo_resolved)
+        depth_direct = ctx.depth_renderbuffer((width, height))
+        fbo_direct = ctx.framebuffer(color_attachments=[resolved], depth_attachment=depth_direct)
+        self._offscreen = (color_ms, depth_ms, fbo_ms, resolved, fbo_resolved, depth_direct, fbo_direct)
         self.size = (width, height)
 
     @property
@@ -110,21 +123,39 @@ class GarmentRenderer:
         """The resolved image of the last render_offscreen(), for the app to show or blit."""
         return self._offscreen[3]
 
-    def _set_pbr_units(self):
-        p = self.pbr
-        for name, unit in (("u_albedoMap", UNIT_ALBEDO), ("u_normalMap", UNIT_NORMAL),
-                           ("u_metallicRoughnessMap", UNIT_MR)):
-            p[name] = unit
-        for i, unit in enumerate(UNIT_PRINTS):
-            name = f"u_printMap{i}"
-            if name in p:
-                p[name] = unit
-        b = self.background
-        for name, unit in (("u_sourceEnv", UNIT_SOURCE), ("u_specularEnv", UNIT_SPECULAR)):
-            if name in b:
-                b[name] = unit
-        if "u_albedoMap" in self.unlit:
-            self.unlit["u_albedoMap"] = UNIT_ALBEDO
+    def _program(self, name: str, **defines):
+        """The program for shaders/<name> with these feature defines, built once, texture units set."""
+        key = (name, tuple(sorted(defines.items())))
+        program = self._programs.get(key)
+        if program is None:
+            program = load_program(self.ctx, name, {k: str(int(v)) for k, v in defines.items()})
+            units = {"u_albedoMap": UNIT_ALBEDO, "u_normalMap": UNIT_NORMAL, "u_metallicRoughnessMap": UNIT_MR,
+                     "u_sourceEnv": UNIT_SOURCE, "u_specularEnv": UNIT_SPECULAR, "u_brdfLUT": UNIT_LUT,
+                     "u_irradianceEnv": UNIT_IRRADIANCE,
+                     **{f"u_printMap{i}": unit for i, unit in enumerate(UNIT_PRINTS)}}
+            for uniform, unit in units.items():
+                if uniform in program:
+                    program[uniform] = unit
+            self._programs[key] = program
+        return program
+
+    def _pbr_vao(self, program):
+        """The garment's vertex array for one PBR program variant (moderngl binds a VAO to a program)."""
+        vao = self._program_vaos.get(program.glo)
+        if vao is None:
+            # A variant may compile an attribute out (the albedo debug view needs no tangents): skip its bytes.
+            layout = (("in_position", 3), ("in_normal", 3), ("in_uv", 2), ("in_tangent", 4))
+            fmt = " ".join(f"{n}f" if name in program else f"{n * 4}x" for name, n in layout)
+            names = [name for name, _ in layout if name in program]
+            vao = self.ctx.vertex_array(program, [(self._vbo, fmt, *names)], index_buffer=self._ibo,
+                                        index_element_size=4)
+            self._program_vaos[program.glo] = vao
+        return vao
+
+    def _release_vaos(self) -> None:
+        for vao in self._program_vaos.values():
+            vao.release()
+        self._program_vaos.clear()
 
     def _texture(self, pixels: np.ndarray, srgb: bool, mipmaps: bool = True, repeat: bool = True):
         """uint8 texture from float [0, 1] pixels, downsampled when larger than the GPU should hold."""
@@ -190,16 +221,14 @@ class GarmentRenderer:
     def set_garment(self, garment: Garment, default_look: PanelLook | None = None) -> None:
         if len(garment.faces) == 0:
             raise ValueError(f"garment '{garment.name}' has no triangles")
-        for obj in (self._vao, self._unlit_vao, self._gbuffer_vao, self._vbo, self._ibo):
+        self._release_vaos()
+        for obj in (self._unlit_vao, self._gbuffer_vao, self._vbo, self._ibo):
             if obj is not None:
                 obj.release()
         interleaved = np.concatenate([garment.positions, garment.normals, garment.uvs, garment.tangents],
                                      axis=1).astype(np.float32)
         self._vbo = self.ctx.buffer(interleaved.tobytes())
         self._ibo = self.ctx.buffer(garment.faces.astype(np.uint32).tobytes())
-        self._vao = self.ctx.vertex_array(
-            self.pbr, [(self._vbo, "3f 3f 2f 4f", "in_position", "in_normal", "in_uv", "in_tangent")],
-            index_buffer=self._ibo, index_element_size=4)
         unlit_attrs = [(self._vbo, "3f 3x4 2f 4x4", "in_position", "in_uv")]
         self._unlit_vao = self.ctx.vertex_array(self.unlit, unlit_attrs, index_buffer=self._ibo,
                                                 index_element_size=4)
@@ -207,6 +236,9 @@ class GarmentRenderer:
             self.gbuffer, [(self._vbo, "3f 3f 2f 4x4", "in_position", "in_normal", "in_uv")],
             index_buffer=self._ibo, index_element_size=4)
         self.garment = garment
+        self._panel_centroids = np.array([
+            garment.positions[garment.faces[p.face_start:p.face_start + p.face_count].ravel()].mean(axis=0)
+            if p.face_count else np.zeros(3) for p in garment.panels], float).reshape(-1, 3)
         look = default_look or PanelLook(Material.solid("default grey"))
         self.looks = [PanelLook(look.material, look.tiling, list(look.prints)) for _ in garment.panels]
 
@@ -244,15 +276,15 @@ class GarmentRenderer:
         # 1. Background: full-screen, no depth.
         ctx.disable(ctx.DEPTH_TEST)
         fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
-        b = self.background
+        display = {"TONE_MAPPER": TONE_MAPPERS[settings.tone_mapper], "ENCODE_SRGB": settings.encode_srgb}
+        b = self._program("background.glsl", BACKGROUND_MODE=BACKGROUNDS[settings.background], **display)
         self.ibl.source.use(location=UNIT_SOURCE)
         self.ibl.bind(b, UNIT_SPECULAR, UNIT_LUT, settings.env_rotation_deg, 2.0 ** settings.env_exposure)
-        b["u_inverseViewProjection"].write(np.linalg.inv(view_projection).T.astype(np.float32).tobytes())
-        b["u_backgroundMode"] = BACKGROUNDS[settings.background]
-        b["u_backgroundBlur"] = float(np.clip(settings.background_blur, 0.0, 1.0))
-        b["u_backgroundColor"] = tuple(float(c) for c in settings.background_color)
-        self._display_uniforms(b, settings)
-        self._background_vao.render(vertices=3)
+        _set(b, "u_inverseViewProjection", np.linalg.inv(view_projection).T.astype(np.float32).tobytes())
+        _set(b, "u_backgroundBlur", float(np.clip(settings.background_blur, 0.0, 1.0)))
+        _set(b, "u_backgroundColor", tuple(float(c) for c in settings.background_color))
+        _set(b, "u_exposure", float(settings.exposure))
+        self._background_vao(b).render(vertices=3)
 
         if self.garment is None:
             return
@@ -263,78 +295,87 @@ class GarmentRenderer:
             self._textures_for(self.looks[0].material).albedo.use(location=UNIT_ALBEDO)
             self._unlit_vao.render()
             return
-        p = self.pbr
-        p["u_viewProjection"].write(view_projection.T.astype(np.float32).tobytes())
-        p["u_cameraPosition"] = tuple(float(c) for c in camera.position)
-        p["u_orthographic"] = bool(camera.orthographic)
-        p["u_cameraForward"] = tuple(float(c) for c in camera.forward)
+        light = settings.light
+        features = dict(display, LIGHT_TYPE=LIGHT_KINDS[light.kind], USE_IBL=settings.ibl,
+                        MULTIPLE_SCATTERING=settings.multiple_scattering, DEBUG_VIEW=DEBUG_VIEWS[settings.debug_view])
+        prepared: set[int] = set()
+        # Nearest panel first: the depth test then rejects the hidden fragments (the back panel behind the
+        # front) before the PBR shader runs.
+        for i in self._front_to_back(camera):
+            panel, look = self.garment.panels[i], self.looks[i]
+            p = self._program("pbr.glsl", PRINT_COUNT=min(len(look.prints), PanelLook.MAX_PRINTS), **features)
+            if p.glo not in prepared:
+                self._frame_uniforms(p, camera, view_projection, settings)
+                prepared.add(p.glo)
+            self._panel_uniforms(p, panel, look)
+            self._pbr_vao(p).render(first=panel.face_start * 3, vertices=panel.face_count * 3)
+
+    def _background_vao(self, program):
+        vao = self._program_vaos.get(program.glo)
+        if vao is None:
+            vao = self._program_vaos[program.glo] = self.ctx.vertex_array(program, [])
+        return vao
+
+    def _frame_uniforms(self, p, camera: Camera, view_projection: np.ndarray, settings: RenderSettings) -> None:
+        _set(p, "u_viewProjection", view_projection.T.astype(np.float32).tobytes())
+        _set(p, "u_cameraPosition", tuple(float(c) for c in camera.position))
+        _set(p, "u_orthographic", bool(camera.orthographic))
+        _set(p, "u_cameraForward", tuple(float(c) for c in camera.forward))
         self.ibl.bind(p, UNIT_SPECULAR, UNIT_LUT, settings.env_rotation_deg, 2.0 ** settings.env_exposure,
                       settings.multiple_scattering, irradiance_unit=UNIT_IRRADIANCE)
-        p["u_iblWeight"] = 1.0 if settings.ibl else 0.0
         light = settings.light
-        p["u_lightType"] = LIGHT_KINDS[light.kind]
         d = np.asarray(light.direction, float)
-        p["u_lightDirection"] = tuple(float(c) for c in d / max(np.linalg.norm(d), 1e-9))
-        p["u_lightPosition"] = tuple(float(c) for c in light.position)
-        p["u_lightColor"] = tuple(float(c) * float(light.intensity) for c in light.color)
-        p["u_debugView"] = DEBUG_VIEWS[settings.debug_view]
-        self._display_uniforms(p, settings)
-        for panel, look in zip(self.garment.panels, self.looks):
-            self._panel_uniforms(panel, look)
-            self._vao.render(first=panel.face_start * 3, vertices=panel.face_count * 3)
+        _set(p, "u_lightDirection", tuple(float(c) for c in d / max(np.linalg.norm(d), 1e-9)))
+        _set(p, "u_lightPosition", tuple(float(c) for c in light.position))
+        _set(p, "u_lightColor", tuple(float(c) * float(light.intensity) for c in light.color))
+        _set(p, "u_exposure", float(settings.exposure))
 
-    def _display_uniforms(self, program, settings: RenderSettings) -> None:
-        program["u_exposure"] = float(settings.exposure)
-        program["u_toneMapper"] = TONE_MAPPERS[settings.tone_mapper]
-        program["u_encodeSRGB"] = bool(settings.encode_srgb)
+    def _front_to_back(self, camera: Camera) -> list[int]:
+        if camera.orthographic:
+            depth = self._panel_centroids @ np.asarray(camera.forward, float)
+        else:
+            depth = np.linalg.norm(self._panel_centroids - np.asarray(camera.position, float), axis=1)
+        return [int(i) for i in np.argsort(depth, kind="stable")]
 
-    def _panel_uniforms(self, panel, look: PanelLook) -> None:
-        p = self.pbr
+    def _panel_uniforms(self, p, panel, look: PanelLook) -> None:
         m = look.material
         tex = self._textures_for(m)
         tex.albedo.use(location=UNIT_ALBEDO)
         tex.normal.use(location=UNIT_NORMAL)
         tex.metallic_roughness.use(location=UNIT_MR)
-        p["u_albedoFactor"] = (1.0, 1.0, 1.0)
-        p["u_roughnessFactor"] = float(m.roughness_factor)
-        p["u_metallicFactor"] = float(m.metallic_factor)
-        p["u_normalScale"] = float(m.normal_scale)
-        p["u_normalDirectX"] = m.normal_convention == "directx"
         t = look.tiling
-        p["u_panelOriginUV"] = (float(panel.uv_min[0]), float(panel.uv_min[1]))
-        p["u_cmPerUV"] = float(panel.cm_per_uv)
-        p["u_tileSizeCm"] = (float(t.tile_width_cm), float(t.tile_height_cm))
         a = np.radians(t.rotation_deg + panel.grain_deg)
-        p["u_tileRotation"] = (float(np.cos(a)), float(np.sin(a)))
-        p["u_tileOffsetCm"] = (float(t.offset_cm[0]), float(t.offset_cm[1]))
+        for name, value in (("u_albedoFactor", (1.0, 1.0, 1.0)), ("u_roughnessFactor", float(m.roughness_factor)),
+                            ("u_metallicFactor", float(m.metallic_factor)), ("u_normalScale", float(m.normal_scale)),
+                            ("u_normalDirectX", m.normal_convention == "directx"),
+                            ("u_panelOriginUV", (float(panel.uv_min[0]), float(panel.uv_min[1]))),
+                            ("u_cmPerUV", float(panel.cm_per_uv)),
+                            ("u_tileSizeCm", (float(t.tile_width_cm), float(t.tile_height_cm))),
+                            ("u_tileRotation", (float(np.cos(a)), float(np.sin(a)))),
+                            ("u_tileOffsetCm", (float(t.offset_cm[0]), float(t.offset_cm[1])))):
+            _set(p, name, value)
         count = min(len(look.prints), PanelLook.MAX_PRINTS)
-        p["u_printCount"] = count
-        centers, sizes, rotations = [], [], []
-        opacity, rough, metal = [], [], []
-        for i in range(PanelLook.MAX_PRINTS):
-            if i < count:
-                d = look.prints[i]
-                self._texture_for_print(d).use(location=UNIT_PRINTS[i])
-                a = np.radians(d.rotation_deg + panel.grain_deg)
-                centers += [float(d.center_cm[0]), float(d.center_cm[1])]
-                sizes += [float(d.size_cm[0]), float(d.size_cm[1])]
-                rotations += [float(np.cos(a)), float(np.sin(a))]
-                opacity.append(float(np.clip(d.opacity, 0, 1)))
-                rough.append(float(d.roughness))
-                metal.append(float(d.metallic))
-            else:
-                self._fallback_print.use(location=UNIT_PRINTS[i])
-                centers += [0.0, 0.0]
-                sizes += [1.0, 1.0]
-                rotations += [1.0, 0.0]
-                opacity.append(0.0)
-                rough.append(0.5)
-                metal.append(0.0)
+        if count == 0:
+            return
+        centers, sizes, rotations, opacity, rough, metal = [], [], [], [], [], []
+        for i, d in enumerate(look.prints[:count]):
+            self._texture_for_print(d).use(location=UNIT_PRINTS[i])
+            a = np.radians(d.rotation_deg + panel.grain_deg)
+            centers += [float(d.center_cm[0]), float(d.center_cm[1])]
+            sizes += [float(d.size_cm[0]), float(d.size_cm[1])]
+            rotations += [float(np.cos(a)), float(np.sin(a))]
+            opacity.append(float(np.clip(d.opacity, 0, 1)))
+            rough.append(float(d.roughness))
+            metal.append(float(d.metallic))
         for name, values in (("u_printCenterCm", centers), ("u_printSizeCm", sizes),
                              ("u_printRotation", rotations), ("u_printOpacity", opacity),
                              ("u_printRoughness", rough), ("u_printMetallic", metal)):
             if name in p:
-                p[name].write(np.asarray(values, np.float32).tobytes())
+                # Arrays are declared [4]; a variant with fewer prints may keep fewer active elements.
+                size = p[name].array_length
+                data = np.zeros(size * (len(values) // count), np.float32)
+                data[:len(values)] = np.asarray(values, np.float32)[:data.size]
+                p[name].write(data.tobytes())
 
     def render_gbuffer(self, camera: Camera, width: int, height: int, aspect: float | None = None,
                        with_uv: bool = False) -> "GeometryBuffer":
@@ -385,10 +426,16 @@ class GarmentRenderer:
                                 aspect=width / max(height, 1), with_uv=True)
         return int(g.panel[0, 0]), g.position[0, 0].copy(), g.uv[0, 0].copy()
 
-    def render_offscreen(self, camera: Camera, settings: RenderSettings, unlit: bool = False):
-        color_ms, depth_ms, fbo_ms, resolved, fbo_resolved = self._offscreen
-        self.render(fbo_ms, camera, settings, viewport=(0, 0, *self.size), unlit=unlit)
-        self.ctx.copy_framebuffer(fbo_resolved, fbo_ms)
+    def render_offscreen(self, camera: Camera, settings: RenderSettings, unlit: bool = False,
+                         multisample: bool = True):
+        """Render into the output texture. multisample=False draws it directly with no MSAA: what a viewport
+        shows while the camera moves on software GL (MSAA doubles the PBR shading cost there)."""
+        color_ms, depth_ms, fbo_ms, resolved, fbo_resolved, _, fbo_direct = self._offscreen
+        if multisample and self.samples > 0:
+            self.render(fbo_ms, camera, settings, viewport=(0, 0, *self.size), unlit=unlit)
+            self.ctx.copy_framebuffer(fbo_resolved, fbo_ms)
+        else:
+            self.render(fbo_direct, camera, settings, viewport=(0, 0, *self.size), unlit=unlit)
         return resolved
 
     def render_image(self, camera: Camera, settings: RenderSettings) -> np.ndarray:
@@ -408,7 +455,11 @@ class GarmentRenderer:
         if self._owns_material_textures:
             self._material_textures.clear()
         self._print_textures.clear()
-        for obj in (self._vao, self._unlit_vao, self._gbuffer_vao, self._vbo, self._ibo,
+        self._release_vaos()
+        for program in self._programs.values():
+            program.release()
+        self._programs.clear()
+        for obj in (self._unlit_vao, self._gbuffer_vao, self._vbo, self._ibo,
                     *(self._offscreen or ()), *(self._gbuffer_targets or ())):
             if obj is not None:
                 obj.release()

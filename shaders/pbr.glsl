@@ -1,6 +1,20 @@
 // Garment shading: glTF 2.0 metallic-roughness under image-based lighting plus one optional punctual light,
 // with per-panel metric tiling of the fabric maps and clipped print decals composited over it.
-// Composition follows Khronos glTF-Sample-Viewer's pbr.frag; the terms live in lib/.
+// Composition follows Khronos glTF-Sample-Viewer's pbr.frag; the terms live in lib/. As there, features are
+// compile-time defines (PRINT_COUNT, LIGHT_TYPE, USE_IBL, DEBUG_VIEW, MULTIPLE_SCATTERING, TONE_MAPPER,
+// ENCODE_SRGB), one program per combination in use: software GL pays for every branch of a uniform `if`.
+#ifndef PRINT_COUNT
+#define PRINT_COUNT 0
+#endif
+#ifndef LIGHT_TYPE
+#define LIGHT_TYPE 0
+#endif
+#ifndef USE_IBL
+#define USE_IBL 1
+#endif
+#ifndef DEBUG_VIEW
+#define DEBUG_VIEW 0
+#endif
 
 #if defined VERTEX_SHADER
 
@@ -62,7 +76,6 @@ uniform vec2 u_tileRotation;       // cos, sin of the tile angle
 uniform vec2 u_tileOffsetCm;
 
 // Prints: clipped decals in the panel's centimetre space.
-uniform int u_printCount;
 uniform vec2 u_printCenterCm[4];
 uniform vec2 u_printSizeCm[4];
 uniform vec2 u_printRotation[4];
@@ -75,17 +88,14 @@ uniform sampler2D u_printMap2;
 uniform sampler2D u_printMap3;
 
 // Lights
-uniform float u_iblWeight;         // 0 turns image-based lighting off (the flat point-light renders)
-uniform int u_lightType;           // 0 none, 1 directional, 2 point
+// USE_IBL 0 turns image-based lighting off (the flat point-light renders); LIGHT_TYPE 0 none, 1 directional, 2 point
 uniform vec3 u_lightDirection;     // direction the directional light travels
 uniform vec3 u_lightPosition;
 uniform vec3 u_lightColor;         // colour * intensity (irradiance at 1 m for a point light)
 
 // Output
 uniform float u_exposure;          // stops
-uniform int u_toneMapper;
-uniform bool u_encodeSRGB;
-uniform int u_debugView;           // 0 lit, 1 albedo, 2 normal, 3 roughness, 4 metallic, 5 tile coordinates
+// DEBUG_VIEW: 0 lit, 1 albedo, 2 normal, 3 roughness, 4 metallic, 5 tile coordinates
 
 struct MaterialSample {
     vec3 baseColor;
@@ -144,10 +154,18 @@ void main() {
     vec2 cm = panelCm();
     vec2 t = tileCoordinates(cm);
     MaterialSample m = sampleFabric(t);
-    if (u_printCount > 0) applyPrint(m, u_printMap0, 0, cm);
-    if (u_printCount > 1) applyPrint(m, u_printMap1, 1, cm);
-    if (u_printCount > 2) applyPrint(m, u_printMap2, 2, cm);
-    if (u_printCount > 3) applyPrint(m, u_printMap3, 3, cm);
+#if PRINT_COUNT > 0
+    applyPrint(m, u_printMap0, 0, cm);
+#endif
+#if PRINT_COUNT > 1
+    applyPrint(m, u_printMap1, 1, cm);
+#endif
+#if PRINT_COUNT > 2
+    applyPrint(m, u_printMap2, 2, cm);
+#endif
+#if PRINT_COUNT > 3
+    applyPrint(m, u_printMap3, 3, cm);
+#endif
 
     vec3 v = u_orthographic ? -u_cameraForward : normalize(u_cameraPosition - v_position);
     vec3 ng = normalize(v_normal);
@@ -167,29 +185,35 @@ void main() {
 
     vec3 f_specular = vec3(0.0);
     vec3 f_diffuse = vec3(0.0);
-    if (u_iblWeight > 0.0) {
-        vec3 FssEss, FmsEms;
-        getIBLSpecularWeights(f0, perceptualRoughness, NoV, FssEss, FmsEms);
-        vec3 irradiance = getIBLRadianceLambertian(n);
-        vec3 k_D = c_diff * (1.0 - (FssEss + FmsEms));
-        f_specular += u_iblWeight * (FssEss * getIBLRadianceGGX(n, v, perceptualRoughness) + FmsEms * irradiance);
-        f_diffuse += u_iblWeight * k_D * irradiance;
-    }
+#if DEBUG_VIEW == 1
+    fragColor = vec4(linearTosRGB(m.baseColor), 1.0);
+#elif DEBUG_VIEW == 2
+    fragColor = vec4(n * 0.5 + 0.5, 1.0);
+#elif DEBUG_VIEW == 3
+    fragColor = vec4(vec3(m.perceptualRoughness), 1.0);
+#elif DEBUG_VIEW == 4
+    fragColor = vec4(vec3(m.metallic), 1.0);
+#elif DEBUG_VIEW == 5
+    fragColor = vec4(fract(t), 0.0, 1.0);
+#else
+#if USE_IBL
+    vec3 FssEss, FmsEms;
+    getIBLSpecularWeights(f0, perceptualRoughness, NoV, FssEss, FmsEms);
+    vec3 irradiance = getIBLRadianceLambertian(n);
+    vec3 k_D = c_diff * (1.0 - (FssEss + FmsEms));
+    f_specular += FssEss * getIBLRadianceGGX(n, v, perceptualRoughness) + FmsEms * irradiance;
+    f_diffuse += k_D * irradiance;
+#endif
     vec3 color = f_specular + f_diffuse;
-    if (u_lightType == 1) {
-        color += shadePunctual(n, v, -normalize(u_lightDirection), u_lightColor, c_diff, f0, alphaRoughness);
-    } else if (u_lightType == 2) {
-        vec3 toLight = u_lightPosition - v_position;
-        float d2 = max(dot(toLight, toLight), 1e-8);
-        color += shadePunctual(n, v, toLight * inversesqrt(d2), u_lightColor / d2, c_diff, f0, alphaRoughness);
-    }
-
-    if (u_debugView == 1) { fragColor = vec4(linearTosRGB(m.baseColor), 1.0); return; }
-    if (u_debugView == 2) { fragColor = vec4(n * 0.5 + 0.5, 1.0); return; }
-    if (u_debugView == 3) { fragColor = vec4(vec3(m.perceptualRoughness), 1.0); return; }
-    if (u_debugView == 4) { fragColor = vec4(vec3(m.metallic), 1.0); return; }
-    if (u_debugView == 5) { fragColor = vec4(fract(t), 0.0, 1.0); return; }
-    fragColor = vec4(displayTransform(color, u_exposure, u_toneMapper, u_encodeSRGB), 1.0);
+#if LIGHT_TYPE == 1
+    color += shadePunctual(n, v, -normalize(u_lightDirection), u_lightColor, c_diff, f0, alphaRoughness);
+#elif LIGHT_TYPE == 2
+    vec3 toLight = u_lightPosition - v_position;
+    float d2 = max(dot(toLight, toLight), 1e-8);
+    color += shadePunctual(n, v, toLight * inversesqrt(d2), u_lightColor / d2, c_diff, f0, alphaRoughness);
+#endif
+    fragColor = vec4(displayTransform(color, u_exposure), 1.0);
+#endif
 }
 
 #endif

@@ -12,7 +12,9 @@ uniform sampler2D u_brdfLUT;         // (NoV, perceptualRoughness) -> (A, B): Fs
 uniform sampler2D u_irradianceEnv;   // E(n) / pi as an equirect map: Lambertian radiance for albedo 1
 uniform vec2 u_envRotation;          // cos, sin of the environment rotation about +Y
 uniform float u_envIntensity;        // linear multiplier (2^exposure stops)
-uniform bool u_multipleScattering;
+#ifndef MULTIPLE_SCATTERING
+#define MULTIPLE_SCATTERING 1
+#endif
 
 vec3 getIBLRadianceGGX(vec3 n, vec3 v, float perceptualRoughness) {
     vec3 r = rotateEnvironment(reflect(-v, n), u_envRotation);
@@ -37,7 +39,10 @@ void getIBLSpecularWeights(vec3 f0, float perceptualRoughness, float NoV, out ve
     vec3 Fr = max(vec3(1.0 - perceptualRoughness), f0) - f0;
     vec3 k_S = f0 + Fr * pow(1.0 - NoV, 5.0);
     FssEss = k_S * dfg.x + dfg.y;
-    if (!u_multipleScattering) { FmsEms = vec3(0.0); return; }
+#if !MULTIPLE_SCATTERING
+    FmsEms = vec3(0.0);
+    return;
+#endif
     float Ems = 1.0 - (dfg.x + dfg.y);
     vec3 F_avg = f0 + (1.0 - f0) / 21.0;
     FmsEms = Ems * FssEss * F_avg / (1.0 - F_avg * Ems);

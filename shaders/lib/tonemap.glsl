@@ -1,10 +1,17 @@
-// Display transforms: exposure, tone mapping, sRGB encoding.
+// Display transforms: exposure, tone mapping, sRGB encoding. The tone mapper and the encoding are chosen when
+// the program is built (TONE_MAPPER, ENCODE_SRGB defines): software GL runs every branch of a uniform `if`.
 #ifndef TONEMAP_GLSL
 #define TONEMAP_GLSL
+#ifndef TONE_MAPPER
+#define TONE_MAPPER 1
+#endif
+#ifndef ENCODE_SRGB
+#define ENCODE_SRGB 1
+#endif
 
-const int TONEMAP_NONE = 0;           // linear radiance, clipped only by the framebuffer (measurement)
-const int TONEMAP_KHRONOS_NEUTRAL = 1;
-const int TONEMAP_ACES = 2;
+#define TONEMAP_NONE_ID 0              // linear radiance, clipped only by the framebuffer (measurement)
+#define TONEMAP_KHRONOS_NEUTRAL_ID 1
+#define TONEMAP_ACES_ID 2
 
 // Khronos PBR Neutral tone mapper (Khronos 3D Commerce, 2024): keeps base colours faithful up to ~0.8.
 vec3 toneMap_KhronosPbrNeutral(vec3 color) {
@@ -39,11 +46,17 @@ vec3 linearTosRGB(vec3 c) {
 }
 
 // exposure in stops; returns display-referred sRGB, or linear radiance for TONEMAP_NONE.
-vec3 displayTransform(vec3 radiance, float exposureStops, int toneMapper, bool encodeSRGB) {
+vec3 displayTransform(vec3 radiance, float exposureStops) {
     vec3 c = radiance * exp2(exposureStops);
-    if (toneMapper == TONEMAP_KHRONOS_NEUTRAL) c = toneMap_KhronosPbrNeutral(c);
-    else if (toneMapper == TONEMAP_ACES) c = toneMap_ACES_Hill(c);
-    return encodeSRGB ? linearTosRGB(c) : c;
+#if TONE_MAPPER == TONEMAP_KHRONOS_NEUTRAL_ID
+    c = toneMap_KhronosPbrNeutral(c);
+#elif TONE_MAPPER == TONEMAP_ACES_ID
+    c = toneMap_ACES_Hill(c);
+#endif
+#if ENCODE_SRGB
+    c = linearTosRGB(c);
+#endif
+    return c;
 }
 
 #endif

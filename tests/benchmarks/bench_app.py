@@ -4,8 +4,8 @@
   changes);
 - while a job runs: the same, with extraction jobs (analytic, 3 samples) back to back on the worker thread
   (goal: >= 30 fps);
-- orbiting: the viewport re-rendered every frame (the camera moves), with no job, and the same with MSAA off;
-- the unlit baseline: orbiting with the trivial unlit shader, for the ratio.
+- orbiting: a mouse drag in the viewport, which re-renders it every frame (without MSAA while it moves);
+- the unlit baseline: the same drag with the trivial unlit shader, for the ratio.
 
 Run under a display: xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python tests/benchmarks/bench_app.py
 """
@@ -84,10 +84,19 @@ def main() -> None:
     app.poll_jobs = real_poll
     app.worker.wait_idle(120)
 
+    from imgui_bundle import imgui
+    io = imgui.get_io()
+    vx, vy, vw, vh = d.ui.viewport_rect
+    pointer = [vx + vw * 0.3, vy + vh * 0.5]
+    io.add_mouse_pos_event(*pointer)
+    d.frame()
+    io.add_mouse_button_event(0, True)          # a real drag in the viewport: frames drawn without MSAA
+
     def orbit_frame():
-        app.view.orbit(4.0, 0.0)
+        pointer[0] += 3.0 if pointer[0] < vx + vw * 0.7 else -vw * 0.4
+        io.add_mouse_pos_event(*pointer)
         d.frame()
-    results["orbit_pbr_msaa4"] = measure(orbit_frame, args.seconds)
+    results["orbit_pbr"] = measure(orbit_frame, args.seconds)
 
     renderer = app.renderer
     real_render = renderer.render
@@ -95,10 +104,12 @@ def main() -> None:
     def unlit_render(fbo, camera, settings, viewport=None, unlit=False):
         return real_render(fbo, camera, settings, viewport, unlit=True)
     renderer.render = unlit_render
-    results["orbit_unlit_msaa4"] = measure(orbit_frame, args.seconds)
+    results["orbit_unlit"] = measure(orbit_frame, args.seconds)
     renderer.render = real_render
-    results["ratio_pbr_over_unlit"] = round(results["orbit_pbr_msaa4"]["fps_median"]
-                                            / results["orbit_unlit_msaa4"]["fps_median"], 3)
+    io.add_mouse_button_event(0, False)
+    d.frame()
+    results["ratio_pbr_over_unlit"] = round(results["orbit_pbr"]["fps_median"]
+                                            / results["orbit_unlit"]["fps_median"], 3)
     d.close(clean=True)
     print(json.dumps(results, indent=1))
 

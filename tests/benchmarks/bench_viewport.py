@@ -65,6 +65,12 @@ def main() -> None:
 
     pbr = fps(lambda: r.render(fbo, cam, settings, viewport), args.frames, ctx)
     unlit = fps(lambda: r.render(fbo, cam, settings, viewport, unlit=True), args.frames, ctx)
+    # What the app draws while the camera moves: the same frame without MSAA (one multisampled frame follows
+    # when the view settles).
+    single = ctx.framebuffer(color_attachments=[ctx.renderbuffer((args.width, args.height), 4)],
+                             depth_attachment=ctx.depth_renderbuffer((args.width, args.height)))
+    pbr_moving = fps(lambda: r.render(single, cam, settings, viewport), args.frames, ctx)
+    unlit_moving = fps(lambda: r.render(single, cam, settings, viewport, unlit=True), args.frames, ctx)
 
     swaps = []
     for env_path in envs * 2:
@@ -84,6 +90,8 @@ def main() -> None:
     print("| measure | value | baseline (same run) | ratio | goal |")
     print("|---|---|---|---|---|")
     print(f"| viewport, PBR + IBL | {pbr:.1f} fps | unlit {unlit:.1f} fps | {pbr / unlit:.2f} | >= 60 fps, ratio >= 0.5 |")
+    print(f"| viewport while the camera moves (no MSAA) | {pbr_moving:.1f} fps | unlit {unlit_moving:.1f} fps | "
+          f"{pbr_moving / unlit_moving:.2f} | >= 60 fps, ratio >= 0.5 |")
     print(f"| frame with a tiling change | {retile_fps:.1f} fps | PBR {pbr:.1f} fps | {retile_fps / pbr:.2f} | ~1 (uniforms only) |")
     print(f"| environment swap (1K .hdr, {len(swaps)} swaps) | median {statistics.median(swaps) * 1000:.0f} ms, "
           f"max {max(swaps) * 1000:.0f} ms | - | - | < 300 ms |")
