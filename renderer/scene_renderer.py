@@ -446,6 +446,16 @@ class GarmentRenderer:
         data = np.frombuffer(self._offscreen[4].read(components=4, dtype="f4"), np.float32).reshape(h, w, 4)
         return np.ascontiguousarray(data[::-1, :, :3])
 
+    def render_image_u8(self, camera: Camera, settings: RenderSettings) -> np.ndarray:
+        """Render offscreen and read back display-referred 8-bit RGB (HxWx3 uint8, row 0 at the top): a quarter
+        of the float readback, and no conversion (the data builder's PNGs). Needs output_dtype='f1'."""
+        if self.output_dtype != "f1":
+            raise ValueError("render_image_u8 needs a renderer made with output_dtype='f1'")
+        self.render_offscreen(camera, settings)
+        w, h = self.size
+        data = np.frombuffer(self._offscreen[4].read(components=3, alignment=1), np.uint8).reshape(h, w, 3)
+        return np.ascontiguousarray(data[::-1])
+
     def release(self) -> None:
         for t in self._material_textures.values() if self._owns_material_textures else ():
             for tex in (t.albedo, t.normal, t.metallic_roughness):

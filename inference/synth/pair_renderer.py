@@ -114,8 +114,10 @@ class PairRenderer:
         size = config.size
         # No multisampling: crops lie inside the garment, so there are no geometric edges to antialias
         # (textures are mipmapped), and on llvmpipe the 4x resolve costs more than the shading.
-        self.garment_view = GarmentRenderer(ctx, size, size, samples=0)
-        self.plane_view = GarmentRenderer(ctx, size, size, samples=0, share_textures_with=self.garment_view)
+        # 8-bit output: the pairs are stored as 8-bit PNGs, so the GPU's own rounding replaces a float readback.
+        self.garment_view = GarmentRenderer(ctx, size, size, samples=0, output_dtype="f1")
+        self.plane_view = GarmentRenderer(ctx, size, size, samples=0, share_textures_with=self.garment_view,
+                                          output_dtype="f1")
         self.plane_cm = 10.0
         self.plane_view.set_garment(make_plane(self.plane_cm / 100.0))
         self.fabrics = FabricSources(split)
@@ -203,8 +205,8 @@ class PairRenderer:
                                   background_color=(0.0, 0.0, 0.0),
                                   light=PunctualLight("point", position=(0.0, height, 0.0), intensity=intensity))
         self.plane_view.set_look_all(PanelLook(fabric.material, TilingTransform(self.plane_cm, self.plane_cm)))
-        x0 = self.plane_view.render_image(top_down_camera(size_m, height_m=2 * height), settings)
-        images = {"x0": np.clip(x0, 0, 1), **target_maps(fabric.material, cfg.size)}
+        x0 = self.plane_view.render_image_u8(top_down_camera(size_m, height_m=2 * height), settings)
+        images = {"x0": x0, **target_maps(fabric.material, cfg.size)}
         meta = {"material_id": fabric.material_id, "material_source": fabric.source, "material": fabric.meta,
                 "plane_light": {"height_tiles": cfg.plane_light_height, "radiance_white": cfg.plane_radiance}}
         return Target(key, images, meta)
@@ -305,8 +307,8 @@ class PairRenderer:
         settings = RenderSettings(tone_mapper=cfg.tone_mapper, env_rotation_deg=setup["rotation"],
                                   env_exposure=exposure, background="color",
                                   background_color=cfg.crop_background)
-        x = self.garment_view.render_image(camera, settings)
-        return np.clip(x, 0, 1), {"env_exposure_stops": round(exposure, 4), "exposure_jitter_stops": round(jitter, 4)}
+        x = self.garment_view.render_image_u8(camera, settings)
+        return x, {"env_exposure_stops": round(exposure, 4), "exposure_jitter_stops": round(jitter, 4)}
 
     # ---- print pairs -------------------------------------------------------------------------------
 

@@ -23,7 +23,9 @@ import numpy as np
 
 INDEX_NAME = "index.json"
 FORMAT_VERSION = 1
-PNG_COMPRESSION = 3          # zlib level: 3 is ~3x faster than the default 6 and within 3% of its size
+# zlib level 1 with Huffman-only coding: on the synthetic pairs ~2x faster to encode than level 3 (2.3 vs
+# 4.3 ms per 256² image here) for ~9% more disk; encoding was a fifth of a pair's time.
+PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
 
 
 def shard_name(index: int) -> str:
@@ -31,13 +33,15 @@ def shard_name(index: int) -> str:
 
 
 def encode_png(image: np.ndarray) -> bytes:
-    """float [0, 1] (HxW, HxWx3 RGB or HxWx4 RGBA) → 8-bit PNG bytes."""
-    a = np.round(np.clip(np.asarray(image, np.float32), 0, 1) * 255).astype(np.uint8)
+    """float [0, 1] or uint8 (HxW, HxWx3 RGB or HxWx4 RGBA) → 8-bit PNG bytes."""
+    a = np.asarray(image)
+    if a.dtype != np.uint8:
+        a = np.round(np.clip(a.astype(np.float32), 0, 1) * 255).astype(np.uint8)
     if a.ndim == 3 and a.shape[2] == 3:
         a = a[:, :, ::-1]
     elif a.ndim == 3 and a.shape[2] == 4:
         a = a[:, :, [2, 1, 0, 3]]
-    ok, data = cv2.imencode(".png", np.ascontiguousarray(a), [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION])
+    ok, data = cv2.imencode(".png", np.ascontiguousarray(a), PNG_PARAMS)
     if not ok:
         raise RuntimeError("PNG encoding failed")
     return data.tobytes()

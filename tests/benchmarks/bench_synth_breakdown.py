@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import cProfile
 import pstats
+import sys
 import time
 
 import numpy as np
@@ -62,7 +63,7 @@ def main() -> None:
     build_shard(pairs, "texture", "train", 0, 1, 128)
     profile.disable()
     print(f"\none worker: {128 / (time.perf_counter() - t):.1f} texture pairs/s (encoding included, not writing)\n")
-    pstats.Stats(profile).sort_stats("tottime").print_stats(10)
+    pstats.Stats(profile).sort_stats(sys.argv[1] if len(sys.argv) > 1 else "tottime").print_stats(28)
 
 
 if __name__ == "__main__":
