@@ -129,7 +129,7 @@ class DesktopApp:
         if node is not None and node.is_split_node():
             return                                   # the user's saved layout
         internal.dock_builder_remove_node(dock_id)
-        internal.dock_builder_add_node(dock_id, imgui.DockNodeFlags_.none | (1 << 10))
+        internal.dock_builder_add_node(dock_id, internal.DockNodeFlagsPrivate_.dock_space)
         internal.dock_builder_set_node_size(dock_id, imgui.get_main_viewport().size)
         split = internal.dock_builder_split_node(dock_id, imgui.Dir.left, 0.30)
         left, rest = split.id_at_dir, split.id_at_opposite_dir

@@ -14,7 +14,9 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = ROOT / "assets" / "photos" / "sample_tee_check.png"
 PRINT_SAMPLE = ROOT / "assets" / "photos" / "sample_print_tee.png"
+# The README's picture: refreshed by UPDATE_SCREENSHOTS=1 make test; every run also writes out/screenshots/.
 SCREENSHOT = ROOT / "assets" / "screenshots" / "app.png"
+SCREENSHOT_OUT = ROOT / "out" / "screenshots" / "app.png"
 
 
 @pytest.fixture(scope="module")
@@ -128,9 +130,11 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
 
     pixels = d.frame(capture=True)
     assert pixels.shape == (800, 1280, 3) and pixels.std() > 10
+    import os
     from renderer.image_io import write_image
-    SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
-    write_image(SCREENSHOT, pixels)
+    write_image(SCREENSHOT_OUT, pixels)
+    if os.environ.get("UPDATE_SCREENSHOTS"):
+        write_image(SCREENSHOT, pixels)
 
 
 def test_print_dropped_on_the_garment(desk):
@@ -206,3 +210,32 @@ def test_bad_files_and_failing_jobs_keep_the_app_running(desk, tmp_path):
     assert c.status == "failed" and c.message
     frames(d, 3)
     assert app.add_capture("texture", [[-50, -50], [-10, -50], [-10, -10], [-50, -10]]) is None
+
+
+def test_menus_and_file_dialog_draw(desk, tmp_path):
+    """Open each menu and walk the pointer down it (submenus open on hover), then show the file dialog."""
+    from imgui_bundle import imgui
+    from app.ui_file_dialog import open_dialog
+    d = desk
+    io = imgui.get_io()
+    for x in (25, 70, 113):                              # File, Edit, View in the main menu bar
+        io.add_mouse_pos_event(x, 9)
+        d.frame()
+        io.add_mouse_button_event(0, True)
+        d.frame()
+        io.add_mouse_button_event(0, False)
+        d.frame()
+        for y in range(30, 420, 18):
+            io.add_mouse_pos_event(x + 30, y)
+            frames(d, 2)
+        io.add_key_event(imgui.Key.escape, True)
+        d.frame()
+        io.add_key_event(imgui.Key.escape, False)
+        d.frame()
+    assert not d.ui.quit_requested
+    (tmp_path / "a.png").write_bytes(b"")
+    open_dialog(d.ui.dialog, "photo", "Open photo", (".png",), folder=str(tmp_path))
+    frames(d, 3)
+    assert d.ui.dialog.open
+    d.ui.dialog.open = False
+    frames(d, 2)
