@@ -85,16 +85,17 @@ class SceneLooks:
                           uid=cached.uid)
 
     def looks(self, doc: Document, store: ResultStore, panel_names: list[str]) -> list[PanelLook]:
+        """Every panel's look; cached materials and decals no panel shows any more are dropped (a roughness
+        slider drag makes a new material per value)."""
         out = []
         for name in panel_names:
             state: PanelState = doc.panels.get(name) or PanelState()
             prints = [d for d in (self.decal(doc, store, p) for p in state.prints[:PanelLook.MAX_PRINTS])
                       if d is not None]
             out.append(PanelLook(self.material(doc, store, state.material), tiling_transform(state.tiling), prints))
+        shown_materials = {self._material_key(c, store) for c in doc.captures if c.kind == "texture"
+                           and any(doc.panels.get(n) and doc.panels[n].material == c.id for n in panel_names)}
+        shown_prints = {(c.id, c.run, c.chosen) for c in doc.captures if c.kind == "print"}
+        self._materials = {k: v for k, v in self._materials.items() if k in shown_materials}
+        self._decals = {k: v for k, v in self._decals.items() if k in shown_prints}
         return out
-
-    def forget_unused(self, doc: Document) -> None:
-        """Drop cached materials of captures the document no longer shows (the renderer frees their textures)."""
-        live = {(c.id, c.run, c.chosen) for c in doc.captures}
-        self._materials = {k: v for k, v in self._materials.items() if (k[0], k[1], k[2]) in live}
-        self._decals = {k: v for k, v in self._decals.items() if k in live}

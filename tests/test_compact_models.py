@@ -128,3 +128,16 @@ def test_compact_backend_loads_verified_weights(pairs, tmp_path):
         compact.CompactBackend(models, device="cpu").flatten(crop, kind="print", samples=1, seed=0, steps=2,
                                                              guidance=1.5, progress=lambda *a: None,
                                                              cancel=CancelToken())
+
+
+def test_residual_pbr_estimator_starts_at_the_flat_texture():
+    """albedo_residual: before training, albedo is the input, normals are flat and the maps still tile."""
+    import torch
+    from inference.compact.pbr_net import PBRConfig, PBREstimator
+    net = PBREstimator(PBRConfig(albedo_residual=True)).eval()
+    x = torch.rand(1, 3, 32, 32)
+    with torch.no_grad():
+        out = net(x)
+    assert torch.allclose(out["albedo"], x, atol=1e-6)
+    assert torch.allclose(out["normal"][:, 2], torch.ones(1, 32, 32), atol=1e-3)
+    assert torch.allclose(out["normal"][:, :2], torch.full((1, 2, 32, 32), 0.5), atol=1e-3)

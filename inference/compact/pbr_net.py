@@ -24,6 +24,9 @@ class PBRConfig:
     patch: int = 4                        # 4x unshuffle: a 256² texture becomes a 64² x 48 grid
     widths: tuple = (32, 64, 96)          # channels per level; each level halves the grid
     blocks_per_level: int = 1
+    # Albedo as the flat texture plus a learnt correction (the point-lit flat render is already close to
+    # albedo: using it unchanged scores better than the first direct-prediction run did).
+    albedo_residual: bool = False
 
     @classmethod
     def from_dict(cls, values: dict) -> "PBRConfig":
@@ -69,6 +72,9 @@ class PBREstimator(nn.Module):
             self.up.append(nn.Sequential(*[ResBlock(w[i + 1] + w[i] if j == 0 else w[i], w[i])
                                            for j in range(config.blocks_per_level)]))
         self.head = nn.Sequential(nn.GroupNorm(8, w[0]), nn.SiLU(), conv(w[0], 8 * p2))
+        if config.albedo_residual:      # start at albedo = texture, flat normal, mid roughness and metallic
+            nn.init.zeros_(self.head[-1].weight)
+            nn.init.zeros_(self.head[-1].bias)
 
     def forward(self, texture: torch.Tensor) -> dict[str, torch.Tensor]:
         """texture (B, 3, H, W) sRGB in [0, 1], H and W multiples of patch * 2^(levels-1)."""
@@ -84,7 +90,10 @@ class PBREstimator(nn.Module):
             x = F.interpolate(x, scale_factor=2, mode="nearest")
             x = block(torch.cat([x, skip], dim=1))
         out = F.pixel_shuffle(self.head(x), p)                                   # (B, 8, H, W)
-        albedo = torch.sigmoid(out[:, 0:3])
+        if self.config.albedo_residual:
+            albedo = (texture + 0.5 * torch.tanh(out[:, 0:3])).clamp(0.0, 1.0)
+        else:
+            albedo = torch.sigmoid(out[:, 0:3])
         n = torch.cat([torch.tanh(out[:, 3:5]), F.softplus(out[:, 5:6]) + 1e-3], dim=1)
         normal = F.normalize(n, dim=1) * 0.5 + 0.5                                # encoded, z > 0
         return {"albedo": albedo, "normal": normal, "roughness": torch.sigmoid(out[:, 6:7]),
