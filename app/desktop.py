@@ -328,6 +328,7 @@ class DesktopApp:
                 self.app._replace_document(doc)
                 self.app.history.reset(self.app.doc)
                 self.app.say("Recovered the autosaved document")
+                self._forget_recovered_autosave(cand)
             except Exception as exc:  # a damaged autosave must not stop the app from starting
                 self.app.say(f"Could not recover: {exc}", "error")
             self.recoverable = []
@@ -340,6 +341,21 @@ class DesktopApp:
             self.app.load_sample()
             imgui.close_current_popup()
         imgui.end_popup()
+
+    def _forget_recovered_autosave(self, cand) -> None:
+        """The recovered document now lives in this session (and its autosave): drop the crashed session's
+        autosave so it is not offered again, unless the photo is only in that autosave (then after a save)."""
+        from .project_files import discard_recoverable
+        photo = Path(self.app.doc.photo) if self.app.doc.photo else None
+        if photo is None or Path(cand.session_folder) not in photo.resolve().parents:
+            discard_recoverable(cand)
+            return
+
+        def after_save():
+            if self.app.project_folder is not None:
+                discard_recoverable(cand)
+                self.app.saved_listeners.remove(after_save)
+        self.app.saved_listeners.append(after_save)
 
     def _autosave(self) -> None:
         try:

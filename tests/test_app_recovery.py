@@ -1,0 +1,64 @@
+"""Crash recovery through the real app: a session autosaves and dies without closing; the next one finds
+its autosave, recovers the capture with its pixels, and stops offering it."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+CRASH = """
+import os, sys
+sys.path.insert(0, {root!r})
+from app.desktop import DesktopApp
+d = DesktopApp(1280, 800, state_dir={state!r}, sample=True, autosave_s=0.0)
+for _ in range(3):
+    d.frame()
+assert d.app.worker.wait_idle(120)
+for _ in range(4):
+    d.frame()
+d.autosaver.wait()
+assert d.autosaver.saves >= 1, d.autosaver.last_error
+os._exit(0)                      # no clean close: the autosave and the session lock stay behind
+"""
+
+RECOVER = """
+import sys
+sys.path.insert(0, {root!r})
+from app.desktop import DesktopApp
+from app.project_files import find_recoverable, recover
+d = DesktopApp(1280, 800, state_dir={state!r}, sample=True)
+assert len(d.recoverable) == 1 and d.recoverable[0].captures == 1, d.recoverable
+for _ in range(2):
+    d.frame()                    # the Recover / Discard popup is drawn
+cand = d.recoverable[0]
+doc, store = recover(cand)       # what the Recover button does
+d.app.store = store
+d.app._replace_document(doc)
+d.app.history.reset(d.app.doc)
+d.recoverable = []
+d._forget_recovered_autosave(cand)
+d.frame()
+c = d.app.doc.captures[0]
+assert c.status == "done" and d.app.store.get(c.run) is not None, c
+assert d.app.photo is not None
+assert find_recoverable({root_autosave!r}) == []
+d.close(clean=True)
+print("recovered", c.name)
+"""
+
+
+def _run(code: str, timeout: int = 240):
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout,
+                          env=dict(os.environ))
+
+
+def test_a_crashed_session_is_recovered_once(display, tmp_path):
+    state = str(tmp_path / "state")
+    crash = _run(CRASH.format(root=str(ROOT), state=state))
+    assert crash.returncode == 0, crash.stdout + crash.stderr
+    rec = _run(RECOVER.format(root=str(ROOT), state=state, root_autosave=str(Path(state) / "autosave")))
+    assert rec.returncode == 0 and "recovered Fabric 1" in rec.stdout, rec.stdout + rec.stderr
