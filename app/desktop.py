@@ -8,7 +8,6 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Optional
 
 from .window import AppWindow  # imports imgui_bundle before glfw
 
@@ -67,8 +66,8 @@ class DesktopApp:
         self._frame_times = (self._frame_times + [dt])[-60:]
         self.ui.fps = len(self._frame_times) / max(sum(self._frame_times), 1e-9)
         for path in self.window.dropped_files:
-            self.app.open_any(path)
-            self._remember(path)
+            if self.app.open_any(path):
+                self._remember(path)
         self.window.dropped_files.clear()
         self.app.update()
         # Passthru: the host window paints no background under the panes (software GL pays for every pixel twice).
@@ -234,7 +233,7 @@ class DesktopApp:
 
     def _shortcuts(self) -> None:
         io = imgui.get_io()
-        if io.want_text_input:
+        if io.want_text_input or imgui.is_popup_open("", imgui.PopupFlags_.any_popup_id):
             return
         ctrl = io.key_ctrl
         if ctrl and imgui.is_key_pressed(imgui.Key.z):
@@ -324,9 +323,7 @@ class DesktopApp:
             from .project_files import recover
             try:
                 doc, store = recover(cand)
-                self.app.store = store
-                self.app._replace_document(doc)
-                self.app.history.reset(self.app.doc)
+                self.app.adopt(doc, store, None, saved=False)
                 self.app.say("Recovered the autosaved document")
                 self._forget_recovered_autosave(cand)
             except Exception as exc:  # a damaged autosave must not stop the app from starting

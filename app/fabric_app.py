@@ -73,6 +73,8 @@ class FabricApp:
         self.garment: Optional[Garment] = None
         self.render_count = 0
         self.saved_listeners: list = []               # called after a save or an open (the autosaver resets)
+        self.epoch = 0            # bumps when another document's pixels replace these (open, recover)
+        self._run_counter = 1     # run numbers never go back, not even when undo rolls doc.next_run back
         self._last_signature = None
         self._last_multisampled = True
         self.set_garment_file("")
@@ -102,7 +104,7 @@ class FabricApp:
         strokes_changed = doc.strokes != self.doc.strokes
         self.doc = doc
         if photo_changed:
-            self._load_photo_pixels(doc.photo)
+            self._load_photo_pixels(doc.photo, clear_on_failure=True)
         elif strokes_changed:
             self.refresh_mask()
         if garment_changed:
@@ -121,7 +123,7 @@ class FabricApp:
         self.commit(f"Open photo {path.name}")
         return True
 
-    def _load_photo_pixels(self, path: str) -> bool:
+    def _load_photo_pixels(self, path: str, clear_on_failure: bool = False) -> bool:
         from inference.pipeline import load_photo
         if not path:
             self.photo, self.mask = None, None
@@ -133,6 +135,10 @@ class FabricApp:
             self.photo = load_photo(resolved)
         except (ExtractionError, OSError, ValueError) as exc:
             self.say(f"Could not open the photo: {exc}", "error")
+            if clear_on_failure:     # the document names another photo now: never show (or cut) the old one
+                self.photo, self.mask = None, None
+                self.photo_version += 1
+                self.mask_version += 1
             return False
         self.photo_version += 1
         self.mask = None
@@ -157,7 +163,7 @@ class FabricApp:
         version = self.photo_version
         self.worker.cancel(lambda j: j.kind == "mask")
         self.worker.submit(Job("mask", "Garment mask", lambda progress, cancel: garment_mask(image, strokes=strokes),
-                               key={"photo_version": version}))
+                               key={"photo_version": version, "epoch": self.epoch}))
 
     def add_stroke(self, points, radius: float, foreground: bool) -> None:
         self.doc.strokes.strokes.append({"points": [[float(x), float(y)] for x, y in points],
@@ -259,8 +265,9 @@ class FabricApp:
             c.status, c.message = "failed", str(exc)
             self.say(f"{c.name}: {exc}", "error")
             return
-        run = self.doc.next_run
-        self.doc.next_run += 1
+        run = max(self.doc.next_run, self._run_counter)
+        self._run_counter = run + 1
+        self.doc.next_run = run + 1
         photo, mask, width_cm = self.photo, self.mask, (self.doc.garment_width_cm or None)
         c.status, c.message = "queued", ""
 
@@ -271,7 +278,7 @@ class FabricApp:
             return result
 
         self.worker.submit(Job("extract", f"{c.name}: {options.backend}", work,
-                               key={"capture": c.id, "run": run, "options": options}))
+                               key={"capture": c.id, "run": run, "options": options, "epoch": self.epoch}))
 
     def choose_candidate(self, capture_id: str, index: int) -> None:
         c = self.doc.capture(capture_id)
@@ -289,13 +296,15 @@ class FabricApp:
         options = ExtractOptions(backend=c.settings.backend, kind="texture")
         self.worker.submit(Job("pbr", f"{c.name}: PBR of sample {index + 1}",
                                lambda progress, cancel: estimate_pbr(texture, options),
-                               key={"capture": c.id, "run": c.run, "index": index}))
+                               key={"capture": c.id, "run": c.run, "index": index, "epoch": self.epoch}))
 
     # ---- worker results ----------------------------------------------------------------------------------
 
     def poll_jobs(self) -> list[JobOutcome]:
         outcomes = self.worker.collect()
         for o in outcomes:
+            if o.job.key.get("epoch", self.epoch) != self.epoch:
+                continue                          # a job of the document that was open before
             if o.job.kind == "mask":
                 self._mask_arrived(o)
             elif o.job.kind == "extract":
@@ -326,6 +335,13 @@ class FabricApp:
         key = o.job.key
         c = self.doc.capture(key["capture"])
         if c is None:
+            # Deleted (or undone) while it ran: file the outcome anyway, so a redo finds it finished.
+            if o.status == "done":
+                self.store.put(key["run"], self._run_result(o.result, key))
+                self._set_in_history(key["capture"], run=key["run"], status="done", message="",
+                                     chosen=int(o.result.chosen))
+            else:
+                self._set_in_history(key["capture"], status=o.status, message=o.message)
             return
         if o.status != "done":
             if o.status == "failed":
@@ -335,6 +351,18 @@ class FabricApp:
                 self._set_in_history(c.id, status=o.status, message=o.message)
             return
         ex = o.result
+        self.store.put(key["run"], self._run_result(ex, key))
+        scale = ex.tile_scale
+        fields = dict(run=key["run"], status="done", message="", chosen=int(ex.chosen),
+                      scale_cm=None if scale is None else [round(scale.width_cm, 3), round(scale.height_cm, 3),
+                                                           round(scale.sigma_cm, 3)],
+                      scale_method="" if scale is None else scale.method)
+        self._set_in_history(c.id, **fields)
+        total = sum(ex.timings.values())
+        self.say(f"{c.name}: {len(ex.candidates)} sample(s) in {total:.2f} s ({key['options'].backend})")
+
+    @staticmethod
+    def _run_result(ex, key: dict) -> RunResult:
         kind = key["options"].kind
         result = RunResult(kind=kind, candidates=ex.candidates, crop=ex.crop,
                            info={"timings": ex.timings, "confidence": ex.confidence, "backend": key["options"].backend})
@@ -347,15 +375,7 @@ class FabricApp:
                 if k not in result.prints:
                     result.prints[k] = print_from_generated(cand, rule=key["options"].alpha_rule,
                                                             threshold=key["options"].alpha_threshold)
-        self.store.put(key["run"], result)
-        scale = ex.tile_scale
-        fields = dict(run=key["run"], status="done", message="", chosen=int(ex.chosen),
-                      scale_cm=None if scale is None else [round(scale.width_cm, 3), round(scale.height_cm, 3),
-                                                           round(scale.sigma_cm, 3)],
-                      scale_method="" if scale is None else scale.method)
-        self._set_in_history(c.id, **fields)
-        total = sum(ex.timings.values())
-        self.say(f"{c.name}: {len(ex.candidates)} sample(s) in {total:.2f} s ({key['options'].backend})")
+        return result
 
     def _set_in_history(self, capture_id: str, **fields) -> None:
         """A job's result belongs to the capture that asked for it: write it into the live document and into
@@ -470,12 +490,12 @@ class FabricApp:
         if not 0 <= index < len(prints):
             return
         placement = prints[index]
+        from renderer.material import PanelLook
+        target = self.doc.panel(target_panel).prints
+        if target_panel != panel_name and len(target) >= PanelLook.MAX_PRINTS:
+            return
         placement.center_cm = [float(center_cm[0]), float(center_cm[1])]
         if target_panel != panel_name:
-            target = self.doc.panel(target_panel).prints
-            from renderer.material import PanelLook
-            if len(target) >= PanelLook.MAX_PRINTS:
-                return
             prints.pop(index)
             target.append(placement)
             self.selection.panel, self.selection.print_index = target_panel, len(target) - 1
@@ -596,19 +616,28 @@ class FabricApp:
         except (ProjectError, OSError) as exc:
             self.say(f"Could not open the project: {exc}", "error")
             return False
-        self.worker.cancel()
-        self.project_folder = Path(folder)
-        self.store = store
-        old = self.doc
-        self.doc = Document()
-        self._replace_document(doc)
-        if old.garment == doc.garment:
-            self._load_garment(doc.garment)
-        self.history.reset(self.doc)
+        self.adopt(doc, store, Path(folder))
         for listener in self.saved_listeners:
             listener()
         self.say(f"Opened {folder}")
         return True
+
+    def adopt(self, doc: Document, store: ResultStore, project_folder: Optional[Path], saved: bool = True) -> None:
+        """Make another document current (an opened project, a recovered autosave): its photo, garment and
+        pixels replace these, and results of jobs started for the old one are ignored."""
+        self.worker.cancel()
+        self.epoch += 1
+        self._apply_scale_when_ready = ""
+        self.project_folder = project_folder
+        self.store = store
+        self.doc = doc
+        self._run_counter = max(self._run_counter, doc.next_run)
+        self._load_photo_pixels(doc.photo, clear_on_failure=True)
+        self._load_garment(doc.garment)
+        self.selection = Selection()
+        self.history.reset(self.doc)
+        if not saved:
+            self.history.mark_unsaved()
 
     def export_glb(self, path: str | Path, mode: str = "auto", bake_size: int = 2048):
         from .export import ExportError, export_glb

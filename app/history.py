@@ -88,6 +88,11 @@ class History:
         """Forget every step (a project was opened or a new one started); the document counts as saved."""
         self._reset_to(doc.to_dict())
 
+    def mark_unsaved(self) -> None:
+        """The current state is on no disk (a recovered autosave): dirty until saved."""
+        self._saved_state = None
+        self._merge_open = False
+
     def mark_saved(self) -> None:
         """The current state is what is on disk now."""
         self._saved_state = copy.deepcopy(self._steps[self._index].state)

@@ -123,10 +123,10 @@ class Worker:
                 self._current = job
                 self._progress = JobProgress(job.id, job.label, "start", 0, 0, time.monotonic())
             outcome = self._run(job)
+            self._finished.put(outcome)          # before the worker reads idle: wait_idle() then collect() sees it
             with self._lock:
                 self._current = None
                 self._progress = None
-            self._finished.put(outcome)
 
     def _run(self, job: Job) -> JobOutcome:
         t = time.perf_counter()

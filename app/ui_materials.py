@@ -21,15 +21,17 @@ def _thumbnail(app: FabricApp, textures: ImageTextures, c, size: float):
     result = app.store.get(c.run) if c.run else None
     if result is None:
         return None
+    if not result.candidates:
+        return None
     k = int(np.clip(c.chosen, 0, len(result.candidates) - 1))
     if result.kind == "print" and result.print_for(k) is not None:
         def pixels():
             rgba = result.print_for(k)
             checker = ((np.indices(rgba.shape[:2]).sum(0) // 8) % 2 * 0.25 + 0.5)[..., None]
             return rgba[..., :3] * rgba[..., 3:] + checker * (1 - rgba[..., 3:])
-        tex, _ = textures.get(("print", c.run, k), pixels, max_side=256)
+        tex, _ = textures.get(("print", app.epoch, c.run, k), pixels, max_side=256)
     else:
-        tex, _ = textures.get(("cand", c.run, k), lambda: result.candidates[k], max_side=256, repeat=True)
+        tex, _ = textures.get(("cand", app.epoch, c.run, k), lambda: result.candidates[k], max_side=256, repeat=True)
     return tex
 
 
@@ -133,7 +135,8 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
     for k in range(len(result.candidates)):
         if k:
             imgui.same_line()
-        tex, _ = textures.get(("cand", c.run, k), lambda k=k: result.candidates[k], max_side=256, repeat=True)
+        tex, _ = textures.get(("cand", app.epoch, c.run, k), lambda k=k: result.candidates[k], max_side=256,
+                              repeat=True)
         tint = imgui.ImVec4(1, 1, 1, 1) if k == c.chosen else imgui.ImVec4(0.6, 0.6, 0.6, 1)
         bg = imgui.ImVec4(0.3, 0.6, 1.0, 1) if k == c.chosen else imgui.ImVec4(0, 0, 0, 0)
         if imgui.image_button(f"cand{k}", imgui.ImTextureRef(tex), imgui.ImVec2(72, 72), None, None, bg, tint):
@@ -141,7 +144,7 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
     if c.kind == "texture":
         _pbr_and_tiling_preview(app, textures, c, result)
     else:
-        rgba = result.print_for(c.chosen)
+        rgba = result.print_for(int(np.clip(c.chosen, 0, len(result.candidates) - 1)))
         if rgba is not None:
             imgui.text_disabled(f"print {rgba.shape[1]}x{rgba.shape[0]} px, transparent background; "
                                 "drag it onto the garment in the viewport")
@@ -149,7 +152,8 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
 
 
 def _pbr_and_tiling_preview(app: FabricApp, textures: ImageTextures, c, result) -> None:
-    maps = result.pbr_for(c.chosen)
+    chosen = int(np.clip(c.chosen, 0, max(len(result.candidates) - 1, 0)))
+    maps = result.pbr_for(chosen)
     if maps is None:
         imgui.text_disabled("estimating PBR maps...")
     else:
@@ -158,7 +162,7 @@ def _pbr_and_tiling_preview(app: FabricApp, textures: ImageTextures, c, result) 
                                           ("roughness", maps.roughness), ("metallic", maps.metallic))):
             if i:
                 imgui.same_line()
-            tex, _ = textures.get(("pbr", c.run, c.chosen, name), lambda a=arr: a, max_side=128)
+            tex, _ = textures.get(("pbr", app.epoch, c.run, chosen, name), lambda a=arr: a, max_side=128)
             imgui.image(imgui.ImTextureRef(tex), imgui.ImVec2(64, 64))
             if imgui.is_item_hovered():
                 imgui.set_tooltip(name)
@@ -171,7 +175,8 @@ def _pbr_and_tiling_preview(app: FabricApp, textures: ImageTextures, c, result) 
         if changed:
             app.edit_capture(c.id, merge_key=f"rough:{c.id}", roughness_offset=float(v))
     imgui.text("Tiled 3x3 (seams show here):")
-    tex, _ = textures.get(("cand", c.run, c.chosen), lambda: result.candidates[c.chosen], max_side=256, repeat=True)
+    tex, _ = textures.get(("cand", app.epoch, c.run, chosen), lambda: result.candidates[chosen], max_side=256,
+                          repeat=True)
     size = min(imgui.get_content_region_avail().x, 240.0)
     imgui.image(imgui.ImTextureRef(tex), imgui.ImVec2(size, size), imgui.ImVec2(0, 0), imgui.ImVec2(3, 3))
     if imgui.button("Use on selected panel") and app.selection.panel:

@@ -36,9 +36,8 @@ for _ in range(2):
     d.frame()                    # the Recover / Discard popup is drawn
 cand = d.recoverable[0]
 doc, store = recover(cand)       # what the Recover button does
-d.app.store = store
-d.app._replace_document(doc)
-d.app.history.reset(d.app.doc)
+d.app.adopt(doc, store, None, saved=False)
+assert d.app.history.dirty              # recovered work is not on disk until saved
 d.recoverable = []
 d._forget_recovered_autosave(cand)
 d.frame()
