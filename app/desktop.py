@@ -44,6 +44,7 @@ class DesktopApp:
         self.ui = UiState()
         self.textures = ImageTextures(self.window.ctx)
         self._layout_done = False
+        self._shown_title = ""
         self._last = time.perf_counter()
         self._frame_times: list[float] = []
         self.frames = 0
@@ -89,7 +90,10 @@ class DesktopApp:
         pixels = self.window.end_frame(capture=capture)
         self.textures.end_frame()
         self._autosave()
-        self.window.set_title(self._title())
+        title = self._title()
+        if title != self._shown_title:
+            self.window.set_title(title)
+            self._shown_title = title
         self.frames += 1
         return pixels
 
@@ -216,7 +220,8 @@ class DesktopApp:
             imgui.end_menu()
         if imgui.begin_menu("View"):
             for name in PANES:
-                imgui.menu_item_simple(name)
+                if imgui.menu_item_simple(name):
+                    imgui.set_window_focus(name)
             _, self.ui.show_demo = imgui.menu_item("ImGui demo", "", self.ui.show_demo)
             imgui.end_menu()
         imgui.end_main_menu_bar()

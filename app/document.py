@@ -8,8 +8,10 @@ import copy
 from dataclasses import asdict, dataclass, field
 from typing import Optional
 
-KINDS = ("texture", "print")
-BACKGROUNDS = ("sharp", "blurred", "solid")
+from inference.extraction import KINDS  # 'texture', 'print'
+
+# The renderer's background modes, shown in the UI as sharp / blurred / solid.
+BACKGROUNDS = ("environment", "blurred", "color")
 
 
 @dataclass
@@ -80,7 +82,7 @@ class ViewState:
     rotation_deg: float = 0.0
     env_exposure: float = 0.0
     exposure: float = 0.0
-    background: str = "blurred"
+    background: str = "blurred"                       # one of BACKGROUNDS
     turntable: bool = False
 
 

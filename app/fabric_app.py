@@ -16,12 +16,12 @@ from inference.extraction import ExtractionError, ExtractOptions
 from inference.region import Region
 from renderer.assets import ASSETS_DIR, DEFAULT_GARMENT, DEFAULT_MATERIAL, DEFAULT_TILE_CM, bundled_environments
 from renderer.environment import load_environment
-from renderer.garment import Garment, load_garment
+from renderer.garment import SUPPORTED_SUFFIXES, Garment, load_garment
 from renderer.render_settings import RenderSettings
 from renderer.scene_renderer import GarmentRenderer
 from renderer.texture_set import load_texture_set
 
-from .document import Capture, CaptureSettings, Document, PanelState, PrintPlacement
+from .document import BACKGROUNDS, Capture, CaptureSettings, Document, PanelState, PanelTiling, PrintPlacement
 from .history import History
 from .jobs import Job, JobOutcome, Worker
 from .results import ResultStore, RunResult
@@ -30,7 +30,7 @@ from .viewport import OrbitView
 
 SAMPLE_PHOTO = ASSETS_DIR / "photos" / "sample_tee_check.png"
 PHOTO_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".hdr", ".webp", ".bmp")
-GARMENT_EXTENSIONS = (".obj", ".glb", ".gltf", ".ply")
+GARMENT_EXTENSIONS = SUPPORTED_SUFFIXES
 
 
 @dataclass
@@ -73,6 +73,7 @@ class FabricApp:
         self.garment: Optional[Garment] = None
         self.render_count = 0
         self.saved_listeners: list = []               # called after a save or an open (the autosaver resets)
+        self._apply_scale_when_ready = ""   # the sample's capture: its tile size goes on the panels when done
         self.epoch = 0            # bumps when another document's pixels replace these (open, recover)
         self._run_counter = 1     # run numbers never go back, not even when undo rolls doc.next_run back
         self._last_signature = None
@@ -421,7 +422,6 @@ class FabricApp:
 
     @staticmethod
     def _default_tiling():
-        from .document import PanelTiling
         return PanelTiling(width_cm=DEFAULT_TILE_CM[0], height_cm=DEFAULT_TILE_CM[1])
 
     @property
@@ -547,7 +547,7 @@ class FabricApp:
 
     def render_settings(self) -> RenderSettings:
         v = self.doc.view
-        background = {"sharp": "environment", "blurred": "blurred", "solid": "color"}.get(v.background, "blurred")
+        background = v.background if v.background in BACKGROUNDS else "blurred"
         return RenderSettings(exposure=float(v.exposure), env_rotation_deg=float(v.rotation_deg),
                               env_exposure=float(v.env_exposure), background=background)
 
@@ -695,8 +695,6 @@ class FabricApp:
             self.assign(self.panel_names, c.id)
             self._apply_scale_when_ready = c.id
         return c
-
-    _apply_scale_when_ready = ""
 
     def update(self) -> None:
         """Once per frame, before drawing: results in, deferred actions."""

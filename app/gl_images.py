@@ -31,14 +31,17 @@ def fit(image: np.ndarray, max_side: int) -> np.ndarray:
 
 
 class ImageTextures:
+    KEEP_FRAMES = 600        # a pane hidden behind a tab keeps its thumbnails this long (no re-read from disk)
+
     def __init__(self, ctx):
         self.ctx = ctx
         self._cache: dict = {}
-        self._used: set = set()
+        self._last_used: dict = {}
+        self._frame = 0
 
     def get(self, key, make_pixels, max_side: int = MAX_SIDE, repeat: bool = False) -> tuple[int, tuple[int, int]]:
         """(GL texture name, (width, height)) for key; make_pixels() is called only on a miss."""
-        self._used.add(key)
+        self._last_used[key] = self._frame
         hit = self._cache.get(key)
         if hit is None:
             pixels = to_rgba8(fit(np.asarray(make_pixels()), max_side))
@@ -51,12 +54,14 @@ class ImageTextures:
         return hit[0].glo, hit[1]
 
     def end_frame(self) -> None:
-        """Release what was not shown this frame (a closed list, a replaced photo)."""
-        for key in [k for k in self._cache if k not in self._used]:
+        """Release what has not been shown for KEEP_FRAMES frames (a deleted capture, a replaced photo)."""
+        self._frame += 1
+        for key in [k for k, f in self._last_used.items() if self._frame - f > self.KEEP_FRAMES]:
             self._cache.pop(key)[0].release()
-        self._used.clear()
+            del self._last_used[key]
 
     def release(self) -> None:
         for tex, _ in self._cache.values():
             tex.release()
         self._cache.clear()
+        self._last_used.clear()

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 from imgui_bundle import imgui
 
+from .document import BACKGROUNDS
 from .fabric_app import FabricApp
 from .gl_images import ImageTextures
 from .ui_state import UiState
 
-BACKGROUNDS = ("sharp", "blurred", "solid")
 
 
 def environment_thumbnail(path: Path) -> np.ndarray:
@@ -47,7 +47,7 @@ def draw_environment_pane(app: FabricApp, ui: UiState, textures: ImageTextures) 
     if changed:
         app.set_view(exposure=x)
     changed, k = imgui.combo("Background", BACKGROUNDS.index(v.background) if v.background in BACKGROUNDS else 1,
-                             list(BACKGROUNDS))
+                             ["sharp", "blurred", "solid"])
     if changed:
         app.set_view(background=BACKGROUNDS[k])
     changed, on = imgui.checkbox("Turntable", bool(v.turntable))

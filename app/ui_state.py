@@ -62,5 +62,4 @@ class UiState:
     export_directx: bool = False
     show_demo: bool = False
     fps: float = 0.0
-    frame_ms: float = 0.0
     quit_requested: bool = False

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .garment import SUPPORTED_SUFFIXES
+
 ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
 DEFAULT_GARMENT = ASSETS_DIR / "garments" / "gpg_tee" / "tee_sim.obj"
 DEFAULT_MATERIAL = ASSETS_DIR / "materials" / "Fabric048"
@@ -13,7 +15,7 @@ DEFAULT_TILE_CM = (8.0, 8.0)
 
 
 def bundled_garments() -> list[Path]:
-    return sorted(p for p in (ASSETS_DIR / "garments").glob("*/*") if p.suffix.lower() in (".obj", ".glb", ".gltf", ".ply"))
+    return sorted(p for p in (ASSETS_DIR / "garments").glob("*/*") if p.suffix.lower() in SUPPORTED_SUFFIXES)
 
 
 def bundled_environments() -> list[Path]:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .environment import Environment
-from .shader_library import load_program
+from .shader_library import load_program, set_uniform
 
 BRDF_LUT_SIZE = 128
 BRDF_LUT_SAMPLES = 512
@@ -130,22 +130,16 @@ class ImageBasedLighting:
             target.release()
 
     def bind(self, program, specular_unit: int, lut_unit: int, rotation_deg: float, intensity: float,
-             multiple_scattering: bool = True, irradiance_unit: int | None = None) -> None:
+             irradiance_unit: int | None = None) -> None:
         """Set the IBL uniforms of a program that includes ibl.glsl."""
         self.specular.use(location=specular_unit)
         self.brdf_lut.use(location=lut_unit)
         if irradiance_unit is not None:
             self.irradiance.use(location=irradiance_unit)
-            _set(program, "u_irradianceEnv", irradiance_unit)
-        _set(program, "u_specularEnv", specular_unit)
-        _set(program, "u_brdfLUT", lut_unit)
-        _set(program, "u_specularLevels", float(self.config.levels))
+            set_uniform(program, "u_irradianceEnv", irradiance_unit)
+        set_uniform(program, "u_specularEnv", specular_unit)
+        set_uniform(program, "u_brdfLUT", lut_unit)
+        set_uniform(program, "u_specularLevels", float(self.config.levels))
         a = np.radians(rotation_deg)
-        _set(program, "u_envRotation", (float(np.cos(a)), float(np.sin(a))))
-        _set(program, "u_envIntensity", float(intensity))
-        _set(program, "u_multipleScattering", bool(multiple_scattering))
-
-
-def _set(program, name, value):
-    if name in program:
-        program[name].value = value
+        set_uniform(program, "u_envRotation", (float(np.cos(a)), float(np.sin(a))))
+        set_uniform(program, "u_envIntensity", float(intensity))

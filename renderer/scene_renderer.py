@@ -18,17 +18,8 @@ from .garment import Garment
 from .ibl import ImageBasedLighting, PrefilterConfig
 from .material import Material, PanelLook, PrintDecal
 from .render_settings import BACKGROUNDS, DEBUG_VIEWS, LIGHT_KINDS, TONE_MAPPERS, RenderSettings
-from .shader_library import load_program
+from .shader_library import load_program, set_uniform as _set
 
-
-def _set(program, name: str, value) -> None:
-    """Set a uniform the program uses (a variant compiles out what its features do not need)."""
-    if name not in program:
-        return
-    if isinstance(value, bytes):
-        program[name].write(value)
-    else:
-        program[name].value = value
 
 SRGB8_ALPHA8 = 0x8C43
 MAX_MATERIAL_TEXTURE = 4096  # larger maps are area-downsampled on upload: a viewport never needs more
@@ -322,7 +313,7 @@ class GarmentRenderer:
         _set(p, "u_orthographic", bool(camera.orthographic))
         _set(p, "u_cameraForward", tuple(float(c) for c in camera.forward))
         self.ibl.bind(p, UNIT_SPECULAR, UNIT_LUT, settings.env_rotation_deg, 2.0 ** settings.env_exposure,
-                      settings.multiple_scattering, irradiance_unit=UNIT_IRRADIANCE)
+                      irradiance_unit=UNIT_IRRADIANCE)
         light = settings.light
         d = np.asarray(light.direction, float)
         _set(p, "u_lightDirection", tuple(float(c) for c in d / max(np.linalg.norm(d), 1e-9)))

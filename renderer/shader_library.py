@@ -45,6 +45,16 @@ def program_sources(name: str, defines: dict[str, str] | None = None) -> dict[st
     }
 
 
+def set_uniform(program, name: str, value) -> None:
+    """Set a uniform if the program uses it (a shader variant compiles out what its features do not need)."""
+    if name not in program:
+        return
+    if isinstance(value, bytes):
+        program[name].write(value)
+    else:
+        program[name].value = value
+
+
 def load_program(ctx, name: str, defines: dict[str, str] | None = None):
     try:
         return ctx.program(**program_sources(name, defines))

@@ -109,7 +109,7 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
     after_env = viewport_pixels(d)
     assert np.abs(after_env - after_tile).mean() > 0.01, "the viewport did not change with the environment"
 
-    for background in ("sharp", "solid", "blurred"):
+    for background in ("environment", "color", "blurred"):
         app.set_view(background=background)
         frames(d, 1)
         assert np.abs(viewport_pixels(d) - after_env).mean() > 0.001 or background == "blurred"
