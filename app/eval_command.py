@@ -14,13 +14,15 @@ def add_parser(sub) -> None:
                                    "Portilla-Simoncelli distance, time; PBR MSE/SSIM) for the given backends.")
     p.add_argument("--data", required=True, help="a folder built by `fabricdiffusion synth --split test`")
     p.add_argument("--backends", default="identity,analytic",
-                   help="comma list of identity, analytic, compact, official")
+                   help="comma list of identity, periodic, mean-colour (baselines), analytic, compact, official")
     p.add_argument("--pbr", default="flat prior,analytic", help="comma list of flat prior, analytic, compact "
                                                                "('' to skip)")
     p.add_argument("--limit", type=int, help="evaluate only the first N pairs")
     p.add_argument("--checkpoint", help="weights folder for compact/official")
     p.add_argument("--steps", type=int, default=20)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--guidance", type=float, default=1.5, help="image guidance of the diffusion backends "
+                                                              "(1.5: the released recipe; 1 turns it off)")
     p.add_argument("--no-ps", action="store_true", help="skip the (slow) Portilla-Simoncelli distance")
     p.add_argument("--json", help="also write the scores to this JSON file")
     p.set_defaults(run=run)
@@ -29,12 +31,12 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from inference.evaluation.harness import evaluate
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
-    known = {"identity", "analytic", "compact", "official"}
+    known = {"identity", "periodic", "mean-colour", "analytic", "compact", "official"}
     unknown = [b for b in backends if b not in known]
     if unknown:
         raise ValueError(f"unknown backends: {', '.join(unknown)} (choose from {', '.join(sorted(known))})")
     pbr = [p.strip() for p in args.pbr.split(",") if p.strip()]
-    options = {"steps": args.steps, "seed": args.seed}
+    options = {"steps": args.steps, "seed": args.seed, "guidance": args.guidance}
     if args.checkpoint:
         options["checkpoint"] = args.checkpoint
     report = evaluate(args.data, backends, pbr, limit=args.limit, with_ps=not args.no_ps, options=options)

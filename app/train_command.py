@@ -25,9 +25,14 @@ def add_parser(sub) -> None:
     p.add_argument("--no-bf16", action="store_true", help="train in fp32")
     p.add_argument("--init-from", help="start from another run's weights (folder or .safetensors), e.g. the "
                                         "print model from the texture normaliser")
+    p.add_argument("--align-targets", action="store_true",
+                   help="texture: roll each flat target to the crop's phase (a tile has no origin)")
     p.add_argument("--ship", metavar="MODELS_DIR",
                    help="do not train: copy the run's EMA weights (fp16) and model card into MODELS_DIR "
                         "(assets/models for the product)")
+    p.add_argument("--sampling-start", type=float,
+                   help="with --ship: the fraction of the noise schedule the backend's 20 steps start from "
+                        "(1 = pure noise; see inference/compact/sampling.py)")
     p.add_argument("--model", default="{}", help='model config overrides as JSON, e.g. \'{"block_out_channels": [32, 64, 64]}\'')
     p.set_defaults(run=run)
 
@@ -36,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
     from inference.compact.training import TrainConfig, ship, train
     if args.ship:
         from inference.backends.compact import NAMES
-        path = ship(args.out, args.ship, NAMES[args.kind])
+        sampling = {"start": args.sampling_start} if args.sampling_start is not None else None
+        path = ship(args.out, args.ship, NAMES[args.kind], sampling=sampling)
         print(f"shipped {path} ({path.stat().st_size / 1e6:.1f} MB) with its model card")
         return 0
     try:
@@ -46,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = TrainConfig(kind=args.kind, steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
                       max_minutes=args.max_minutes, checkpoint_every=args.checkpoint_every,
                       sample_every=args.sample_every, log_every=args.log_every, bf16=not args.no_bf16,
-                      model=model, init_from=args.init_from)
+                      model=model, init_from=args.init_from,
+                      align_targets=args.align_targets)
     result = train(cfg, args.data, args.out, resume=args.resume, print_fn=lambda m: print(m, flush=True))
     print(f"trained to step {result['step']}; weights and model card in {result['run']}")
     return 0

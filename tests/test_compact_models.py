@@ -141,3 +141,61 @@ def test_residual_pbr_estimator_starts_at_the_flat_texture():
     assert torch.allclose(out["albedo"], x, atol=1e-6)
     assert torch.allclose(out["normal"][:, 2], torch.ones(1, 32, 32), atol=1e-3)
     assert torch.allclose(out["normal"][:, :2], torch.full((1, 2, 32, 32), 0.5), atol=1e-3)
+
+
+def test_residual_pbr_estimator_on_the_analytic_albedo_starts_there():
+    """albedo_base='analytic': before training, albedo is inference.pbr_analytic's albedo (the torch twin
+    agrees with the numpy original)."""
+    import torch
+    from inference.compact.pbr_net import PBRConfig, PBREstimator
+    from inference.pbr_analytic import estimate_pbr
+    x = np.random.default_rng(1).random((64, 64, 3)).astype(np.float32)
+    net = PBREstimator(PBRConfig(albedo_residual=True, albedo_base="analytic")).eval()
+    with torch.no_grad():
+        out = net(torch.from_numpy(x.transpose(2, 0, 1))[None])
+    albedo = out["albedo"][0].numpy().transpose(1, 2, 0)
+    assert np.abs(albedo - estimate_pbr(x).albedo).max() < 1e-4
+    with pytest.raises(ValueError, match="albedo_base"):
+        PBREstimator(PBRConfig(albedo_residual=True, albedo_base="photo"))
+
+
+def test_periodic_residual_denoiser_starts_at_a_tileable_copy_of_the_crop():
+    """residual='periodic': untrained, the z0 estimate is the crop's periodic component (Moisan), which
+    tiles though the crop does not; a guided 20-step sample stays there (the base is not dropped for the
+    unconditional rows)."""
+    import torch
+    from inference.compact.denoiser import ConditionalDenoiser, DenoiserConfig, decode, encode
+    from inference.compact.sampling import sample
+    from inference.tileability import periodic_smooth, wrap_seam_ratio
+    rng = np.random.default_rng(2)
+    yy, xx = np.mgrid[0:64, 0:64] / 64.0
+    crop = np.clip(0.3 + 0.4 * xx[:, :, None] + 0.1 * rng.random((64, 64, 3)), 0, 1).astype(np.float32)
+    model = ConditionalDenoiser(DenoiserConfig(image_size=64, block_out_channels=(32, 32, 32),
+                                               residual="periodic")).eval()
+    c = encode(torch.from_numpy(crop.transpose(2, 0, 1))[None], 8)
+    with torch.no_grad():
+        z0 = model(torch.randn_like(c), torch.tensor([500]), c)
+    base = np.clip(periodic_smooth(crop)[0], 0, 1)
+    assert np.abs(decode(z0, 8)[0].numpy().transpose(1, 2, 0) - base).max() < 1e-4
+    out = sample(model, crop, samples=1, steps=20, guidance=1.5, seed=0)[0]
+    assert np.abs(out - base).mean() < 0.01
+    assert wrap_seam_ratio(crop) > 3 and wrap_seam_ratio(out) < 1.1
+    part_way = sample(model, crop, samples=1, steps=20, guidance=1.5, seed=0, start=0.4)[0]   # from the noised base
+    assert np.abs(part_way - base).mean() < 0.01
+    with pytest.raises(ValueError, match="start"):
+        sample(model, crop, samples=1, steps=2, start=0.0)
+    with pytest.raises(ValueError, match="prediction_type"):
+        ConditionalDenoiser(DenoiserConfig(image_size=64, block_out_channels=(32, 32, 32), residual="periodic",
+                                           prediction_type="epsilon"))
+
+
+def test_aligned_targets_follow_the_crops_phase():
+    """align_targets: the flat target is rolled to where the crop's pattern sits, flips applied to both."""
+    from inference.compact.training import make_batch
+    rng = np.random.default_rng(4)
+    x0 = rng.random((64, 64, 3)).astype(np.float32)
+    x = np.roll(x0, (13, -22), axis=(0, 1))
+    batch = make_batch("texture", [{"x": x, "x0": x0}], np.random.default_rng(0), align_targets=True)
+    assert torch.allclose(batch["target"], batch["x"])
+    plain = make_batch("texture", [{"x": x, "x0": x0}], np.random.default_rng(0))
+    assert not torch.allclose(plain["target"], plain["x"])

@@ -24,14 +24,36 @@ def test_metrics_sanity():
     assert ps.distance(stats[2], stats[0]) > 0.1
 
 
+def test_cyclic_alignment_undoes_a_shift_and_ranks_the_true_tile_first():
+    """A tile at another phase is the same texture: aligned, it scores as itself; unaligned, the flat mean
+    colour outscores it (why the harness reports both)."""
+    from inference.evaluation import metrics
+    cells = np.random.default_rng(3).random((32, 32, 3)).astype(np.float32)
+    tile = 0.4 + 0.2 * np.kron(cells, np.ones((8, 8, 1), np.float32))      # 8 px blocks, any phase is a tile
+    shifted = np.roll(tile, (71, -40), axis=(0, 1))
+    mean = np.broadcast_to(tile.reshape(-1, 3).mean(axis=0), tile.shape).astype(np.float32)
+    assert np.array_equal(metrics.align_cyclic(shifted, tile), tile)
+    assert metrics.ssim(metrics.align_cyclic(shifted, tile), tile) == pytest.approx(1.0, abs=1e-5)
+    assert metrics.ssim(mean, tile) > metrics.ssim(shifted, tile)
+    with pytest.raises(ValueError, match="one size"):
+        metrics.align_cyclic(tile[:100], tile)
+
+
 def test_harness_tables_on_a_tiny_test_split(tmp_path):
     from inference.evaluation.harness import evaluate
     from inference.synth.builder import build
     build(tmp_path, pairs=4, kind="texture", split="test", workers=1, seed=0, data_root=SHARED,
           pairs_per_shard=4, show_progress=False, contact_sheet=False)
-    report = evaluate(tmp_path, ("identity", "analytic"), ("flat prior", "analytic"), show_progress=False)
+    report = evaluate(tmp_path, ("identity", "analytic", "periodic", "mean-colour"), ("flat prior", "analytic"),
+                      show_progress=False)
     text = report.markdown()
-    assert "| identity |" in text and "| analytic |" in text and "PBR maps" in text
+    assert "| identity |" in text and "| analytic |" in text and "PBR maps" in text and "aligned SSIM" in text
+    for scores in report.flatten:                      # aligning can only help the luminance correlation
+        assert len(scores.values["ssim_aligned"]) == 4
+        assert scores.mean("ssim_aligned") >= scores.mean("ssim") - 0.05
+    periodic, mean = report.flatten[2], report.flatten[3]
+    assert periodic.mean("seam") < report.flatten[0].mean("seam")
+    assert mean.mean("seam") == pytest.approx(1.0)
     for scores in report.flatten:
         assert len(scores.values["ssim"]) == 4
         assert -1 <= scores.mean("ssim") <= 1 and 0 <= scores.mean("flip") <= 1

@@ -87,10 +87,12 @@ class CompactBackend:
         size = config.image_size
         x = cv2.resize(np.asarray(crop, np.float32), (size, size),
                        interpolation=cv2.INTER_AREA if max(crop.shape[:2]) > size else cv2.INTER_CUBIC)
+        start = float(card.get("sampling", {}).get("start", 1.0))     # what the model was evaluated with
         out = sample(model, np.clip(x, 0, 1), samples=samples, steps=steps, guidance=guidance, seed=seed,
-                     progress=progress, cancel=cancel, autocast=self.device == "cpu")
+                     progress=progress, cancel=cancel, autocast=self.device == "cpu", start=start)
         return out, {"confidence": None, "model": card.get("weights"), "steps_trained": card.get("steps"),
-                     "tile_fraction": (1.0, 1.0), "device": self.device}
+                     "tile_fraction": (1.0, 1.0), "device": self.device,
+                     "sampling_start": start}
 
 
 def estimate_pbr_compact(texture: np.ndarray, options: ExtractOptions) -> PBRMaps | None:

@@ -14,6 +14,10 @@ predict v (or eps) it learnt to leave fine noise in place (measured: at t=300 it
 the mean image, and 20-step samples stayed noisy). Predicting z0 keeps every output clean; each 8x8 cell of
 the output is then drawn from a learnt 64-dimensional basis of 8x8 patches.
 
+Optionally (residual='periodic') the z0 estimate is the crop's periodic component plus the network's
+output: a learnt correction of a tileable copy of the crop (shading, colour, distortion) rather than an
+image drawn from scratch; see periodic_base.py for why.
+
 Notation (code → paper): z0 → the flat texture's encoding E(x0); c → E(x), the crop; zt → the noisy
 latent at timestep t; the network's output → its estimate of z0.
 """
@@ -28,6 +32,7 @@ import torch.nn.functional as F
 
 from ..circular_padding import make_conv2d_circular
 from .config_dict import config_from_dict, config_to_dict
+from .periodic_base import periodic_component
 
 
 @dataclass
@@ -42,6 +47,10 @@ class DenoiserConfig:
     beta_schedule: str = "squaredcos_cap_v2"  # cosine: keeps fine texture detail at low noise levels
     prediction_type: str = "sample"          # predict z0 (see the module docstring); or v_prediction / epsilon
     condition_dropout: float = 0.1           # classifier-free guidance (paper: 10% of steps)
+    # 'periodic': the network's z0 estimate is the periodic component of the condition plus what the
+    # network outputs (its last convolution zero-initialised), so training starts from a tileable copy of
+    # the crop instead of from nothing (see periodic_base.py). 'none': the network's output alone.
+    residual: str = "none"
 
     @property
     def channels(self) -> int:
@@ -69,7 +78,8 @@ def decode(z: torch.Tensor, patch: int) -> torch.Tensor:
 
 
 class ConditionalDenoiser(nn.Module):
-    """z0_hat = net([zt, c], t). A zero condition means 'unconditional' (classifier-free guidance)."""
+    """z0_hat = net([zt, c], t) (+ the base of c, residual='periodic'). A zero condition means
+    'unconditional' (classifier-free guidance)."""
 
     def __init__(self, config: DenoiserConfig):
         super().__init__()
@@ -85,10 +95,27 @@ class ConditionalDenoiser(nn.Module):
                                 num_train_timesteps=config.num_train_timesteps)
         with torch.no_grad():                    # the condition's input weights start at zero
             self.unet.conv_in.weight[:, c:].zero_()
+        if config.residual not in ("none", "periodic"):
+            raise ValueError(f"residual must be 'none' or 'periodic', not '{config.residual}'")
+        if config.residual != "none":
+            if config.prediction_type != "sample":
+                raise ValueError("a residual on the condition needs prediction_type 'sample' (it is a z0 estimate)")
+            with torch.no_grad():                # start at z0_hat = the base
+                self.unet.conv_out.weight.zero_()
+                self.unet.conv_out.bias.zero_()
         self.circular_convs = make_conv2d_circular(self.unet) if config.kind == "texture" else 0
 
-    def forward(self, zt: torch.Tensor, t: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-        return self.unet(torch.cat([zt, c], dim=1), t).sample
+    def forward(self, zt: torch.Tensor, t: torch.Tensor, c: torch.Tensor,
+                base_from: torch.Tensor | None = None) -> torch.Tensor:
+        """base_from: the condition the residual's base comes from, when the network's own condition c is
+        dropped (zeros) for classifier-free guidance: the base stays, only the network loses sight of the
+        crop, so guidance extrapolates what the network does with the crop, not the crop's contrast."""
+        out = self.unet(torch.cat([zt, c], dim=1), t).sample
+        if self.config.residual == "periodic":
+            p = self.config.patch
+            source = c if base_from is None else base_from
+            out = out + F.pixel_unshuffle(periodic_component(F.pixel_shuffle(source, p)), p)
+        return out
 
 
 def make_scheduler(config: DenoiserConfig):

@@ -14,6 +14,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from .albedo_prior import analytic_albedo
 from .config_dict import config_from_dict, config_to_dict
 
 MAPS = (("albedo", 3), ("normal", 3), ("roughness", 1), ("metallic", 1))
@@ -24,9 +25,11 @@ class PBRConfig:
     patch: int = 4                        # 4x unshuffle: a 256² texture becomes a 64² x 48 grid
     widths: tuple = (32, 64, 96)          # channels per level; each level halves the grid
     blocks_per_level: int = 1
-    # Albedo as the flat texture plus a learnt correction (the point-lit flat render is already close to
-    # albedo: using it unchanged scores better than the first direct-prediction run did).
+    # Albedo as a base plus a learnt correction: the point-lit flat render is already close to albedo (using
+    # it unchanged scored better than the first direct-prediction run did). albedo_base: 'texture' (the
+    # input itself) or 'analytic' (inference.pbr_analytic's albedo, which divides out some relief shading).
     albedo_residual: bool = False
+    albedo_base: str = "texture"
 
     @classmethod
     def from_dict(cls, values: dict) -> "PBRConfig":
@@ -72,7 +75,9 @@ class PBREstimator(nn.Module):
             self.up.append(nn.Sequential(*[ResBlock(w[i + 1] + w[i] if j == 0 else w[i], w[i])
                                            for j in range(config.blocks_per_level)]))
         self.head = nn.Sequential(nn.GroupNorm(8, w[0]), nn.SiLU(), conv(w[0], 8 * p2))
-        if config.albedo_residual:      # start at albedo = texture, flat normal, mid roughness and metallic
+        if config.albedo_base not in ("texture", "analytic"):
+            raise ValueError(f"albedo_base must be 'texture' or 'analytic', not '{config.albedo_base}'")
+        if config.albedo_residual:      # start at albedo = base, flat normal, mid roughness and metallic
             nn.init.zeros_(self.head[-1].weight)
             nn.init.zeros_(self.head[-1].bias)
 
@@ -91,7 +96,8 @@ class PBREstimator(nn.Module):
             x = block(torch.cat([x, skip], dim=1))
         out = F.pixel_shuffle(self.head(x), p)                                   # (B, 8, H, W)
         if self.config.albedo_residual:
-            albedo = (texture + 0.5 * torch.tanh(out[:, 0:3])).clamp(0.0, 1.0)
+            base = analytic_albedo(texture) if self.config.albedo_base == "analytic" else texture
+            albedo = (base + 0.5 * torch.tanh(out[:, 0:3].float())).clamp(0.0, 1.0)
         else:
             albedo = torch.sigmoid(out[:, 0:3])
         n = torch.cat([torch.tanh(out[:, 3:5]), F.softplus(out[:, 5:6]) + 1e-3], dim=1)

@@ -1,24 +1,35 @@
 """Sampling the compact normaliser: DDIM, classifier-free guidance on the image condition, and the released
-recipe's latent-inversion start (the crop's encoding, standardised per image, noised to the first timestep)."""
+recipe's latent-inversion start (the crop's encoding, standardised per image, noised to the first timestep).
+
+start < 1 begins the 20 steps part-way down the noise schedule (at timestep start * T), from the model's own
+base when it has one (a residual model: the crop's periodic component) noised to that level, as image-to-
+image diffusion does: the steps are spent where the model is reliable instead of on inventing the large-scale
+layout from pure noise, which the compact models do badly (see the model card for the start it was
+evaluated with)."""
 
 from __future__ import annotations
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from ..extraction import CancelToken, ProgressFn, no_progress
 from .denoiser import ConditionalDenoiser, decode, encode, make_scheduler
+from .periodic_base import periodic_component
 
 
 @torch.no_grad()
 def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, steps: int = 20,
            guidance: float = 1.5, seed: int = 0, progress: ProgressFn = no_progress,
-           cancel: CancelToken | None = None, autocast: bool = False) -> list[np.ndarray]:
+           cancel: CancelToken | None = None, autocast: bool = False, start: float = 1.0) -> list[np.ndarray]:
     """crop: size x size x 3 sRGB float in [0, 1] at the model's image size. Returns `samples` images."""
+    if not 0.0 < start <= 1.0:
+        raise ValueError(f"start must be in (0, 1], not {start}")
     cfg = model.config
     device = next(model.parameters()).device
     scheduler = make_scheduler(cfg)
-    scheduler.set_timesteps(steps)
+    scheduler.set_timesteps(max(steps, int(round(steps / start))))
+    timesteps = scheduler.timesteps[-steps:]             # the last `steps` of a schedule stretched by 1 / start
     generator = torch.Generator().manual_seed(int(seed))
 
     # 1. Condition: the crop's encoding, the same for every sample; zeros for the unconditional rows.
@@ -26,22 +37,29 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
     c = encode(image, cfg.patch).repeat(samples, 1, 1, 1)                     # (n, C, g, g)
     guided = guidance != 1.0
     cond = torch.cat([c, torch.zeros_like(c)]) if guided else c
+    base_from = torch.cat([c, c]) if guided else c          # a residual model's base is never dropped
 
-    # 2. Initial latent by inversion: standardise the crop's encoding, noise it to the first timestep.
-    z = (c - c.mean(dim=(1, 2, 3), keepdim=True)) / c.std(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
+    # 2. Initial latent by inversion: standardise the crop's encoding (or, starting part-way, take the
+    #    model's base as it is), noise it to the first timestep.
+    if start < 1.0 and getattr(cfg, "residual", "none") == "periodic":
+        z = F.pixel_unshuffle(periodic_component(F.pixel_shuffle(c, cfg.patch)), cfg.patch)
+    elif start < 1.0:
+        z = c
+    else:
+        z = (c - c.mean(dim=(1, 2, 3), keepdim=True)) / c.std(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
     noise = torch.randn(z.shape, generator=generator).to(device)
-    zt = scheduler.add_noise(z, noise, scheduler.timesteps[:1].repeat(samples))
+    zt = scheduler.add_noise(z, noise, timesteps[:1].repeat(samples))
 
     # 3. Denoising loop: the model's output (z0 estimate, or v / eps) from the conditional and unconditional
     #    rows, guided: out = uncond + guidance * (cond - uncond).
     progress("flatten", 0, steps)
-    for i, t in enumerate(scheduler.timesteps):
+    for i, t in enumerate(timesteps):
         if cancel is not None:
             cancel.raise_if_cancelled()
         rows = torch.cat([zt, zt]) if guided else zt
         tt = t.repeat(rows.shape[0]).to(device)
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
-            out = model(rows, tt, cond).float()
+            out = model(rows, tt, cond, base_from=base_from).float()
         if guided:
             out_cond, out_uncond = out.chunk(2)
             out = out_uncond + guidance * (out_cond - out_uncond)

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..tileability import align_cyclic
 from .data_stream import PairStream
 from .denoiser import ConditionalDenoiser, DenoiserConfig, encode, make_scheduler, parameter_count
 from .pbr_net import PBRConfig, PBREstimator
@@ -51,6 +52,10 @@ class TrainConfig:
     max_minutes: float | None = None  # stop (and checkpoint) after this much wall time
     threads: int | None = None        # torch CPU threads (default: all cores / processes)
     init_from: str | None = None      # start from another run's EMA weights of the same shapes (fine-tuning)
+    # Texture targets rolled (wrap-around) to the phase that best matches the crop: a tile has no origin,
+    # and x0 starts where the material does while the crop starts anywhere, so unaligned targets teach a
+    # pixel-wise loss to blur toward the mean colour (the only estimate that is right at every phase).
+    align_targets: bool = False
     model: dict = field(default_factory=dict)   # overrides of DenoiserConfig / PBRConfig
 
 
@@ -90,10 +95,12 @@ def _tensor(images: list[np.ndarray]) -> torch.Tensor:
     return torch.from_numpy(a.transpose(0, 3, 1, 2))
 
 
-def make_batch(kind: str, units: list[dict], rng: np.random.Generator) -> dict[str, torch.Tensor]:
+def make_batch(kind: str, units: list[dict], rng: np.random.Generator,
+               align_targets: bool = False) -> dict[str, torch.Tensor]:
     flipped = [_flip_maps(u, bool(rng.random() < 0.5), bool(rng.random() < 0.5)) for u in units]
     if kind == "texture":
-        return {"x": _tensor([u["x"] for u in flipped]), "target": _tensor([u["x0"] for u in flipped])}
+        targets = [align_cyclic(u["x0"], u["x"]) if align_targets else u["x0"] for u in flipped]
+        return {"x": _tensor([u["x"] for u in flipped]), "target": _tensor(targets)}
     if kind == "print":
         return {"x": _tensor([u["x"] for u in flipped]), "target": _tensor([u["print_on_black"] for u in flipped])}
     return {"texture": _tensor([u["x0"] for u in flipped]),
@@ -118,7 +125,7 @@ def diffusion_loss(model, scheduler, batch, generator, condition_dropout: float,
     if target is None:
         target = scheduler.get_velocity(z0, noise, t)
     with torch.autocast("cpu" if not z0.is_cuda else "cuda", dtype=torch.bfloat16, enabled=autocast):
-        pred = model(zt, t, c * keep)
+        pred = model(zt, t, c * keep, base_from=c)
     return F.mse_loss(pred.float(), target)
 
 
@@ -167,9 +174,11 @@ def export_weights(ema_state: dict, run: Path, card: dict) -> Path:
     return path
 
 
-def ship(run: str | Path, models_dir: str | Path, name: str, metrics: dict | None = None) -> Path:
+def ship(run: str | Path, models_dir: str | Path, name: str, metrics: dict | None = None,
+         sampling: dict | None = None) -> Path:
     """Copy a run's EMA weights into the product's models folder as fp16 safetensors (half the bytes; the
-    loader computes in fp32) with its model card, the new file's sha256 and any evaluation metrics."""
+    loader computes in fp32) with its model card, the new file's sha256, any evaluation metrics and the
+    sampler settings the backend should use (e.g. {"start": 0.5}, see sampling.py)."""
     from safetensors.torch import load_file, save_file
     run, models_dir = Path(run), Path(models_dir)
     card = json.loads((run / "model_card.json").read_text())
@@ -191,6 +200,8 @@ def ship(run: str | Path, models_dir: str | Path, name: str, metrics: dict | Non
                                    "splits_file": "inference/synth/splits.json"}
     if metrics:
         card["metrics"] = metrics
+    if sampling:
+        card["sampling"] = sampling
     _atomic_text(models_dir / f"{name}.json", json.dumps(card, indent=1))
     return path
 
@@ -305,7 +316,7 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
                 break
             rng = np.random.default_rng([cfg.seed, step, rank])
             generator = torch.Generator().manual_seed(int(rng.integers(2 ** 62)))
-            batch = {k: v.to(device) for k, v in make_batch(cfg.kind, units, rng).items()}
+            batch = {k: v.to(device) for k, v in make_batch(cfg.kind, units, rng, cfg.align_targets).items()}
             lr = cfg.lr * min(1.0, (step + 1) / max(1, cfg.warmup_steps))
             lr *= 0.5 * (1 + math.cos(math.pi * min(1.0, step / max(1, cfg.steps))))   # cosine decay
             lr = max(lr, cfg.lr * 0.05)

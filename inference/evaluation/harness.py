@@ -2,7 +2,11 @@
 
 Texture (or print) flattening: each backend flattens the crop x; its first candidate, resized to the pair
 size, is compared with the flat ground truth x0 (prints: the print composited on black, the form the
-diffusion models output). `identity` is the crop itself: the floor every method must beat.
+diffusion models output). `identity` is the crop itself: the floor every method must beat; `periodic` (its
+periodic component) and `mean-colour` are baselines too.
+Textures are scored twice: as they come, and rolled (wrap-around) to the phase that best matches x0
+(tileability.align_cyclic). A tile has no origin, so unaligned pixel metrics score a perfect result as a
+random shift of itself and rank the flat mean colour above it; the aligned ones do not.
 PBR: each estimator gets the flat ground truth x0 (as the paper evaluates its PBR stage) and its maps are
 compared with the true albedo, normal and roughness. `flat prior` (albedo = x0, flat normal, roughness
 0.708) is the floor there.
@@ -22,6 +26,7 @@ from ..synth.shards import ProgressLine, iter_pairs, read_index
 from . import metrics
 
 TEXTURE_METRICS = ("ssim", "ms_ssim", "flip", "seam", "ps", "seconds")
+ALIGNED_METRICS = ("ssim_aligned", "ms_ssim_aligned", "flip_aligned")    # textures: after the best cyclic shift
 PBR_MAPS = ("albedo", "normal", "roughness")
 
 
@@ -53,11 +58,12 @@ class EvaluationReport:
     def markdown(self) -> str:
         lines = [f"Evaluated on {self.pairs} {self.kind} pairs from `{self.data}` (mean, std in brackets).", ""]
         seam = self.kind == "texture"
-        head = ["method", "SSIM ↑", "MS-SSIM ↑", "FLIP ↓"] + (["wrap-seam ratio (→1)"] if seam else []) + \
+        head = ["method", "SSIM ↑", "MS-SSIM ↑", "FLIP ↓"] + \
+               (["aligned SSIM ↑", "aligned MS-SSIM ↑", "aligned FLIP ↓", "wrap-seam ratio (→1)"] if seam else []) + \
                ["PS distance ↓", "s / sample"]
         lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for s in self.flatten:
-            keys = ["ssim", "ms_ssim", "flip"] + (["seam"] if seam else []) + ["ps", "seconds"]
+            keys = ["ssim", "ms_ssim", "flip"] + ([*ALIGNED_METRICS, "seam"] if seam else []) + ["ps", "seconds"]
             cells = [s.name] + [_cell(s, k) for k in keys]
             lines.append("| " + " | ".join(cells) + " |")
         if self.pbr:
@@ -96,9 +102,20 @@ def _to_size(image: np.ndarray, size: int, periodic: bool = True) -> np.ndarray:
     return np.clip(cv2.resize(image.astype(np.float32), (size, size), interpolation=interp), 0, 1)
 
 
+BASELINES = ("identity", "periodic", "mean-colour")
+
+
 def _flatten(name: str, x: np.ndarray, kind: str, options: dict) -> np.ndarray:
+    """A backend's first candidate, or a baseline: the crop itself, its periodic component (the base the
+    compact normaliser's residual starts from) or its mean colour everywhere (what phase-blind pixel
+    metrics favour)."""
     if name == "identity":
         return x
+    if name == "periodic":
+        from ..tileability import periodic_smooth
+        return np.clip(periodic_smooth(x)[0], 0.0, 1.0).astype(np.float32)
+    if name == "mean-colour":
+        return np.broadcast_to(x.reshape(-1, x.shape[-1]).mean(axis=0), x.shape).astype(np.float32)
     from ..pipeline import get_backend
     opts = ExtractOptions(backend=name, kind=kind, samples=1, **options)
     backend = get_backend(opts)
@@ -155,6 +172,10 @@ def evaluate(data: str | Path, backends=("identity", "analytic"), pbr_estimators
             scores.add("ms_ssim", metrics.ms_ssim(out, reference))
             scores.add("flip", metrics.flip(reference, out))
             if kind == "texture":
+                aligned = metrics.align_cyclic(out, reference)
+                scores.add("ssim_aligned", metrics.ssim(aligned, reference))
+                scores.add("ms_ssim_aligned", metrics.ms_ssim(aligned, reference))
+                scores.add("flip_aligned", metrics.flip(reference, aligned))
                 scores.add("seam", metrics.seam_ratio(out))
             outputs.append(out)
         if ps is not None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..tileability import wrap_seam_ratio
+from ..tileability import align_cyclic, wrap_seam_ratio  # noqa: F401 (align_cyclic: used by the harness)
 
 PS_SIZE = 128          # Portilla–Simoncelli statistics on a 128² luminance image: 3 scales, 4 orientations
 
