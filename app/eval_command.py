@@ -29,9 +29,9 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from inference.evaluation.harness import evaluate
+    from inference.evaluation.harness import BASELINES, evaluate
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
-    known = {"identity", "periodic", "mean-colour", "analytic", "compact", "official"}
+    known = {*BASELINES, "analytic", "compact", "official"}
     unknown = [b for b in backends if b not in known]
     if unknown:
         raise ValueError(f"unknown backends: {', '.join(unknown)} (choose from {', '.join(sorted(known))})")

@@ -26,9 +26,14 @@ from renderer.image_io import linear_to_srgb, srgb_to_linear
 
 from .extraction import PBRMaps
 
-_LUMA = np.array([0.2126, 0.7152, 0.0722], np.float32)
+LUMA = np.array([0.2126, 0.7152, 0.0722], np.float32)      # Rec. 709 luminance weights (linear RGB)
 ROUGHNESS_PRIOR = 0.75
 ALBEDO_RELIEF = 0.2         # fraction of the relief shading divided out of the albedo
+
+
+def relief_sigmas(h: int, w: int) -> tuple[float, float]:
+    """The band-pass that reads relief from log-luminance: Gaussian sigmas in pixels (fine, coarse)."""
+    return 0.6, max(2.0, 0.04 * min(h, w))
 
 
 def _gaussian_transfer(h: int, w: int, sigma: float) -> np.ndarray:
@@ -46,8 +51,7 @@ def _robust_range(a: np.ndarray) -> tuple[float, float, float]:
 def height_from_luminance(log_y_spectrum: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """Band-passed log-luminance (unnormalised), from its rfft2 spectrum."""
     h, w = shape
-    sigma_fine = 0.6
-    sigma_coarse = max(2.0, 0.04 * min(h, w))
+    sigma_fine, sigma_coarse = relief_sigmas(h, w)
     band = _gaussian_transfer(h, w, sigma_fine) - _gaussian_transfer(h, w, sigma_coarse)
     return sfft.irfft2(log_y_spectrum * band, s=(h, w), workers=2).astype(np.float32)
 
@@ -74,7 +78,7 @@ def estimate_pbr(texture_srgb: np.ndarray, normal_strength: float = 1.0, roughne
     if h < 2 or w < 2:
         raise ValueError(f"texture too small for PBR maps: {h}x{w}")
     lin = srgb_to_linear(img)
-    log_y = np.log(lin @ _LUMA + np.float32(1e-3)).astype(np.float32)
+    log_y = np.log(lin @ LUMA + np.float32(1e-3)).astype(np.float32)
     spec = sfft.rfft2(log_y, workers=2)
 
     # Height and normals.

@@ -13,9 +13,7 @@ import math
 
 import torch
 
-from ..pbr_analytic import ALBEDO_RELIEF
-
-_LUMA = (0.2126, 0.7152, 0.0722)
+from ..pbr_analytic import ALBEDO_RELIEF, LUMA, relief_sigmas
 
 
 def srgb_to_linear(c: torch.Tensor) -> torch.Tensor:
@@ -40,12 +38,12 @@ def analytic_albedo(texture: torch.Tensor) -> torch.Tensor:
 
 
 def _analytic_albedo(img: torch.Tensor) -> torch.Tensor:
-    b, _, h, w = img.shape
+    h, w = img.shape[-2:]
     lin = srgb_to_linear(img)
-    luma = torch.tensor(_LUMA, device=img.device).view(1, 3, 1, 1)
+    luma = torch.from_numpy(LUMA).to(img.device).view(1, 3, 1, 1)
     log_y = torch.log((lin * luma).sum(dim=1) + 1e-3)                                   # (B, H, W)
-    band_pass = (_gaussian_transfer(h, w, 0.6, img.device)
-                 - _gaussian_transfer(h, w, max(2.0, 0.04 * min(h, w)), img.device))
+    fine, coarse = relief_sigmas(h, w)
+    band_pass = _gaussian_transfer(h, w, fine, img.device) - _gaussian_transfer(h, w, coarse, img.device)
     band = torch.fft.irfft2(torch.fft.rfft2(log_y) * band_pass, s=(h, w))
     albedo_lin = lin * torch.exp(-ALBEDO_RELIEF * band)[:, None]
     gain = lin.mean(dim=(2, 3), keepdim=True) / albedo_lin.mean(dim=(2, 3), keepdim=True).clamp_min(1e-8)

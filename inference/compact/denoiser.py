@@ -112,10 +112,13 @@ class ConditionalDenoiser(nn.Module):
         crop, so guidance extrapolates what the network does with the crop, not the crop's contrast."""
         out = self.unet(torch.cat([zt, c], dim=1), t).sample
         if self.config.residual == "periodic":
-            p = self.config.patch
-            source = c if base_from is None else base_from
-            out = out + F.pixel_unshuffle(periodic_component(F.pixel_shuffle(source, p)), p)
+            out = out + self.base(c if base_from is None else base_from)
         return out
+
+    def base(self, c: torch.Tensor) -> torch.Tensor:
+        """The residual's base for condition c: the periodic component of the crop, encoded."""
+        p = self.config.patch
+        return F.pixel_unshuffle(periodic_component(F.pixel_shuffle(c, p)), p)
 
 
 def make_scheduler(config: DenoiserConfig):

@@ -1,10 +1,11 @@
 """The periodic component of the crop (Moisan's periodic-plus-smooth decomposition, as in
 inference.tileability, here batched in torch): the base the texture normaliser's residual is added to.
 
-The crop itself does not tile (wrap-seam ratio ~8 on the test split); its periodic component does (~0.7),
+The crop itself does not tile (wrap-seam ratio 6.1 on the test split's first 128 pairs); its periodic
+component does (0.67),
 keeps every detail and loses only the smooth part that carries the border discontinuity, which with one
 tile per crop is mostly the large-scale shading. On the test split it already scores a better MS-SSIM and
-FLIP than the analytic backend, so a network that learns a correction on top of it starts from there
+FLIP than the analytic backend (`fabricdiffusion eval --backends periodic,analytic`), so a network that learns a correction on top of it starts from there
 rather than from noise. The decomposition is linear and leaves constants alone, so it commutes with the
 [-1, 1] encoding and with the space-to-depth shuffle applied after it.
 """

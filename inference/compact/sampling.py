@@ -11,11 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from ..extraction import CancelToken, ProgressFn, no_progress
 from .denoiser import ConditionalDenoiser, decode, encode, make_scheduler
-from .periodic_base import periodic_component
 
 
 @torch.no_grad()
@@ -41,8 +39,8 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
 
     # 2. Initial latent by inversion: standardise the crop's encoding (or, starting part-way, take the
     #    model's base as it is), noise it to the first timestep.
-    if start < 1.0 and getattr(cfg, "residual", "none") == "periodic":
-        z = F.pixel_unshuffle(periodic_component(F.pixel_shuffle(c, cfg.patch)), cfg.patch)
+    if start < 1.0 and cfg.residual == "periodic":
+        z = model.base(c)
     elif start < 1.0:
         z = c
     else:
