@@ -24,6 +24,8 @@ def add_parser(sub) -> None:
     p.add_argument("--alpha-rule", choices=("released", "paper"), default="released")
     p.add_argument("--alpha-threshold", type=float, default=0.1)
     p.add_argument("--normal-strength", type=float, default=1.0)
+    p.add_argument("--pbr-estimator", choices=("auto", "analytic", "compact"), default="auto",
+                   help="auto: the compact estimator when its weights are installed, else analytic")
     p.add_argument("--garment-width-cm", type=float,
                    help="the garment's width at the captured rows, for the tile size (default: an adult top)")
     p.add_argument("--no-scale", action="store_true", help="skip the tile-size estimate (no segmentation)")
@@ -42,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     options = ExtractOptions(backend=args.backend, kind=args.kind, samples=args.samples, seed=args.seed,
                              steps=args.steps, guidance=args.guidance, checkpoint=args.checkpoint,
                              alpha_rule=args.alpha_rule, alpha_threshold=args.alpha_threshold,
-                             normal_strength=args.normal_strength)
+                             normal_strength=args.normal_strength, pbr_estimator=args.pbr_estimator)
 
     def progress(stage, done, total):
         if sys.stderr.isatty():

@@ -260,7 +260,8 @@ class FabricApp:
             options = ExtractOptions(backend=c.settings.backend, kind=c.kind, samples=int(c.settings.samples),
                                      seed=int(c.settings.seed), steps=int(c.settings.steps),
                                      guidance=float(c.settings.guidance),
-                                     checkpoint=c.settings.checkpoint or None, pbr=True)
+                                     checkpoint=c.settings.checkpoint or None, pbr=True,
+                                     pbr_estimator=c.settings.pbr_estimator)
             region = self._region(c.corners, c.quad)
         except ExtractionError as exc:
             c.status, c.message = "failed", str(exc)
@@ -294,7 +295,13 @@ class FabricApp:
     def _queue_pbr(self, c: Capture, result: RunResult, index: int) -> None:
         from inference.pipeline import estimate_pbr
         texture = result.candidates[index]
-        options = ExtractOptions(backend=c.settings.backend, kind="texture")
+        try:
+            options = ExtractOptions(backend=c.settings.backend, kind="texture",
+                                     checkpoint=c.settings.checkpoint or None,
+                                     pbr_estimator=c.settings.pbr_estimator)
+        except ExtractionError as exc:
+            self.say(f"{c.name}: {exc}", "error")
+            return
         self.worker.submit(Job("pbr", f"{c.name}: PBR of sample {index + 1}",
                                lambda progress, cancel: estimate_pbr(texture, options),
                                key={"capture": c.id, "run": c.run, "index": index, "epoch": self.epoch}))

@@ -118,7 +118,8 @@ def _write_project(staging: Path, old: Path, doc_dict: dict,
         rel_dir = f"{RUNS_DIR}/{run}"
         (staging / rel_dir).mkdir(parents=True)
         entry = {"kind": result.kind, "candidates": len(result.candidates),
-                 "pbr": {str(k): {"height": m.height is not None} for k, m in sorted(result.pbr.items())},
+                 "pbr": {str(k): {"height": m.height is not None, "estimator": m.estimator}
+                         for k, m in sorted(result.pbr.items())},
                  "prints": sorted(int(k) for k in result.prints), "crop": result.crop is not None, "files": []}
         for name, pixels, bits in _run_images(result):
             rel = f"{rel_dir}/{name}"
@@ -352,7 +353,8 @@ def _load_run(folder: Path, run: int, entry) -> tuple[RunResult, list[tuple[np.n
     try:
         kind = str(entry["kind"])
         n = int(entry["candidates"])
-        pbr_keys = {int(k): bool(v.get("height")) for k, v in dict(entry.get("pbr") or {}).items()}
+        pbr_entries = {int(k): dict(v) for k, v in dict(entry.get("pbr") or {}).items()}
+        pbr_keys = {k: bool(v.get("height")) for k, v in pbr_entries.items()}
         print_keys = [int(k) for k in entry.get("prints") or []]
         has_crop = bool(entry.get("crop"))
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
@@ -383,7 +385,8 @@ def _load_run(folder: Path, run: int, entry) -> tuple[RunResult, list[tuple[np.n
                                 normal=image(f"pbr_{k}_normal.png", _rgb),
                                 roughness=image(f"pbr_{k}_roughness.png", _grey),
                                 metallic=image(f"pbr_{k}_metallic.png", _grey),
-                                height=image(f"pbr_{k}_height.png", _grey) if height else None)
+                                height=image(f"pbr_{k}_height.png", _grey) if height else None,
+                                estimator=str(pbr_entries[k].get("estimator", "analytic")))
     for k in sorted(print_keys):
         result.prints[k] = image(f"print_{k}.png", _read_straight_rgba)
     if has_crop:

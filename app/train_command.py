@@ -33,6 +33,8 @@ def add_parser(sub) -> None:
     p.add_argument("--sampling-start", type=float,
                    help="with --ship: the fraction of the noise schedule the backend's 20 steps start from "
                         "(1 = pure noise; see inference/compact/sampling.py)")
+    p.add_argument("--metrics", metavar="EVAL_JSON",
+                   help="with --ship: scores from `fabricdiffusion eval --json` to record in the model card")
     p.add_argument("--model", default="{}", help='model config overrides as JSON, e.g. \'{"block_out_channels": [32, 64, 64]}\'')
     p.set_defaults(run=run)
 
@@ -42,7 +44,13 @@ def run(args: argparse.Namespace) -> int:
     if args.ship:
         from inference.backends.compact import NAMES
         sampling = {"start": args.sampling_start} if args.sampling_start is not None else None
-        path = ship(args.out, args.ship, NAMES[args.kind], sampling=sampling)
+        metrics = None
+        if args.metrics:
+            try:
+                metrics = json.loads(open(args.metrics).read())
+            except (OSError, json.JSONDecodeError) as exc:
+                raise ValueError(f"--metrics {args.metrics}: not a readable eval JSON ({exc})")
+        path = ship(args.out, args.ship, NAMES[args.kind], metrics=metrics, sampling=sampling)
         print(f"shipped {path} ({path.stat().st_size / 1e6:.1f} MB) with its model card")
         return 0
     try:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from imgui_bundle import imgui
 
-from inference.extraction import BACKENDS
+from inference.extraction import BACKENDS, PBR_ESTIMATORS
 
 from .fabric_app import FabricApp
 from .gl_images import ImageTextures
@@ -98,6 +98,15 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
     changed, b = imgui.combo("Backend", BACKENDS.index(s.backend) if s.backend in BACKENDS else 0, list(BACKENDS))
     if changed:
         app.edit_capture(c.id, backend=BACKENDS[b])
+    if c.kind == "texture":
+        current = PBR_ESTIMATORS.index(s.pbr_estimator) if s.pbr_estimator in PBR_ESTIMATORS else 0
+        changed, e = imgui.combo("PBR maps", current, list(PBR_ESTIMATORS))
+        if imgui.is_item_hovered():
+            imgui.set_tooltip("auto: the compact estimator when its weights are installed, else analytic.\n"
+                              "compact scores closer to ground truth, but its normal maps are nearly flat;\n"
+                              "analytic gives visible relief. Takes effect on the next Run or sample pick.")
+        if changed:
+            app.edit_capture(c.id, pbr_estimator=PBR_ESTIMATORS[e])
     if s.backend == "official":
         changed, folder = imgui.input_text("Checkpoint folder", s.checkpoint)
         if changed:

@@ -14,6 +14,9 @@ import numpy as np
 
 KINDS = ("texture", "print")
 BACKENDS = ("analytic", "compact", "official")
+# Who estimates the PBR maps: 'auto' is the compact estimator when its weights are installed (assets/models,
+# or the compact backend's checkpoint folder), else the analytic one.
+PBR_ESTIMATORS = ("auto", "analytic", "compact")
 
 # progress(stage, done, total): stage is a short human label ("flatten", "pbr", ...), counts are steps.
 ProgressFn = Callable[[str, int, int], None]
@@ -60,6 +63,7 @@ class ExtractOptions:
     checkpoint: Optional[str] = None  # folder with weights (official: the diffusers pipeline folders)
     pbr: bool = True                 # also estimate PBR maps for the chosen candidate
     normal_strength: float = 1.0
+    pbr_estimator: str = "auto"      # PBR_ESTIMATORS
     alpha_rule: str = "released"     # print alpha: 'released' or 'paper' (inference.print_alpha)
     alpha_threshold: float = 0.1
     max_crop_px: int = 1024          # the rectified crop's longer side is capped here
@@ -68,6 +72,9 @@ class ExtractOptions:
     def __post_init__(self):
         if self.backend not in BACKENDS:
             raise ExtractionError(f"unknown backend '{self.backend}' (choose from {', '.join(BACKENDS)})")
+        if self.pbr_estimator not in PBR_ESTIMATORS:
+            raise ExtractionError(f"unknown PBR estimator '{self.pbr_estimator}' "
+                                  f"(choose from {', '.join(PBR_ESTIMATORS)})")
         if self.kind not in KINDS:
             raise ExtractionError(f"unknown kind '{self.kind}' (choose from {', '.join(KINDS)})")
         if not 1 <= int(self.samples) <= 16:
@@ -89,6 +96,7 @@ class PBRMaps:
     roughness: np.ndarray
     metallic: np.ndarray
     height: Optional[np.ndarray] = None
+    estimator: str = "analytic"      # which PBR estimator made them ('analytic' or 'compact')
 
 
 @dataclass

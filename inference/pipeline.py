@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Optional
 
@@ -143,16 +144,24 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
 
 
 def estimate_pbr(texture: np.ndarray, options: ExtractOptions):
-    """PBR maps of a flat texture: the compact estimator when its weights are installed and chosen, else
-    the analytic one."""
-    if options.backend == "compact":
+    """PBR maps of a flat texture, by options.pbr_estimator: the compact estimator ('compact'; 'auto' when
+    its weights are installed) or the analytic one. The compact weights come from the compact backend's
+    checkpoint folder when that backend is chosen, else from assets/models."""
+    if options.pbr_estimator in ("auto", "compact"):
+        maps = None
         try:
             from .backends.compact import estimate_pbr_compact
-            maps = estimate_pbr_compact(texture, options)
-            if maps is not None:
-                return maps
-        except ImportError:
-            pass
+            folder = options.checkpoint if options.backend == "compact" else None
+            maps = estimate_pbr_compact(texture, replace(options, checkpoint=folder))
+        except ImportError:                 # no torch in this environment
+            if options.pbr_estimator == "compact":
+                raise
+        if maps is not None:
+            return maps
+        if options.pbr_estimator == "compact":
+            raise ExtractionError("the compact PBR estimator's weights are not installed (assets/models/"
+                                  "pbr_estimator.json and .safetensors); choose the analytic estimator, or "
+                                  "train one with `fabricdiffusion train pbr`")
     from .pbr_analytic import estimate_pbr as analytic_pbr
     return analytic_pbr(texture, normal_strength=options.normal_strength)
 

@@ -114,6 +114,17 @@ def test_compact_backend_loads_verified_weights(pairs, tmp_path):
     assert maps.albedo.shape == (200, 248, 3) and maps.roughness.shape == (200, 248)
     n = maps.normal * 2 - 1
     np.testing.assert_allclose(np.linalg.norm(n, axis=2), 1.0, atol=0.05)
+    # the pipeline's PBR step: the compact estimator from the compact backend's folder, unless told otherwise
+    from inference.pipeline import estimate_pbr
+    texture = out[0]
+    assert estimate_pbr(texture, ExtractOptions(backend="compact", checkpoint=str(models))).estimator == "compact"
+    chosen = ExtractOptions(backend="compact", checkpoint=str(models), pbr_estimator="analytic")
+    assert estimate_pbr(texture, chosen).estimator == "analytic"
+    strong = compact.estimate_pbr_compact(texture, ExtractOptions(backend="compact", checkpoint=str(models),
+                                                                  normal_strength=3.0))
+    plain = compact.estimate_pbr_compact(texture, ExtractOptions(backend="compact", checkpoint=str(models)))
+    tilt = lambda m: np.abs(m.normal[:, :, :2] - 0.5).mean()
+    assert tilt(strong) > tilt(plain) or tilt(plain) < 1e-4
     # a tampered weights file is refused
     weights = models / "texture_normaliser.safetensors"
     data = bytearray(weights.read_bytes())
@@ -199,3 +210,98 @@ def test_aligned_targets_follow_the_crops_phase():
     assert torch.allclose(batch["target"], batch["x"])
     plain = make_batch("texture", [{"x": x, "x0": x0}], np.random.default_rng(0))
     assert not torch.allclose(plain["target"], plain["x"])
+
+
+def test_residual_shift_process_marginals_and_sampler():
+    """process='residual_shift': the forward process ends at the base plus κ-noise and starts at z0; the
+    skip-step posterior with the true z0 reproduces the forward marginal's mean and spread; an untrained
+    residual model samples its base exactly (guided or not, any step count), and training runs."""
+    from inference.compact.denoiser import ConditionalDenoiser, DenoiserConfig, decode, encode, make_scheduler
+    from inference.compact.sampling import sample
+    from inference.tileability import periodic_smooth
+    cfg = DenoiserConfig(image_size=64, block_out_channels=(32, 32, 32), residual="periodic",
+                         process="residual_shift", shift_kappa=0.5, shift_steps=20)
+    schedule = make_scheduler(cfg)
+    assert schedule.etas[0] < 0.01 and abs(float(schedule.etas[-1]) - 0.99) < 1e-5
+    assert bool((schedule.etas[1:] > schedule.etas[:-1]).all())
+    g = torch.Generator().manual_seed(0)
+    z0, base = torch.zeros(4000, 1, 1, 1), torch.ones(4000, 1, 1, 1)
+    t_last = torch.full((4000,), 19)
+    zT = schedule.add_noise(z0, base, torch.randn(z0.shape, generator=g), t_last)
+    assert abs(float(zT.mean()) - 0.99) < 0.03 and abs(float(zT.std()) - 0.5 * 0.99 ** 0.5) < 0.02
+    # one exact posterior step from t=19 to s=7, given the true z0, is distributed as the forward marginal at 7
+    zs = schedule.step(z0, zT, 19, 7, g)
+    eta7 = float(schedule.etas[7])
+    assert abs(float(zs.mean()) - eta7) < 0.03 and abs(float(zs.std()) - 0.5 * eta7 ** 0.5) < 0.02
+    assert schedule.step(z0, zT, 0, None) is z0
+    assert schedule.timesteps(20) == list(range(19, -1, -1)) and schedule.timesteps(5)[::4] == [19, 0]
+
+    rng = np.random.default_rng(3)
+    crop = rng.random((64, 64, 3)).astype(np.float32)
+    model = ConditionalDenoiser(cfg).eval()
+    b = np.clip(periodic_smooth(crop)[0], 0, 1)
+    for guidance, steps in ((1.5, 20), (1.0, 7)):
+        out = sample(model, crop, samples=2, steps=steps, guidance=guidance, seed=1)
+        assert len(out) == 2 and np.abs(out[0] - b).max() < 1e-4
+    with pytest.raises(ValueError, match="residual"):
+        ConditionalDenoiser(DenoiserConfig(image_size=64, block_out_channels=(32, 32, 32),
+                                           process="residual_shift"))
+
+
+def test_residual_shift_training_runs_and_resumes(pairs, tmp_path):
+    model = {**TINY, "residual": "periodic", "process": "residual_shift", "shift_steps": 8}
+    _train(pairs, tmp_path / "rs", 3, model=model)
+    losses = [json.loads(line)["loss"] for line in open(tmp_path / "rs" / "log.jsonl")]
+    assert len(losses) == 3 and all(np.isfinite(losses))
+    _train(pairs, tmp_path / "rs", 4, model=model, resume=True)
+    card = json.loads((tmp_path / "rs" / "model_card.json").read_text())
+    assert card["steps"] == 4 and card["model"]["process"] == "residual_shift"
+
+
+def test_albedo_gain_starts_at_the_analytic_albedo_and_only_the_gain_moves_the_mean(pairs, tmp_path):
+    """albedo_gain: untrained, albedo is the analytic albedo; the local correction is zero-mean, so the mean
+    linear colour moves only with the per-channel gain; a fine-tune from a run without the gain head starts."""
+    from inference.compact.albedo_prior import analytic_albedo, srgb_to_linear
+    from inference.compact.pbr_net import PBRConfig, PBREstimator
+    cfg = PBRConfig(widths=(16, 16, 16), albedo_residual=True, albedo_base="analytic", albedo_gain=True)
+    net = PBREstimator(cfg).eval()
+    x = torch.rand(2, 3, 32, 32)
+    with torch.no_grad():
+        assert torch.allclose(net(x)["albedo"], analytic_albedo(x), atol=1e-5)
+        torch.nn.init.normal_(net.head[-1].weight, std=0.05)      # a local correction, gain still 1
+        local = net(x)["albedo"]
+    base = analytic_albedo(x)
+    assert not torch.allclose(local, base, atol=1e-3)
+    assert (local.mean(dim=(2, 3)) - base.mean(dim=(2, 3))).abs().max() < 0.02
+    with torch.no_grad():
+        net.gain.bias.fill_(0.5)                                 # gain e^0.5 in linear light
+        torch.nn.init.zeros_(net.head[-1].weight)
+        brighter = net(x)["albedo"]
+    ratio = srgb_to_linear(brighter).mean() / srgb_to_linear(base).mean()
+    assert 1.45 < float(ratio) < 1.66                                # e^0.5 = 1.65, less what clipping at 1 takes
+    with pytest.raises(ValueError, match="albedo_residual"):
+        PBREstimator(PBRConfig(albedo_gain=True))
+    plain = {"widths": [16, 16, 16], "albedo_residual": True, "albedo_base": "analytic"}
+    _train(pairs, tmp_path / "plain", 2, kind="pbr", model=plain)
+    from inference.compact.training import TrainConfig, train
+    cfg2 = TrainConfig(kind="pbr", steps=2, batch_size=2, warmup_steps=1, log_every=1, checkpoint_every=2,
+                       sample_every=0, model={**plain, "albedo_gain": True}, threads=2,
+                       init_from=str(tmp_path / "plain"))
+    train(cfg2, pairs, tmp_path / "gain", print_fn=lambda m: None)
+    assert (tmp_path / "gain" / "model.safetensors").is_file()
+
+
+def test_pbr_estimator_choice_without_installed_weights(tmp_path, monkeypatch):
+    """'auto' falls back to the analytic estimator when no compact weights are installed; 'compact' says
+    what is missing; an unknown name is refused."""
+    from inference.backends import compact
+    from inference.extraction import ExtractionError, ExtractOptions
+    from inference.pipeline import estimate_pbr
+    monkeypatch.setattr(compact, "MODELS_DIR", tmp_path / "no_models")
+    compact._cache.clear()
+    texture = np.random.default_rng(0).random((64, 64, 3)).astype(np.float32)
+    assert estimate_pbr(texture, ExtractOptions()).estimator == "analytic"
+    with pytest.raises(ExtractionError, match="weights are not installed"):
+        estimate_pbr(texture, ExtractOptions(pbr_estimator="compact"))
+    with pytest.raises(ExtractionError, match="unknown PBR estimator"):
+        ExtractOptions(pbr_estimator="matfusion")

@@ -32,7 +32,12 @@ def test_texture_extraction_writes_a_tileable_set(tmp_path):
             "metallic.png", "meta.json"} <= names
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]          # no staging left
     for name in ("texture.png", "albedo.png", "normal.png", "roughness.png"):
-        assert wrap_seam_ratio(read_image(out / name)) < 1.25, name
+        image = read_image(out / name).astype(np.float64)
+        image = image[:, :, None] if image.ndim == 2 else image
+        # A nearly flat map (the compact estimator's normals) has a ratio of noise over noise; a seam below
+        # one 8-bit step cannot be seen, whatever the ratio.
+        seam = np.concatenate([np.abs(image[0] - image[-1]).ravel(), np.abs(image[:, 0] - image[:, -1]).ravel()])
+        assert wrap_seam_ratio(image) < 1.25 or seam.mean() < 1 / 255, name
     info = json.loads((out / "meta.json").read_text())
     assert info["tile_size_cm"]["width"] > 0 and info["tile_size_cm"]["sigma"] > 0
     assert info["info"]["method"] == "lattice"        # a grid check has a clear repeat

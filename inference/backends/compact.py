@@ -115,5 +115,9 @@ def estimate_pbr_compact(texture: np.ndarray, options: ExtractOptions) -> PBRMap
         maps = {k: np.clip(resize_periodic(v, (h, w)), 0, 1).reshape(h, w, -1) for k, v in maps.items()}
         n = maps["normal"] * 2 - 1                                       # resampling shortens normals
         maps["normal"] = n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-6) * 0.5 + 0.5
+    if options.normal_strength != 1.0:                                   # tilt scaled as in pbr_analytic
+        n = maps["normal"] * 2 - 1
+        n[:, :, :2] *= float(options.normal_strength)
+        maps["normal"] = n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-6) * 0.5 + 0.5
     return PBRMaps(albedo=maps["albedo"], normal=maps["normal"], roughness=maps["roughness"][:, :, 0],
-                   metallic=maps["metallic"][:, :, 0])
+                   metallic=maps["metallic"][:, :, 0], estimator="compact")

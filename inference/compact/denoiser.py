@@ -16,7 +16,9 @@ the output is then drawn from a learnt 64-dimensional basis of 8x8 patches.
 
 Optionally (residual='periodic') the z0 estimate is the crop's periodic component plus the network's
 output: a learnt correction of a tileable copy of the crop (shading, colour, distortion) rather than an
-image drawn from scratch; see periodic_base.py for why.
+image drawn from scratch; see periodic_base.py for why. With process='residual_shift' the diffusion
+itself runs from that base (plus noise) to the flat texture, so sampling starts where training did
+(residual_shift.py).
 
 Notation (code → paper): z0 → the flat texture's encoding E(x0); c → E(x), the crop; zt → the noisy
 latent at timestep t; the network's output → its estimate of z0.
@@ -51,6 +53,12 @@ class DenoiserConfig:
     # network outputs (its last convolution zero-initialised), so training starts from a tileable copy of
     # the crop instead of from nothing (see periodic_base.py). 'none': the network's output alone.
     residual: str = "none"
+    # 'ddpm': the usual process to pure noise, sampled by DDIM. 'residual_shift': the process ends at the
+    # residual's base plus noise of spread shift_kappa and is trained and sampled on the same shift_steps
+    # steps (residual_shift.py: what the sampler feeds the network is what training fed it).
+    process: str = "ddpm"
+    shift_kappa: float = 0.5
+    shift_steps: int = 20
 
     @property
     def channels(self) -> int:
@@ -103,6 +111,10 @@ class ConditionalDenoiser(nn.Module):
             with torch.no_grad():                # start at z0_hat = the base
                 self.unet.conv_out.weight.zero_()
                 self.unet.conv_out.bias.zero_()
+        if config.process not in ("ddpm", "residual_shift"):
+            raise ValueError(f"process must be 'ddpm' or 'residual_shift', not '{config.process}'")
+        if config.process == "residual_shift" and config.residual == "none":
+            raise ValueError("process 'residual_shift' ends at the residual's base: it needs residual 'periodic'")
         self.circular_convs = make_conv2d_circular(self.unet) if config.kind == "texture" else 0
 
     def forward(self, zt: torch.Tensor, t: torch.Tensor, c: torch.Tensor,
@@ -122,7 +134,12 @@ class ConditionalDenoiser(nn.Module):
 
 
 def make_scheduler(config: DenoiserConfig):
-    """DDIM with trailing timesteps, so the first of 20 sampling steps starts at the last training step."""
+    """DDIM with trailing timesteps, so the first of 20 sampling steps starts at the last training step; or,
+    for process 'residual_shift', that process's schedule."""
+    if config.process == "residual_shift":
+        from .residual_shift import ResidualShiftSchedule
+        return ResidualShiftSchedule(steps=config.shift_steps, kappa=config.shift_kappa,
+                                     num_train_timesteps=config.num_train_timesteps)
     from diffusers import DDIMScheduler
     return DDIMScheduler(num_train_timesteps=config.num_train_timesteps, beta_schedule=config.beta_schedule,
                          prediction_type=config.prediction_type, clip_sample=False, set_alpha_to_one=False,

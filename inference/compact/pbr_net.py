@@ -14,9 +14,11 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .albedo_prior import analytic_albedo
+from ..pbr_analytic import LUMA
+from .albedo_prior import analytic_albedo, linear_to_srgb, srgb_to_linear
 from .config_dict import config_from_dict, config_to_dict
 
+_LUMA = torch.from_numpy(LUMA).float().view(1, 3, 1, 1)
 MAPS = (("albedo", 3), ("normal", 3), ("roughness", 1), ("metallic", 1))
 
 
@@ -30,6 +32,15 @@ class PBRConfig:
     # input itself) or 'analytic' (inference.pbr_analytic's albedo, which divides out some relief shading).
     albedo_residual: bool = False
     albedo_base: str = "texture"
+    # The flat render's brightness is albedo times a fixed point-light irradiance plus a specular sheen whose
+    # strength follows roughness (the light and the orthographic view are both overhead), so its ratio to
+    # the albedo is one number per material, 0.1 to 2 in linear light on the training set, that no local
+    # window sees. albedo_gain: a per-channel linear gain, log-linear in five statistics (the estimator's own
+    # mean roughness, its square, the texture's log mean linear luminance, their product, the spread of log
+    # luminance), and the local correction made zero-mean so that only the gain moves the mean colour.
+    # Eighteen numbers cannot memorise a material; a gain from pooled deep features could, and did (see
+    # the model card). Needs albedo_residual.
+    albedo_gain: bool = False
 
     @classmethod
     def from_dict(cls, values: dict) -> "PBRConfig":
@@ -58,7 +69,21 @@ class ResBlock(nn.Module):
         return h + self.skip(x)
 
 
+def gain_statistics(texture: torch.Tensor, roughness: torch.Tensor) -> torch.Tensor:
+    """(B, 5): what the flat render's brightness over its albedo depends on (PBRConfig.albedo_gain)."""
+    with torch.autocast(texture.device.type, enabled=False):
+        luminance = (srgb_to_linear(texture.float().clamp(0.0, 1.0)) * _LUMA.to(texture.device)).sum(dim=1)
+        log_y = torch.log(luminance + 1e-3)                                      # (B, H, W)
+        mean_log = torch.log(luminance.mean(dim=(1, 2)) + 1e-3)
+        r = roughness.float().mean(dim=(1, 2, 3))
+        return torch.stack([r, r * r, mean_log, r * mean_log, log_y.std(dim=(1, 2))], dim=1)
+
+
 class PBREstimator(nn.Module):
+    # The gain head is 18 numbers whose fitted values are of order 10; Adam moves each by about the learning
+    # rate per step, so it learns at 50 times the rate of the convolutions (training.parameter_groups).
+    LR_SCALES = {"gain.": 50.0}
+
     def __init__(self, config: PBRConfig = PBRConfig()):
         super().__init__()
         self.config = config
@@ -77,6 +102,12 @@ class PBREstimator(nn.Module):
         self.head = nn.Sequential(nn.GroupNorm(8, w[0]), nn.SiLU(), conv(w[0], 8 * p2))
         if config.albedo_base not in ("texture", "analytic"):
             raise ValueError(f"albedo_base must be 'texture' or 'analytic', not '{config.albedo_base}'")
+        if config.albedo_gain and not config.albedo_residual:
+            raise ValueError("albedo_gain corrects a base albedo: it needs albedo_residual")
+        if config.albedo_gain:          # log-gain per channel from gain_statistics(), starting at 0
+            self.gain = nn.Linear(5, 3)
+            nn.init.zeros_(self.gain.weight)
+            nn.init.zeros_(self.gain.bias)
         if config.albedo_residual:      # start at albedo = base, flat normal, mid roughness and metallic
             nn.init.zeros_(self.head[-1].weight)
             nn.init.zeros_(self.head[-1].bias)
@@ -97,7 +128,14 @@ class PBREstimator(nn.Module):
         out = F.pixel_shuffle(self.head(x), p)                                   # (B, 8, H, W)
         if self.config.albedo_residual:
             base = analytic_albedo(texture) if self.config.albedo_base == "analytic" else texture
-            albedo = (base + 0.5 * torch.tanh(out[:, 0:3].float())).clamp(0.0, 1.0)
+            local = 0.5 * torch.tanh(out[:, 0:3].float())
+            if self.config.albedo_gain:
+                local = local - local.mean(dim=(2, 3), keepdim=True)
+                stats = gain_statistics(texture, torch.sigmoid(out[:, 6:7].float()).detach())
+                gain = torch.exp(self.gain(stats).clamp(-3.0, 3.0))[:, :, None, None]
+                albedo = linear_to_srgb(srgb_to_linear((base + local).clamp(0.0, 1.0)) * gain)
+            else:
+                albedo = (base + local).clamp(0.0, 1.0)
         else:
             albedo = torch.sigmoid(out[:, 0:3])
         n = torch.cat([torch.tanh(out[:, 3:5]), F.softplus(out[:, 5:6]) + 1e-3], dim=1)

@@ -5,7 +5,10 @@ start < 1 begins the 20 steps part-way down the noise schedule (at timestep star
 base when it has one (a residual model: the crop's periodic component) noised to that level, as image-to-
 image diffusion does: the steps are spent where the model is reliable instead of on inventing the large-scale
 layout from pure noise, which the compact models do badly (see the model card for the start it was
-evaluated with)."""
+evaluated with).
+
+A model trained on the residual-shift process (residual_shift.py) is sampled on that process instead: from
+its base plus noise, through the steps it was trained on, guidance applied to its z0 estimates."""
 
 from __future__ import annotations
 
@@ -24,6 +27,11 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
     if not 0.0 < start <= 1.0:
         raise ValueError(f"start must be in (0, 1], not {start}")
     cfg = model.config
+    if cfg.process == "residual_shift":
+        if start != 1.0:
+            raise ValueError("start is for the ddpm process; a residual-shift model always starts at its base")
+        return _sample_residual_shift(model, crop, samples=samples, steps=steps, guidance=guidance, seed=seed,
+                                      progress=progress, cancel=cancel, autocast=autocast)
     device = next(model.parameters()).device
     scheduler = make_scheduler(cfg)
     scheduler.set_timesteps(max(steps, int(round(steps / start))))
@@ -65,5 +73,50 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
         progress("flatten", i + 1, steps)
 
     # 4. Decode: pixel shuffle back to the image.
+    images = decode(zt, cfg.patch).cpu().numpy().transpose(0, 2, 3, 1)
+    return [np.ascontiguousarray(im, dtype=np.float32) for im in images]
+
+
+def _condition(model: ConditionalDenoiser, crop: np.ndarray, samples: int, guided: bool):
+    """(condition rows, base rows): the crop's encoding for every sample, then zeros for the unconditional
+    rows when guided; a residual model's base always comes from the crop."""
+    device = next(model.parameters()).device
+    image = torch.from_numpy(np.ascontiguousarray(crop.transpose(2, 0, 1)))[None].float().to(device)
+    c = encode(image, model.config.patch).repeat(samples, 1, 1, 1)
+    if not guided:
+        return c, c
+    return torch.cat([c, torch.zeros_like(c)]), torch.cat([c, c])
+
+
+def _sample_residual_shift(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int, steps: int,
+                           guidance: float, seed: int, progress: ProgressFn, cancel: CancelToken | None,
+                           autocast: bool) -> list[np.ndarray]:
+    """The residual-shift process (residual_shift.py) from its end, the crop's periodic component plus
+    noise, back to z0 in `steps` of its steps, with guidance on the z0 estimates."""
+    cfg = model.config
+    device = next(model.parameters()).device
+    schedule = make_scheduler(cfg)
+    timesteps = schedule.timesteps(steps)
+    generator = torch.Generator().manual_seed(int(seed))
+    guided = guidance != 1.0
+    cond, base_from = _condition(model, crop, samples, guided)
+    base = model.base(base_from[:samples])
+    zt = schedule.start(base, torch.randn(base.shape, generator=generator).to(device))
+
+    progress("flatten", 0, len(timesteps))
+    for i, t in enumerate(timesteps):
+        if cancel is not None:
+            cancel.raise_if_cancelled()
+        tt = torch.full((samples,), t, dtype=torch.long)
+        zin, embed = schedule.model_input(zt, tt)
+        rows, embed = (torch.cat([zin, zin]), torch.cat([embed, embed])) if guided else (zin, embed)
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
+            z0_hat = model(rows, embed, cond, base_from=base_from).float()
+        if guided:
+            z_cond, z_uncond = z0_hat.chunk(2)
+            z0_hat = z_uncond + guidance * (z_cond - z_uncond)
+        zt = schedule.step(z0_hat, zt, t, timesteps[i + 1] if i + 1 < len(timesteps) else None, generator)
+        progress("flatten", i + 1, len(timesteps))
+
     images = decode(zt, cfg.patch).cpu().numpy().transpose(0, 2, 3, 1)
     return [np.ascontiguousarray(im, dtype=np.float32) for im in images]

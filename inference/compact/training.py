@@ -30,8 +30,10 @@ from ..tileability import align_cyclic
 from .data_stream import PairStream
 from .denoiser import ConditionalDenoiser, DenoiserConfig, encode, make_scheduler, parameter_count
 from .pbr_net import PBRConfig, PBREstimator
+from .residual_shift import ResidualShiftSchedule
 
 KINDS = ("texture", "print", "pbr")
+NEW_HEADS = ("gain.",)               # modules a fine-tune (--init-from) may add or replace, zero-initialised
 
 
 @dataclass
@@ -116,6 +118,8 @@ def diffusion_loss(model, scheduler, batch, generator, condition_dropout: float,
     z0, c = encode(batch["target"], patch), encode(batch["x"], patch)
     b = z0.shape[0]
     # Drawn on the CPU from the step's generator (the same on any device), then moved to the data's device.
+    if isinstance(scheduler, ResidualShiftSchedule):
+        return residual_shift_loss(model, scheduler, z0, c, generator, condition_dropout, autocast)
     t = torch.randint(0, scheduler.config.num_train_timesteps, (b,), generator=generator).to(z0.device)
     noise = torch.randn(z0.shape, generator=generator).to(z0.device)
     keep = (torch.rand(b, generator=generator) >= condition_dropout).float().view(b, 1, 1, 1).to(z0.device)
@@ -127,6 +131,32 @@ def diffusion_loss(model, scheduler, batch, generator, condition_dropout: float,
     with torch.autocast("cpu" if not z0.is_cuda else "cuda", dtype=torch.bfloat16, enabled=autocast):
         pred = model(zt, t, c * keep, base_from=c)
     return F.mse_loss(pred.float(), target)
+
+
+def parameter_groups(model) -> list[dict]:
+    """The model's parameters, those named in its LR_SCALES (prefix → multiple of the base learning rate)
+    in groups of their own."""
+    scales = getattr(model, "LR_SCALES", {})
+    groups: dict[float, list] = {}
+    for name, param in model.named_parameters():
+        scale = next((v for k, v in scales.items() if name.startswith(k)), 1.0)
+        groups.setdefault(scale, []).append(param)
+    return [{"params": params, "lr_scale": scale} for scale, params in groups.items()]
+
+
+def residual_shift_loss(model, schedule, z0, c, generator, condition_dropout: float, autocast: bool):
+    """MSE of the z0 estimate at a uniform step of the residual-shift process (residual_shift.py)."""
+    b = z0.shape[0]
+    t = torch.randint(0, schedule.steps, (b,), generator=generator)
+    noise = torch.randn(z0.shape, generator=generator).to(z0.device)
+    keep = (torch.rand(b, generator=generator) >= condition_dropout).float().view(b, 1, 1, 1).to(z0.device)
+    core = model.module if hasattr(model, "module") else model
+    with torch.no_grad():
+        base = core.base(c)
+    zin, embed = schedule.model_input(schedule.add_noise(z0, base, noise, t), t)
+    with torch.autocast("cpu" if not z0.is_cuda else "cuda", dtype=torch.bfloat16, enabled=autocast):
+        pred = model(zin, embed, c * keep, base_from=c)
+    return F.mse_loss(pred.float(), z0)
 
 
 def pbr_loss(model, batch, autocast: bool):
@@ -198,12 +228,33 @@ def ship(run: str | Path, models_dir: str | Path, name: str, metrics: dict | Non
         card["data_built_with"] = {"kind": index["kind"], "split": index["split"], "seed": index["seed"],
                                    "pairs": sum(s["pairs"] for s in index["shards"].values()),
                                    "splits_file": "inference/synth/splits.json"}
+    lineage = _lineage(run)
+    if len(lineage) > 1:               # fine-tuned: what every run before it cost
+        card["lineage"] = lineage
+        card["total_steps"] = sum(r["steps"] for r in lineage)
+        card["total_wall_time_s"] = round(sum(r["wall_time_s"] for r in lineage), 1)
     if metrics:
         card["metrics"] = metrics
     if sampling:
         card["sampling"] = sampling
     _atomic_text(models_dir / f"{name}.json", json.dumps(card, indent=1))
     return path
+
+
+def _lineage(run: Path) -> list[dict]:
+    """The run and the runs it was fine-tuned from (--init-from), newest first, as far as their cards say."""
+    chain, seen = [], set()
+    while run is not None and (run / "model_card.json").is_file() and str(run.resolve()) not in seen:
+        seen.add(str(run.resolve()))
+        card = json.loads((run / "model_card.json").read_text())
+        chain.append({"run": str(run), "steps": int(card.get("steps", 0)),
+                      "wall_time_s": float(card.get("wall_time_s", 0.0)), "hardware": card.get("hardware"),
+                      "model": card.get("model")})
+        source = (card.get("train") or {}).get("init_from")
+        run = Path(source) if source else None
+        if run is not None and run.suffix == ".safetensors":
+            run = run.parent
+    return chain
 
 
 def hardware() -> str:
@@ -252,9 +303,16 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
         from safetensors.torch import load_file
         source = Path(cfg.init_from)
         source = source / "model.safetensors" if source.is_dir() else source
-        model.load_state_dict({k: v.float() for k, v in load_file(str(source)).items()})
+        missing, unexpected = model.load_state_dict({k: v.float() for k, v in load_file(str(source)).items()},
+                                                    strict=False)
+        # A fine-tune may add or replace zero-initialised heads (PBRConfig.albedo_gain); all else must match.
+        missing = [k for k in missing if not k.startswith(NEW_HEADS)]
+        unexpected = [k for k in unexpected if not k.startswith(NEW_HEADS)]
+        if missing or unexpected:
+            raise ValueError(f"{source}: its weights do not fit this model (missing {missing[:4]}, "
+                             f"unexpected {unexpected[:4]})")
     ema = {k: v.detach().clone() for k, v in model.state_dict().items()}
-    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    optimizer = torch.optim.AdamW(parameter_groups(model), lr=cfg.lr, weight_decay=cfg.weight_decay)
     start_step, elapsed_before = 0, 0.0
     if resume and checkpoint_path.exists():
         state = torch.load(checkpoint_path, map_location=device, weights_only=False)
@@ -321,7 +379,7 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
             lr *= 0.5 * (1 + math.cos(math.pi * min(1.0, step / max(1, cfg.steps))))   # cosine decay
             lr = max(lr, cfg.lr * 0.05)
             for g in optimizer.param_groups:
-                g["lr"] = lr
+                g["lr"] = lr * g.get("lr_scale", 1.0)
             if cfg.kind == "pbr":
                 loss = pbr_loss(net, batch, autocast)
             else:

@@ -52,9 +52,9 @@ def main() -> None:
              best_of(lambda: cv2.resize(photo[620:882, 460:722], (256, 256), interpolation=cv2.INTER_AREA)), None)]
     rows.append(("analytic extract (3 candidates) + PBR, 256²", best_of(analytic_extract), 0.5))
     rows.append(("analytic PBR, 1024²", best_of(lambda: estimate_pbr(tile1024), 3), 0.5))
-    try:
-        from inference.backends.compact import CompactBackend, estimate_pbr_compact, load_compact
-        compact = CompactBackend(args.models, device="cpu")
+    from inference.backends.compact import CompactBackend, estimate_pbr_compact, load_compact
+    compact = CompactBackend(args.models, device="cpu")
+    try:                                # each compact model is measured when it is installed
         load_compact("texture", compact.folder, "cpu")
         rows.append(("compact texture, 1 sample, 20 guided steps, 256²", best_of(lambda: compact.flatten(
             crop256, kind="texture", samples=1, seed=0, steps=20, guidance=1.5, progress=no_progress,
@@ -62,11 +62,14 @@ def main() -> None:
         rows.append(("compact texture, 3 samples batched, per sample", best_of(lambda: compact.flatten(
             crop256, kind="texture", samples=3, seed=0, steps=20, guidance=1.5, progress=no_progress,
             cancel=CancelToken()), 2) / 3, 1.5))
-        opts = ExtractOptions(backend="compact", checkpoint=args.models)
-        if estimate_pbr_compact(crop256, opts) is not None:
-            rows.append(("compact PBR, 1024²", best_of(lambda: estimate_pbr_compact(tile1024, opts), 3), 0.5))
-    except Exception as exc:  # no weights installed: say so
-        print(f"(compact models not measured: {exc})")
+    except Exception as exc:
+        print(f"(compact texture model not measured: {exc})")
+    opts = ExtractOptions(backend="compact", checkpoint=args.models)
+    if estimate_pbr_compact(crop256, opts) is not None:
+        rows.append(("compact PBR, 256²", best_of(lambda: estimate_pbr_compact(crop256, opts), 5), 0.5))
+        rows.append(("compact PBR, 1024²", best_of(lambda: estimate_pbr_compact(tile1024, opts), 3), 0.5))
+    else:
+        print("(compact PBR estimator not measured: no weights installed)")
     base = rows[0][1]
     print("| step | seconds | goal | × baseline |")
     print("|---|---|---|---|")
