@@ -38,8 +38,9 @@ class PBRConfig:
     # window sees. albedo_gain: a per-channel linear gain, log-linear in five statistics (the estimator's own
     # mean roughness, its square, the texture's log mean linear luminance, their product, the spread of log
     # luminance), and the local correction made zero-mean so that only the gain moves the mean colour.
-    # Eighteen numbers cannot memorise a material; a gain from pooled deep features could, and did (see
-    # the model card). Needs albedo_residual.
+    # Eighteen numbers cannot memorise a material; a gain from pooled deep features could, and did (albedo
+    # MSE 0.0110 on the test split against the analytic 0.0078, 0.0024 on training targets). Needs
+    # albedo_residual.
     albedo_gain: bool = False
 
     @classmethod
