@@ -146,12 +146,14 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
 def estimate_pbr(texture: np.ndarray, options: ExtractOptions):
     """PBR maps of a flat texture, by options.pbr_estimator: the compact estimator ('compact'; 'auto' when
     its weights are installed) or the analytic one. The compact weights come from the compact backend's
-    checkpoint folder when that backend is chosen, else from assets/models."""
+    checkpoint folder when that backend is chosen and the folder holds a PBR estimator, else from
+    assets/models."""
     if options.pbr_estimator in ("auto", "compact"):
         maps = None
         try:
-            from .backends.compact import estimate_pbr_compact
+            from .backends.compact import estimate_pbr_compact, is_installed
             folder = options.checkpoint if options.backend == "compact" else None
+            folder = folder if folder and is_installed("pbr", folder) else None
             maps = estimate_pbr_compact(texture, replace(options, checkpoint=folder))
         except ImportError:                 # no torch in this environment
             if options.pbr_estimator == "compact":

@@ -135,6 +135,10 @@ def test_compact_backend_loads_verified_weights(pairs, tmp_path):
         compact.CompactBackend(models, device="cpu").flatten(crop, kind="texture", samples=1, seed=0, steps=2,
                                                              guidance=1.5, progress=lambda *a: None,
                                                              cancel=CancelToken())
+    pbr_weights = models / "pbr_estimator.safetensors"            # damaged PBR weights are not "missing"
+    pbr_weights.write_bytes(pbr_weights.read_bytes()[:-1] + bytes([pbr_weights.read_bytes()[-1] ^ 0xFF]))
+    with pytest.raises(ExtractionError, match="checksum"):
+        estimate_pbr(texture, ExtractOptions(backend="compact", checkpoint=str(models)))
     with pytest.raises(ExtractionError, match="no compact print model"):
         compact.CompactBackend(models, device="cpu").flatten(crop, kind="print", samples=1, seed=0, steps=2,
                                                              guidance=1.5, progress=lambda *a: None,

@@ -44,6 +44,18 @@ def _card_and_weights(folder: Path, kind: str) -> tuple[dict, Path]:
     return card, weights
 
 
+def is_installed(kind: str, folder=None) -> bool:
+    """Whether a model of this kind is in the folder (a named card, or a run folder of that kind); says
+    nothing about its weights being intact, which load_compact checks."""
+    folder = Path(folder) if folder else MODELS_DIR
+    if (folder / f"{NAMES[kind]}.json").is_file():
+        return True
+    try:
+        return json.loads((folder / "model_card.json").read_text()).get("kind") == kind
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return False
+
+
 def load_compact(kind: str, folder=None, device: str = "cpu"):
     """(model, config, card) with the checksum verified; cached per (folder, kind, device)."""
     from safetensors.torch import load_file
@@ -96,12 +108,12 @@ class CompactBackend:
 
 
 def estimate_pbr_compact(texture: np.ndarray, options: ExtractOptions) -> PBRMaps | None:
-    """PBR maps from the compact estimator; None when its weights are not installed."""
+    """PBR maps from the compact estimator in options.checkpoint (default assets/models); None when none is
+    installed there. Damaged or mismatched weights raise ExtractionError rather than pass for missing."""
     import torch
-    try:
-        model, config, _ = load_compact("pbr", options.checkpoint, _device(options.device))
-    except ExtractionError:
+    if not is_installed("pbr", options.checkpoint):
         return None
+    model, config, _ = load_compact("pbr", options.checkpoint, _device(options.device))
     from ..lattice import resize_periodic
     h, w = texture.shape[:2]
     m = model.multiple
@@ -113,11 +125,8 @@ def estimate_pbr_compact(texture: np.ndarray, options: ExtractOptions) -> PBRMap
     maps = {k: v[0].float().cpu().numpy().transpose(1, 2, 0) for k, v in out.items()}
     if size != (h, w):
         maps = {k: np.clip(resize_periodic(v, (h, w)), 0, 1).reshape(h, w, -1) for k, v in maps.items()}
-        n = maps["normal"] * 2 - 1                                       # resampling shortens normals
-        maps["normal"] = n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-6) * 0.5 + 0.5
-    if options.normal_strength != 1.0:                                   # tilt scaled as in pbr_analytic
-        n = maps["normal"] * 2 - 1
-        n[:, :, :2] *= float(options.normal_strength)
-        maps["normal"] = n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-6) * 0.5 + 0.5
+    n = maps["normal"] * 2 - 1
+    n[:, :, :2] *= float(options.normal_strength)                        # tilt scaled as in pbr_analytic
+    maps["normal"] = n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-6) * 0.5 + 0.5  # resampling
     return PBRMaps(albedo=maps["albedo"], normal=maps["normal"], roughness=maps["roughness"][:, :, 0],
                    metallic=maps["metallic"][:, :, 0], estimator="compact")

@@ -34,7 +34,7 @@ class PBRConfig:
     albedo_base: str = "texture"
     # The flat render's brightness is albedo times a fixed point-light irradiance plus a specular sheen whose
     # strength follows roughness (the light and the orthographic view are both overhead), so its ratio to
-    # the albedo is one number per material, 0.1 to 2 in linear light on the training set, that no local
+    # the albedo is one number per material, 0.1 to 4 in linear light on the training set, that no local
     # window sees. albedo_gain: a per-channel linear gain, log-linear in five statistics (the estimator's own
     # mean roughness, its square, the texture's log mean linear luminance, their product, the spread of log
     # luminance), and the local correction made zero-mean so that only the gain moves the mean colour.

@@ -38,7 +38,7 @@ class ResidualShiftSchedule:
         self.etas = (sqrt_eta ** 2).float()                                       # (T,), index 0 = t 1
 
     def _eta(self, t: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
-        return self.etas.to(like.device)[t.long().cpu()].to(like.device).view(-1, 1, 1, 1)
+        return self.etas[t.long().cpu()].to(like.device).view(-1, 1, 1, 1)
 
     def add_noise(self, z0: torch.Tensor, base: torch.Tensor, noise: torch.Tensor, t: torch.Tensor):
         eta = self._eta(t, z0)

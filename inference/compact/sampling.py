@@ -39,11 +39,9 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
     generator = torch.Generator().manual_seed(int(seed))
 
     # 1. Condition: the crop's encoding, the same for every sample; zeros for the unconditional rows.
-    image = torch.from_numpy(np.ascontiguousarray(crop.transpose(2, 0, 1)))[None].float().to(device)
-    c = encode(image, cfg.patch).repeat(samples, 1, 1, 1)                     # (n, C, g, g)
     guided = guidance != 1.0
-    cond = torch.cat([c, torch.zeros_like(c)]) if guided else c
-    base_from = torch.cat([c, c]) if guided else c          # a residual model's base is never dropped
+    cond, base_from = _condition(model, crop, samples, guided)
+    c = base_from[:samples]                                                    # (n, C, g, g)
 
     # 2. Initial latent by inversion: standardise the crop's encoding (or, starting part-way, take the
     #    model's base as it is), noise it to the first timestep.

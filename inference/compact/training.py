@@ -117,9 +117,9 @@ def diffusion_loss(model, scheduler, batch, generator, condition_dropout: float,
     patch = (model.module if hasattr(model, "module") else model).config.patch
     z0, c = encode(batch["target"], patch), encode(batch["x"], patch)
     b = z0.shape[0]
-    # Drawn on the CPU from the step's generator (the same on any device), then moved to the data's device.
     if isinstance(scheduler, ResidualShiftSchedule):
         return residual_shift_loss(model, scheduler, z0, c, generator, condition_dropout, autocast)
+    # Drawn on the CPU from the step's generator (the same on any device), then moved to the data's device.
     t = torch.randint(0, scheduler.config.num_train_timesteps, (b,), generator=generator).to(z0.device)
     noise = torch.randn(z0.shape, generator=generator).to(z0.device)
     keep = (torch.rand(b, generator=generator) >= condition_dropout).float().view(b, 1, 1, 1).to(z0.device)

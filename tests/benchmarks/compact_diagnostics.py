@@ -1,0 +1,141 @@
+"""Diagnostics behind the session-5 closing note on issue 5 (numbers quoted there come from these).
+
+    PYTHONPATH=. .venv/bin/python tests/benchmarks/compact_diagnostics.py albedo-gain --train out/data/texture_train \
+        --test out/data/texture_test            # how the analytic albedo's error splits; a gain fitted on true roughness
+    PYTHONPATH=. .venv/bin/python tests/benchmarks/compact_diagnostics.py pbr --model assets/models \
+        --data out/data/texture_test --skip 128 --limit 256     # per-target albedo MSE, true and predicted gain
+    PYTHONPATH=. .venv/bin/python tests/benchmarks/compact_diagnostics.py texture --model out/runs/texture_shift \
+        --data out/data/texture_train --limit 6    # a texture model against its own base, on the pairs it trained on
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import torch
+
+
+def targets(data: str, limit: int, skip: int = 0):
+    """One record per target (pairs of a scene share it), from pairs [skip, limit)."""
+    from inference.synth.shards import iter_pairs
+    seen = set()
+    for i, r in enumerate(iter_pairs(data, limit=limit)):
+        if i >= skip and r.meta["target"] not in seen:
+            seen.add(r.meta["target"])
+            yield r
+
+
+def linear(c):
+    from inference.compact.albedo_prior import srgb_to_linear
+    return srgb_to_linear(torch.from_numpy(np.asarray(c, np.float32))).numpy()
+
+
+def albedo_gain(args) -> None:
+    from inference.compact.albedo_prior import linear_to_srgb
+    from inference.pbr_analytic import estimate_pbr
+
+    def load(data, limit):
+        rows = []
+        for r in targets(data, limit):
+            x0, gt = r.target["x0"], r.target["albedo"]
+            a = np.asarray(estimate_pbr(x0).albedo, np.float32)
+            lum = linear(x0).mean(axis=2)
+            rough = float(r.target["roughness"].mean())
+            feats = [1.0, rough, rough ** 2, np.log(lum.mean()), rough * np.log(lum.mean()), np.log(lum + 1e-3).std()]
+            rows.append({"a": a, "gt": gt, "feats": feats, "gain": np.log(linear(gt).mean() / linear(a).mean())})
+        return rows
+
+    train, test = load(args.train, args.train_limit), load(args.test, args.limit)
+    d = [r["a"] - r["gt"] for r in test]
+    total, mean_part = np.mean([(e ** 2).mean() for e in d]), np.mean([(e.mean((0, 1)) ** 2).mean() for e in d])
+    oracle = []
+    for r in test:
+        g = (r["a"] * r["gt"]).sum((0, 1)) / (r["a"] * r["a"]).sum((0, 1))
+        oracle.append(((r["a"] * g - r["gt"]) ** 2).mean())
+    ratios = np.exp([r["gain"] for r in train])
+    print(f"{len(test)} test targets: analytic albedo MSE {total:.4f} = mean colour {mean_part:.4f} + zero-mean "
+          f"{total - mean_part:.4f}; with an oracle per-channel gain {np.mean(oracle):.4f}")
+    print(f"{len(train)} train targets: linear albedo/render ratio {ratios.min():.2f}..{ratios.max():.2f}, mean "
+          f"{ratios.mean():.2f}, sd {ratios.std():.2f}; correlation with roughness "
+          f"{np.corrcoef(ratios, [r['feats'][1] for r in train])[0, 1]:.2f}")
+    w = np.linalg.lstsq(np.array([r["feats"] for r in train]), np.array([r["gain"] for r in train]), rcond=None)[0]
+    for name, rows in (("train", train), ("test", test)):
+        pred = np.array([r["feats"] for r in rows]) @ w
+        mse = np.mean([((linear_to_srgb(torch.from_numpy(linear(r["a"]) * np.exp(p))).numpy() - r["gt"]) ** 2).mean()
+                       for r, p in zip(rows, pred)])
+        print(f"log-gain fitted on true roughness, {name}: albedo MSE {mse:.4f}, correlation "
+              f"{np.corrcoef(pred, [r['gain'] for r in rows])[0, 1]:.2f}")
+
+
+def pbr(args) -> None:
+    from inference.backends.compact import load_compact
+    from inference.pbr_analytic import estimate_pbr
+    model, _, _ = load_compact("pbr", args.model, "cpu")
+    rows = []
+    for r in targets(args.data, args.limit, args.skip):
+        x0, gt = r.target["x0"], r.target["albedo"]
+        a = np.asarray(estimate_pbr(x0).albedo, np.float32)
+        with torch.no_grad():
+            c = model(torch.from_numpy(np.ascontiguousarray(x0.transpose(2, 0, 1)))[None])["albedo"][0]
+        c = c.numpy().transpose(1, 2, 0)
+        rows.append((((a - gt) ** 2).mean(), ((c - gt) ** 2).mean(), linear(gt).mean() / linear(a).mean(),
+                     linear(c).mean() / linear(a).mean(), float(r.target["roughness"].mean()), r.meta["target"]))
+        print("analytic %.4f compact %.4f  gain true %.2f predicted %.2f  roughness %.2f  %s" % rows[-1])
+    m = np.array([row[:4] for row in rows])
+    print(f"{len(rows)} targets: albedo MSE analytic {m[:, 0].mean():.4f}, compact {m[:, 1].mean():.4f}; "
+          f"correlation of predicted with true gain {np.corrcoef(m[:, 2], m[:, 3])[0, 1]:.2f}")
+
+
+def texture(args) -> None:
+    from inference.backends.compact import load_compact
+    from inference.compact.denoiser import decode, encode, make_scheduler
+    from inference.compact.sampling import sample
+    from inference.synth.shards import iter_pairs
+    from inference.tileability import align_cyclic
+    model, cfg, card = load_compact("texture", args.model, "cpu")
+    scores = {"base": [], "one-step z0 at t=T": [], "20 steps, guidance 1": [], "20 steps, guidance 1.5": []}
+    for r in iter_pairs(args.data, limit=args.limit):
+        x, x0 = r.x, align_cyclic(r.target["x0"], r.x)
+        err = lambda im: float(((im - x0) ** 2).mean())
+        c = encode(torch.from_numpy(np.ascontiguousarray(x.transpose(2, 0, 1)))[None], cfg.patch)
+        with torch.no_grad():
+            base = model.base(c)
+            schedule = make_scheduler(cfg)
+            zt = schedule.start(base, torch.randn(base.shape, generator=torch.Generator().manual_seed(0)))
+            zin, embed = schedule.model_input(zt, torch.tensor([schedule.steps - 1]))
+            one = model(zin, embed, c)
+        scores["base"].append(err(decode(base, cfg.patch)[0].numpy().transpose(1, 2, 0)))
+        scores["one-step z0 at t=T"].append(err(decode(one, cfg.patch)[0].numpy().transpose(1, 2, 0)))
+        for g in (1.0, 1.5):
+            scores[f"20 steps, guidance {g:g}"].append(err(sample(model, x, samples=1, guidance=g, seed=0,
+                                                                   autocast=True)[0]))
+    print(f"{card.get('steps')} steps; MSE against the aligned target over {args.limit} pairs of {args.data}:")
+    for k, v in scores.items():
+        print(f"  {k}: {np.mean(v):.4f}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="what", required=True)
+    p = sub.add_parser("albedo-gain")
+    p.add_argument("--train", required=True)
+    p.add_argument("--test", required=True)
+    p.add_argument("--train-limit", type=int, default=1200)
+    p.add_argument("--limit", type=int, default=128)
+    p = sub.add_parser("pbr")
+    p.add_argument("--model", required=True)
+    p.add_argument("--data", required=True)
+    p.add_argument("--skip", type=int, default=0)
+    p.add_argument("--limit", type=int, default=128)
+    p = sub.add_parser("texture")
+    p.add_argument("--model", required=True)
+    p.add_argument("--data", required=True)
+    p.add_argument("--limit", type=int, default=6)
+    args = parser.parse_args()
+    torch.set_num_threads(2)
+    {"albedo-gain": albedo_gain, "pbr": pbr, "texture": texture}[args.what](args)
+
+
+if __name__ == "__main__":
+    main()
