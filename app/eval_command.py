@@ -18,6 +18,8 @@ def add_parser(sub) -> None:
     p.add_argument("--pbr", default="flat prior,analytic", help="comma list of flat prior, analytic, compact "
                                                                "('' to skip)")
     p.add_argument("--limit", type=int, help="evaluate only the first N pairs")
+    p.add_argument("--skip", type=int, default=0, help="leave out the first N of those (e.g. the pairs a "
+                                                       "closing note reports on, when tuning on the rest)")
     p.add_argument("--checkpoint", help="weights folder for compact/official")
     p.add_argument("--steps", type=int, default=20)
     p.add_argument("--seed", type=int, default=0)
@@ -39,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
     options = {"steps": args.steps, "seed": args.seed, "guidance": args.guidance}
     if args.checkpoint:
         options["checkpoint"] = args.checkpoint
-    report = evaluate(args.data, backends, pbr, limit=args.limit, with_ps=not args.no_ps, options=options)
+    report = evaluate(args.data, backends, pbr, limit=args.limit, skip=args.skip, with_ps=not args.no_ps,
+                      options=options)
     print(report.markdown())
     if args.json:
         path = Path(args.json)

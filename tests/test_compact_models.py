@@ -309,3 +309,86 @@ def test_pbr_estimator_choice_without_installed_weights(tmp_path, monkeypatch):
         estimate_pbr(texture, ExtractOptions(pbr_estimator="compact"))
     with pytest.raises(ExtractionError, match="unknown PBR estimator"):
         ExtractOptions(pbr_estimator="matfusion")
+
+
+def _disk_crop(size=64):
+    """A red disk on a green-grey fabric with a light gradient: a print crop the analytic backend separates."""
+    yy, xx = np.mgrid[0:size, 0:size] / size
+    crop = np.empty((size, size, 3), np.float32)
+    crop[:] = (0.45, 0.55, 0.40)
+    crop *= (0.8 + 0.3 * xx)[:, :, None]
+    crop[(yy - 0.5) ** 2 + (xx - 0.5) ** 2 < 0.09] = (0.85, 0.1, 0.1)
+    return np.clip(crop, 0, 1)
+
+
+@pytest.mark.parametrize("process", ["ddpm", "residual_shift"])
+def test_analytic_residual_print_model_starts_at_the_analytic_print(process):
+    """residual='analytic': the network sees the crop and the analytic result (its input weights for both
+    start at zero) and an untrained model samples exactly the analytic backend's print on black, guided or
+    not; without the base it refuses."""
+    from inference.backends.analytic import AnalyticBackend
+    from inference.compact.analytic_base import analytic_base
+    from inference.compact.denoiser import ConditionalDenoiser, DenoiserConfig, encode
+    from inference.compact.sampling import sample
+    cfg = DenoiserConfig(kind="print", image_size=64, block_out_channels=(32, 32, 32), residual="analytic",
+                         process=process)
+    model = ConditionalDenoiser(cfg).eval()
+    assert model.unet.conv_in.weight.shape[1] == 3 * cfg.channels
+    assert float(model.unet.conv_in.weight[:, cfg.channels:].detach().abs().max()) == 0.0
+    big = _disk_crop(128)                     # at the analytic backend's own output size: its result as it is
+    assert np.array_equal(analytic_base(big, "print", 128),
+                          AnalyticBackend().flatten(big, kind="print", samples=1, seed=0)[0][0])
+    crop = _disk_crop()
+    expected = analytic_base(crop, "print", 64)
+    assert expected[32, 32, 0] > 0.5 and expected[2, 2].max() < 0.05        # the disk kept, the fabric black
+    kwargs = {} if process == "residual_shift" else {"start": 0.3}
+    for guidance in (1.0, 1.5):
+        out = sample(model, crop, samples=2, steps=5, guidance=guidance, seed=2, **kwargs)
+        if process == "residual_shift":                 # its last step returns the z0 estimate itself
+            assert np.abs(out[1] - expected).max() < 1e-4
+        else:                                           # DDIM's last step keeps √(1 − ᾱ_0) of its noise
+            assert np.abs(out[1] - expected).mean() < 0.01
+    with pytest.raises(ValueError, match="analytic base"):
+        model.condition(encode(torch.from_numpy(crop.transpose(2, 0, 1))[None], cfg.patch))
+
+
+def test_analytic_residual_texture_training_aligns_targets_to_the_base(pairs, tmp_path):
+    """Training on the analytic base: each pair's base is computed once (cached by pair key), flipped with
+    its crop, the target rolled to the base's phase; the run trains and resumes."""
+    from inference.compact.analytic_base import BaseCache, analytic_base
+    from inference.compact.training import make_batch
+    from inference.synth.shards import iter_pairs
+    from inference.tileability import align_cyclic
+    records = list(iter_pairs(pairs, limit=2))
+    units = [{"x": r.x, **r.target, "meta": r.meta, "key": r.key} for r in records]
+    cache = BaseCache("texture", 256)
+    batch = make_batch("texture", units, np.random.default_rng(0), align_targets=True, base_cache=cache)
+    again = make_batch("texture", units, np.random.default_rng(0), align_targets=True, base_cache=cache)
+    assert len(cache) == 2 and torch.equal(batch["base"], again["base"])
+    rng = np.random.default_rng(0)
+    flips = [(bool(rng.random() < 0.5), bool(rng.random() < 0.5)) for _ in units]
+    for i, (u, (fx, fy)) in enumerate(zip(units, flips)):
+        base = analytic_base(u["x"], "texture", 256)
+        x0 = u["x0"]
+        base, x0 = (base[:, ::-1], x0[:, ::-1]) if fx else (base, x0)
+        base, x0 = (base[::-1], x0[::-1]) if fy else (base, x0)
+        got = batch["base"][i].numpy().transpose(1, 2, 0)
+        assert np.abs(got - base).max() < 2e-3                              # float16 cache
+        want = align_cyclic(np.ascontiguousarray(x0), np.ascontiguousarray(got))
+        assert np.abs(batch["target"][i].numpy().transpose(1, 2, 0) - want).max() < 1e-6
+    model = {**TINY, "residual": "analytic", "process": "residual_shift", "shift_steps": 8}
+    _train(pairs, tmp_path / "an", 2, model=model)
+    _train(pairs, tmp_path / "an", 3, model=model, resume=True)
+    card = json.loads((tmp_path / "an" / "model_card.json").read_text())
+    assert card["steps"] == 3 and card["model"]["residual"] == "analytic"
+    # the backend hands on the analytic tile's extent in the crop, which the tile-size estimate needs
+    from inference.backends.analytic import AnalyticBackend
+    from inference.backends.compact import CompactBackend
+    from inference.extraction import CancelToken
+    crop = records[0].x
+    _, analytic = AnalyticBackend().flatten(crop, kind="texture", samples=1, seed=0)
+    out, details = CompactBackend(tmp_path / "an").flatten(crop, kind="texture", samples=1, seed=0, steps=2,
+                                                         guidance=1.0, progress=lambda *a: None,
+                                                         cancel=CancelToken())
+    assert out[0].shape == (256, 256, 3) and details["base"] == "analytic"
+    assert details["tile_fraction"] == pytest.approx(tuple(analytic["tile_fraction"]), abs=1e-6)

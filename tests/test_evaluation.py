@@ -62,3 +62,8 @@ def test_harness_tables_on_a_tiny_test_split(tmp_path):
     assert analytic.mean("seam") < report.flatten[0].mean("seam")     # the analytic output tiles, the crop not
     d = report.to_dict()
     assert set(d["pbr"]) == {"flat prior", "analytic"}
+    # --skip: pairs [skip, limit) only, the per-pair scores those of the full run's
+    tail = evaluate(tmp_path, ("identity",), (), skip=2, with_ps=False, show_progress=False)
+    assert tail.pairs == 2 and tail.flatten[0].values["ssim"] == report.flatten[0].values["ssim"][2:]
+    with pytest.raises(ValueError, match="skip"):
+        evaluate(tmp_path, ("identity",), (), skip=4, limit=4, show_progress=False)

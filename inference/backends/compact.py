@@ -100,11 +100,17 @@ class CompactBackend:
         x = cv2.resize(np.asarray(crop, np.float32), (size, size),
                        interpolation=cv2.INTER_AREA if max(crop.shape[:2]) > size else cv2.INTER_CUBIC)
         start = float(card.get("sampling", {}).get("start", 1.0))     # what the model was evaluated with
-        out = sample(model, np.clip(x, 0, 1), samples=samples, steps=steps, guidance=guidance, seed=seed,
-                     progress=progress, cancel=cancel, autocast=self.device == "cpu", start=start)
+        x = np.clip(x, 0, 1)
+        base, fraction, method = None, (1.0, 1.0), None
+        if config.residual == "analytic":     # it corrects the analytic result and keeps that tile's extent
+            from ..compact.analytic_base import analytic_base_and_details
+            base, analytic = analytic_base_and_details(x, kind, size)
+            fraction, method = analytic.get("tile_fraction", fraction), analytic.get("method")
+        out = sample(model, x, samples=samples, steps=steps, guidance=guidance, seed=seed, progress=progress,
+                     cancel=cancel, autocast=self.device == "cpu", start=start, analytic=base)
         return out, {"confidence": None, "model": card.get("weights"), "steps_trained": card.get("steps"),
-                     "tile_fraction": (1.0, 1.0), "device": self.device,
-                     "sampling_start": start}
+                     "tile_fraction": tuple(fraction), "device": self.device, "sampling_start": start,
+                     "base": config.residual, "analytic_method": method}
 
 
 def estimate_pbr_compact(texture: np.ndarray, options: ExtractOptions) -> PBRMaps | None:

@@ -16,7 +16,9 @@ the output is then drawn from a learnt 64-dimensional basis of 8x8 patches.
 
 Optionally (residual='periodic') the z0 estimate is the crop's periodic component plus the network's
 output: a learnt correction of a tileable copy of the crop (shading, colour, distortion) rather than an
-image drawn from scratch; see periodic_base.py for why. With process='residual_shift' the diffusion
+image drawn from scratch; see periodic_base.py for why. With residual='analytic' the base is the analytic
+backend's result for the crop, computed outside the network and shown to it as a second condition next to
+the crop (analytic_base.py). With process='residual_shift' the diffusion
 itself runs from that base (plus noise) to the flat texture, so sampling starts where training did
 (residual_shift.py).
 
@@ -51,7 +53,8 @@ class DenoiserConfig:
     condition_dropout: float = 0.1           # classifier-free guidance (paper: 10% of steps)
     # 'periodic': the network's z0 estimate is the periodic component of the condition plus what the
     # network outputs (its last convolution zero-initialised), so training starts from a tileable copy of
-    # the crop instead of from nothing (see periodic_base.py). 'none': the network's output alone.
+    # the crop instead of from nothing (see periodic_base.py). 'analytic': the same on the analytic
+    # backend's result, which the network also sees (analytic_base.py). 'none': the network's output alone.
     residual: str = "none"
     # 'ddpm': the usual process to pure noise, sampled by DDIM. 'residual_shift': the process ends at the
     # residual's base plus noise of spread shift_kappa and is trained and sampled on the same shift_steps
@@ -63,6 +66,11 @@ class DenoiserConfig:
     @property
     def channels(self) -> int:
         return 3 * self.patch * self.patch
+
+    @property
+    def condition_channels(self) -> int:
+        """The crop's encoding, and with residual 'analytic' the analytic base's after it."""
+        return self.channels * (2 if self.residual == "analytic" else 1)
 
     @property
     def grid(self) -> int:
@@ -86,8 +94,8 @@ def decode(z: torch.Tensor, patch: int) -> torch.Tensor:
 
 
 class ConditionalDenoiser(nn.Module):
-    """z0_hat = net([zt, c], t) (+ the base of c, residual='periodic'). A zero condition means
-    'unconditional' (classifier-free guidance)."""
+    """z0_hat = net([zt, c], t) (+ the residual's base). A zero condition means 'unconditional'
+    (classifier-free guidance). With residual 'analytic', c is condition(crop, base): both encodings."""
 
     def __init__(self, config: DenoiserConfig):
         super().__init__()
@@ -96,15 +104,15 @@ class ConditionalDenoiser(nn.Module):
         c = config.channels
         down = tuple("AttnDownBlock2D" if a else "DownBlock2D" for a in config.attention_levels)
         up = tuple("AttnUpBlock2D" if a else "UpBlock2D" for a in reversed(config.attention_levels))
-        self.unet = UNet2DModel(sample_size=config.grid, in_channels=2 * c, out_channels=c,
+        self.unet = UNet2DModel(sample_size=config.grid, in_channels=c + config.condition_channels, out_channels=c,
                                 block_out_channels=tuple(config.block_out_channels),
                                 layers_per_block=config.layers_per_block, down_block_types=down,
                                 up_block_types=up, attention_head_dim=32, norm_num_groups=32,
                                 num_train_timesteps=config.num_train_timesteps)
         with torch.no_grad():                    # the condition's input weights start at zero
             self.unet.conv_in.weight[:, c:].zero_()
-        if config.residual not in ("none", "periodic"):
-            raise ValueError(f"residual must be 'none' or 'periodic', not '{config.residual}'")
+        if config.residual not in ("none", "periodic", "analytic"):
+            raise ValueError(f"residual must be 'none', 'periodic' or 'analytic', not '{config.residual}'")
         if config.residual != "none":
             if config.prediction_type != "sample":
                 raise ValueError("a residual on the condition needs prediction_type 'sample' (it is a z0 estimate)")
@@ -114,7 +122,8 @@ class ConditionalDenoiser(nn.Module):
         if config.process not in ("ddpm", "residual_shift"):
             raise ValueError(f"process must be 'ddpm' or 'residual_shift', not '{config.process}'")
         if config.process == "residual_shift" and config.residual == "none":
-            raise ValueError("process 'residual_shift' ends at the residual's base: it needs residual 'periodic'")
+            raise ValueError("process 'residual_shift' ends at the residual's base: it needs a residual "
+                             "('periodic' or 'analytic')")
         self.circular_convs = make_conv2d_circular(self.unet) if config.kind == "texture" else 0
 
     def forward(self, zt: torch.Tensor, t: torch.Tensor, c: torch.Tensor,
@@ -123,14 +132,25 @@ class ConditionalDenoiser(nn.Module):
         dropped (zeros) for classifier-free guidance: the base stays, only the network loses sight of the
         crop, so guidance extrapolates what the network does with the crop, not the crop's contrast."""
         out = self.unet(torch.cat([zt, c], dim=1), t).sample
-        if self.config.residual == "periodic":
+        if self.config.residual != "none":
             out = out + self.base(c if base_from is None else base_from)
         return out
 
+    def condition(self, crop: torch.Tensor, analytic: torch.Tensor | None = None) -> torch.Tensor:
+        """The network's condition from the encoded crop (and, residual 'analytic', the encoded analytic base)."""
+        if self.config.residual != "analytic":
+            return crop
+        if analytic is None:
+            raise ValueError("a residual-on-analytic model needs the analytic base of its crop (analytic_base.py)")
+        return torch.cat([crop, analytic], dim=1)
+
     def base(self, c: torch.Tensor) -> torch.Tensor:
-        """The residual's base for condition c: the periodic component of the crop, encoded."""
+        """The residual's base for condition c: the periodic component of the crop, encoded, or the analytic
+        base that condition() put after the crop."""
+        if self.config.residual == "analytic":
+            return c[:, self.config.channels:]
         p = self.config.patch
-        return F.pixel_unshuffle(periodic_component(F.pixel_shuffle(c, p)), p)
+        return F.pixel_unshuffle(periodic_component(F.pixel_shuffle(c[:, :self.config.channels], p)), p)
 
 
 def make_scheduler(config: DenoiserConfig):

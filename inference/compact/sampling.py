@@ -22,8 +22,11 @@ from .denoiser import ConditionalDenoiser, decode, encode, make_scheduler
 @torch.no_grad()
 def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, steps: int = 20,
            guidance: float = 1.5, seed: int = 0, progress: ProgressFn = no_progress,
-           cancel: CancelToken | None = None, autocast: bool = False, start: float = 1.0) -> list[np.ndarray]:
-    """crop: size x size x 3 sRGB float in [0, 1] at the model's image size. Returns `samples` images."""
+           cancel: CancelToken | None = None, autocast: bool = False, start: float = 1.0,
+           analytic: np.ndarray | None = None) -> list[np.ndarray]:
+    """crop: size x size x 3 sRGB float in [0, 1] at the model's image size. Returns `samples` images.
+    analytic: a residual-on-analytic model's base for this crop, if the caller has it (analytic_base.py);
+    computed here otherwise."""
     if not 0.0 < start <= 1.0:
         raise ValueError(f"start must be in (0, 1], not {start}")
     cfg = model.config
@@ -31,7 +34,7 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
         if start != 1.0:
             raise ValueError("start is for the ddpm process; a residual-shift model always starts at its base")
         return _sample_residual_shift(model, crop, samples=samples, steps=steps, guidance=guidance, seed=seed,
-                                      progress=progress, cancel=cancel, autocast=autocast)
+                                      progress=progress, cancel=cancel, autocast=autocast, analytic=analytic)
     device = next(model.parameters()).device
     scheduler = make_scheduler(cfg)
     scheduler.set_timesteps(max(steps, int(round(steps / start))))
@@ -40,17 +43,17 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
 
     # 1. Condition: the crop's encoding, the same for every sample; zeros for the unconditional rows.
     guided = guidance != 1.0
-    cond, base_from = _condition(model, crop, samples, guided)
+    cond, base_from = _condition(model, crop, samples, guided, analytic)
     c = base_from[:samples]                                                    # (n, C, g, g)
 
     # 2. Initial latent by inversion: standardise the crop's encoding (or, starting part-way, take the
     #    model's base as it is), noise it to the first timestep.
-    if start < 1.0 and cfg.residual == "periodic":
+    if start < 1.0 and cfg.residual != "none":
         z = model.base(c)
-    elif start < 1.0:
-        z = c
     else:
-        z = (c - c.mean(dim=(1, 2, 3), keepdim=True)) / c.std(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
+        z = c[:, :cfg.channels]                                                # the crop's own encoding
+        if start == 1.0:
+            z = (z - z.mean(dim=(1, 2, 3), keepdim=True)) / z.std(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
     noise = torch.randn(z.shape, generator=generator).to(device)
     zt = scheduler.add_noise(z, noise, timesteps[:1].repeat(samples))
 
@@ -75,12 +78,23 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
     return [np.ascontiguousarray(im, dtype=np.float32) for im in images]
 
 
-def _condition(model: ConditionalDenoiser, crop: np.ndarray, samples: int, guided: bool):
-    """(condition rows, base rows): the crop's encoding for every sample, then zeros for the unconditional
-    rows when guided; a residual model's base always comes from the crop."""
+def _condition(model: ConditionalDenoiser, crop: np.ndarray, samples: int, guided: bool,
+               analytic: np.ndarray | None = None):
+    """(condition rows, base rows): the crop's encoding (and a residual-on-analytic model's analytic base
+    after it) for every sample, then zeros for the unconditional rows when guided; a residual model's base
+    always comes from the crop."""
     device = next(model.parameters()).device
-    image = torch.from_numpy(np.ascontiguousarray(crop.transpose(2, 0, 1)))[None].float().to(device)
-    c = encode(image, model.config.patch).repeat(samples, 1, 1, 1)
+    cfg = model.config
+
+    def encoded(image: np.ndarray) -> torch.Tensor:
+        t = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1)))[None].float().to(device)
+        return encode(t, cfg.patch)
+
+    base = None
+    if cfg.residual == "analytic":
+        from .analytic_base import analytic_base
+        base = encoded(analytic_base(crop, cfg.kind, cfg.image_size) if analytic is None else analytic)
+    c = model.condition(encoded(crop), base).repeat(samples, 1, 1, 1)
     if not guided:
         return c, c
     return torch.cat([c, torch.zeros_like(c)]), torch.cat([c, c])
@@ -88,7 +102,7 @@ def _condition(model: ConditionalDenoiser, crop: np.ndarray, samples: int, guide
 
 def _sample_residual_shift(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int, steps: int,
                            guidance: float, seed: int, progress: ProgressFn, cancel: CancelToken | None,
-                           autocast: bool) -> list[np.ndarray]:
+                           autocast: bool, analytic: np.ndarray | None = None) -> list[np.ndarray]:
     """The residual-shift process (residual_shift.py) from its end, the crop's periodic component plus
     noise, back to z0 in `steps` of its steps, with guidance on the z0 estimates."""
     cfg = model.config
@@ -97,7 +111,7 @@ def _sample_residual_shift(model: ConditionalDenoiser, crop: np.ndarray, *, samp
     timesteps = schedule.timesteps(steps)
     generator = torch.Generator().manual_seed(int(seed))
     guided = guidance != 1.0
-    cond, base_from = _condition(model, crop, samples, guided)
+    cond, base_from = _condition(model, crop, samples, guided, analytic)
     base = model.base(base_from[:samples])
     zt = schedule.start(base, torch.randn(base.shape, generator=generator).to(device))
 

@@ -98,13 +98,20 @@ def _tensor(images: list[np.ndarray]) -> torch.Tensor:
 
 
 def make_batch(kind: str, units: list[dict], rng: np.random.Generator,
-               align_targets: bool = False) -> dict[str, torch.Tensor]:
+               align_targets: bool = False, base_cache=None) -> dict[str, torch.Tensor]:
+    """base_cache: an analytic_base.BaseCache for residual-on-analytic models; the base is computed on the
+    unflipped crop and flipped with it, and aligned texture targets follow the base's phase."""
+    if base_cache is not None:
+        units = [{**u, "base": base_cache(u["key"], u["x"])} for u in units]
     flipped = [_flip_maps(u, bool(rng.random() < 0.5), bool(rng.random() < 0.5)) for u in units]
+    extra = {"base": _tensor([u["base"] for u in flipped])} if base_cache is not None else {}
     if kind == "texture":
-        targets = [align_cyclic(u["x0"], u["x"]) if align_targets else u["x0"] for u in flipped]
-        return {"x": _tensor([u["x"] for u in flipped]), "target": _tensor(targets)}
+        phase = "base" if base_cache is not None else "x"
+        targets = [align_cyclic(u["x0"], u[phase]) if align_targets else u["x0"] for u in flipped]
+        return {"x": _tensor([u["x"] for u in flipped]), "target": _tensor(targets), **extra}
     if kind == "print":
-        return {"x": _tensor([u["x"] for u in flipped]), "target": _tensor([u["print_on_black"] for u in flipped])}
+        return {"x": _tensor([u["x"] for u in flipped]), "target": _tensor([u["print_on_black"] for u in flipped]),
+                **extra}
     return {"texture": _tensor([u["x0"] for u in flipped]),
             **{m: _tensor([u[m] for u in flipped]) for m in ("albedo", "normal", "roughness", "metallic")}}
 
@@ -114,8 +121,10 @@ def make_batch(kind: str, units: list[dict], rng: np.random.Generator,
 def diffusion_loss(model, scheduler, batch, generator, condition_dropout: float, autocast: bool):
     """MSE against the configured target (z0, v or eps) at a uniform timestep; the condition is zeroed for
     a `condition_dropout` share of the batch (classifier-free guidance)."""
-    patch = (model.module if hasattr(model, "module") else model).config.patch
-    z0, c = encode(batch["target"], patch), encode(batch["x"], patch)
+    core = model.module if hasattr(model, "module") else model
+    patch = core.config.patch
+    z0 = encode(batch["target"], patch)
+    c = core.condition(encode(batch["x"], patch), encode(batch["base"], patch) if "base" in batch else None)
     b = z0.shape[0]
     if isinstance(scheduler, ResidualShiftSchedule):
         return residual_shift_loss(model, scheduler, z0, c, generator, condition_dropout, autocast)
@@ -341,6 +350,10 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
     if stream.kind != expected:
         raise ValueError(f"{data} holds {stream.kind} pairs; the {cfg.kind} model trains on {expected} pairs")
     scheduler = make_scheduler(mc) if cfg.kind != "pbr" else None
+    base_cache = None
+    if cfg.kind != "pbr" and mc.residual == "analytic":
+        from .analytic_base import BaseCache
+        base_cache = BaseCache(cfg.kind, mc.image_size)
     preview = _preview_units(data, cfg.kind)
     params = parameter_count(model)
     if rank == 0 and start_step == 0:
@@ -374,7 +387,8 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
                 break
             rng = np.random.default_rng([cfg.seed, step, rank])
             generator = torch.Generator().manual_seed(int(rng.integers(2 ** 62)))
-            batch = {k: v.to(device) for k, v in make_batch(cfg.kind, units, rng, cfg.align_targets).items()}
+            batch = {k: v.to(device) for k, v in make_batch(cfg.kind, units, rng, cfg.align_targets,
+                                                            base_cache).items()}
             lr = cfg.lr * min(1.0, (step + 1) / max(1, cfg.warmup_steps))
             lr *= 0.5 * (1 + math.cos(math.pi * min(1.0, step / max(1, cfg.steps))))   # cosine decay
             lr = max(lr, cfg.lr * 0.05)

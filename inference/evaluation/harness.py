@@ -144,7 +144,8 @@ def _estimate_pbr(name: str, flat: np.ndarray, options: dict):
 
 def evaluate(data: str | Path, backends=("identity", "analytic"), pbr_estimators=("flat prior", "analytic"),
              limit: int | None = None, with_ps: bool = True, options: dict | None = None,
-             show_progress: bool = True) -> EvaluationReport:
+             show_progress: bool = True, skip: int = 0) -> EvaluationReport:
+    """Pairs [skip, limit) of the split (all of them by default)."""
     index = read_index(data)
     if index is None:
         raise ValueError(f"{data}: no index.json (build a test split with `fabricdiffusion synth --split test`)")
@@ -153,14 +154,19 @@ def evaluate(data: str | Path, backends=("identity", "analytic"), pbr_estimators
     kind = index["kind"]
     total = sum(s["pairs"] for s in index["shards"].values())
     total = min(total, limit) if limit else total
+    skip = max(0, int(skip))
+    if skip >= total:
+        raise ValueError(f"--skip {skip} leaves no pairs of the {total} selected")
     options = dict(options or {})
     flatten = [BackendScores(b) for b in backends]
     pbr = [BackendScores(p) for p in pbr_estimators] if kind == "texture" else []
     ps = metrics.PortillaSimoncelliDistance() if with_ps else None
-    progress = ProgressLine("eval", total) if show_progress else None
+    progress = ProgressLine("eval", total - skip) if show_progress else None
     done = 0
     seen_targets: set[str] = set()
-    for record in iter_pairs(data, limit=total):
+    for i, record in enumerate(iter_pairs(data, limit=total)):
+        if i < skip:
+            continue
         reference = record.target["x0"] if kind == "texture" else record.target["print_on_black"]
         size = reference.shape[0]
         outputs = []

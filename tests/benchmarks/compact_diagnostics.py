@@ -6,6 +6,8 @@
         --data out/data/texture_test --skip 128 --limit 256     # per-target albedo MSE, true and predicted gain
     PYTHONPATH=. .venv/bin/python tests/benchmarks/compact_diagnostics.py texture --model out/runs/texture_shift \
         --data out/data/texture_train --limit 6    # a texture model against its own base, on the pairs it trained on
+    PYTHONPATH=. .venv/bin/python tests/benchmarks/compact_diagnostics.py per-step --model out/runs/texture_shift \
+        --data out/data/texture_train --limit 16   # a residual-shift model's z0 estimate at every step (session 6)
 """
 
 from __future__ import annotations
@@ -87,18 +89,36 @@ def pbr(args) -> None:
           f"correlation of predicted with true gain {np.corrcoef(m[:, 2], m[:, 3])[0, 1]:.2f}")
 
 
-def texture(args) -> None:
-    from inference.backends.compact import load_compact
-    from inference.compact.denoiser import decode, encode, make_scheduler
-    from inference.compact.sampling import sample
+def _texture_pairs(model, cfg, data: str, limit: int, skip: int = 0):
+    """(crop, target, condition) per pair: texture targets rolled to the phase of the model's base (as
+    --align-targets trains them), print targets as they are."""
+    from inference.compact.sampling import _condition
     from inference.synth.shards import iter_pairs
     from inference.tileability import align_cyclic
-    model, cfg, card = load_compact("texture", args.model, "cpu")
+    for i, r in enumerate(iter_pairs(data, limit=limit)):
+        if i < skip:
+            continue
+        c, _ = _condition(model, r.x, 1, False)
+        if cfg.kind == "print":
+            yield r.x, r.target["print_on_black"], c
+            continue
+        phase = r.x
+        if cfg.residual == "analytic":
+            from inference.compact.denoiser import decode
+            phase = decode(model.base(c), cfg.patch)[0].numpy().transpose(1, 2, 0)
+        yield r.x, align_cyclic(r.target["x0"], phase), c
+
+
+def texture(args) -> None:
+    """A model against its own base: MSE of the base, of the one-step z0 estimate from the start of sampling,
+    and of 20-step samples (guidance 1 and 1.5)."""
+    from inference.backends.compact import load_compact
+    from inference.compact.denoiser import decode, make_scheduler
+    from inference.compact.sampling import sample
+    model, cfg, card = load_compact(args.kind, args.model, "cpu")
     scores = {"base": [], "one-step z0 at t=T": [], "20 steps, guidance 1": [], "20 steps, guidance 1.5": []}
-    for r in iter_pairs(args.data, limit=args.limit):
-        x, x0 = r.x, align_cyclic(r.target["x0"], r.x)
+    for x, x0, c in _texture_pairs(model, cfg, args.data, args.limit, args.skip):
         err = lambda im: float(((im - x0) ** 2).mean())
-        c = encode(torch.from_numpy(np.ascontiguousarray(x.transpose(2, 0, 1)))[None], cfg.patch)
         with torch.no_grad():
             base = model.base(c)
             schedule = make_scheduler(cfg)
@@ -110,9 +130,40 @@ def texture(args) -> None:
         for g in (1.0, 1.5):
             scores[f"20 steps, guidance {g:g}"].append(err(sample(model, x, samples=1, guidance=g, seed=0,
                                                                    autocast=True)[0]))
-    print(f"{card.get('steps')} steps; MSE against the aligned target over {args.limit} pairs of {args.data}:")
+    print(f"{card.get('steps')} steps; MSE against the target over {args.limit} pairs of {args.data}:")
     for k, v in scores.items():
         print(f"  {k}: {np.mean(v):.4f}")
+
+
+def per_step(args) -> None:
+    """A residual-shift model's z0 estimate at each step of its process, the input built from the true z0 as
+    in training (z_t = z0 + η_t(b − z0) + κ√η_t ε) and, at the top steps, from the base alone as sampling
+    starts: what the network learnt at each noise level, and how much of it came from the true z0 leaking
+    through z_t (MSE in the encoding's units, [-1, 1])."""
+    from inference.backends.compact import load_compact
+    from inference.compact.denoiser import encode, make_scheduler
+    model, cfg, card = load_compact(args.kind, args.model, "cpu")
+    if cfg.process != "residual_shift":
+        raise SystemExit("per-step needs a residual-shift model")
+    schedule = make_scheduler(cfg)
+    rows = list(_texture_pairs(model, cfg, args.data, args.limit, args.skip))
+    c = torch.cat([r[2] for r in rows])
+    z0 = encode(torch.from_numpy(np.stack([r[1].transpose(2, 0, 1) for r in rows])).float(), cfg.patch)
+    g = torch.Generator().manual_seed(0)
+    mse = lambda a: float(((a - z0) ** 2).mean())
+    with torch.no_grad():
+        base = model.base(c)
+        print(f"{card.get('steps')} steps; {len(rows)} pairs of {args.data}; base {mse(base):.4f}")
+        for t in range(schedule.steps - 1, -1, -1):
+            tt = torch.full((len(rows),), t, dtype=torch.long)
+            noise = torch.randn(z0.shape, generator=g)
+            line = f"  t={t:2d} η={float(schedule.etas[t]):.3f}"
+            for name, source in (("from z0", z0), ("from the base", base)):
+                zt = schedule.add_noise(source, base, noise, tt)
+                zin, embed = schedule.model_input(zt, tt)
+                with torch.autocast("cpu", dtype=torch.bfloat16):
+                    line += f"  {name} {mse(model(zin, embed, c).float()):.4f}"
+            print(line + f"  (z_t itself {mse(schedule.add_noise(z0, base, noise, tt)):.4f})")
 
 
 def main() -> None:
@@ -128,13 +179,16 @@ def main() -> None:
     p.add_argument("--data", required=True)
     p.add_argument("--skip", type=int, default=0)
     p.add_argument("--limit", type=int, default=128)
-    p = sub.add_parser("texture")
-    p.add_argument("--model", required=True)
-    p.add_argument("--data", required=True)
-    p.add_argument("--limit", type=int, default=6)
+    for name in ("texture", "per-step"):
+        p = sub.add_parser(name)
+        p.add_argument("--model", required=True)
+        p.add_argument("--data", required=True)
+        p.add_argument("--kind", default="texture", choices=("texture", "print"))
+        p.add_argument("--skip", type=int, default=0)
+        p.add_argument("--limit", type=int, default=6 if name == "texture" else 16)
     args = parser.parse_args()
     torch.set_num_threads(2)
-    {"albedo-gain": albedo_gain, "pbr": pbr, "texture": texture}[args.what](args)
+    {"albedo-gain": albedo_gain, "pbr": pbr, "texture": texture, "per-step": per_step}[args.what](args)
 
 
 if __name__ == "__main__":

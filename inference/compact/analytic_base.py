@@ -1,0 +1,65 @@
+"""The analytic backend's result as the compact model's starting point (DenoiserConfig.residual='analytic').
+
+Why it was tried: the analytic backend already gets most of a print right (test prints: SSIM 0.72 against
+the crop's 0.08), so a network that corrects its result (a mask edge cut in the wrong place, a fabric thread
+kept, shading left on the print, a colour off) should have less to learn than one that draws the whole print
+from noise. The network sees the crop and the analytic result; its z0 estimate is that result plus its
+output. For textures the analytic tile (delit, lattice-rectified, tileable) is resized periodically to the
+model's size, and training targets are rolled to its phase rather than the crop's.
+
+Measured (session 6, out/runs/print_analytic, 2200 steps on 7000 print pairs): it loses to the analytic
+backend it starts from (first 64 test prints, SSIM 0.47 against 0.72). The print targets are the flat,
+upright print, not the print as the warped, rotated crop shows it, so a pixel loss teaches the network a blur
+of where the print may be, and the 20 sampling steps add coloured noise to it. See the model card and the
+session-6 closing note.
+
+The base is computed with numpy and OpenCV outside the network (on the unflipped crop, then flipped with the
+rest of the training unit: the flipped base stands for the flipped crop's, which the analytic steps would
+give up to their choice of phase) and cached per pair in
+training, so each pair pays its 30-65 ms once per run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def analytic_base(crop: np.ndarray, kind: str, size: int) -> np.ndarray:
+    """size x size x 3 float32 in [0, 1]: the analytic backend's first candidate for the crop at the model's
+    size (a texture tile resized with wrap-around filtering, so it still tiles)."""
+    return analytic_base_and_details(crop, kind, size)[0]
+
+
+def analytic_base_and_details(crop: np.ndarray, kind: str, size: int) -> tuple[np.ndarray, dict]:
+    """The base and the analytic backend's details for it: a model that corrects the analytic tile keeps its
+    layout, so the tile's extent in the crop (tile_fraction, which the tile-size estimate needs) carries over."""
+    import cv2
+    from ..backends.analytic import AnalyticBackend
+    from ..lattice import resize_periodic
+    x = np.clip(np.asarray(crop, np.float32)[:, :, :3], 0.0, 1.0)
+    if x.shape[:2] != (size, size):
+        x = cv2.resize(x, (size, size), interpolation=cv2.INTER_AREA if max(x.shape[:2]) > size else cv2.INTER_CUBIC)
+    candidates, details = AnalyticBackend().flatten(x, kind=kind, samples=1, seed=0)
+    out = np.asarray(candidates[0], np.float32)[:, :, :3]
+    if out.shape[:2] != (size, size):
+        out = resize_periodic(out, (size, size)) if kind == "texture" else cv2.resize(out, (size, size),
+                                                                                   interpolation=cv2.INTER_AREA)
+    return np.ascontiguousarray(np.clip(out, 0.0, 1.0), dtype=np.float32), details
+
+
+class BaseCache:
+    """Analytic bases of training pairs by pair key, as float16 (a 256² base is 384 KB): 7000 pairs ≈ 2.7 GB."""
+
+    def __init__(self, kind: str, size: int):
+        self.kind, self.size = kind, int(size)
+        self._bases: dict[str, np.ndarray] = {}
+
+    def __call__(self, key: str, crop: np.ndarray) -> np.ndarray:
+        base = self._bases.get(key)
+        if base is None:
+            base = analytic_base(crop, self.kind, self.size).astype(np.float16)
+            self._bases[key] = base
+        return base.astype(np.float32)
+
+    def __len__(self) -> int:
+        return len(self._bases)
