@@ -26,7 +26,8 @@ def add_parser(sub) -> None:
     p.add_argument("--init-from", help="start from another run's weights (folder or .safetensors), e.g. the "
                                         "print model from the texture normaliser")
     p.add_argument("--align-targets", action="store_true",
-                   help="texture: roll each flat target to the crop's phase (a tile has no origin)")
+                   help="texture: roll each flat target to the crop's phase (a tile has no origin); print: warp "
+                        "each target into the crop's frame (pairs built with the target-to-crop map)")
     p.add_argument("--ship", metavar="MODELS_DIR",
                    help="do not train: copy the run's EMA weights (fp16) and model card into MODELS_DIR "
                         "(assets/models for the product)")

@@ -392,3 +392,30 @@ def test_analytic_residual_texture_training_aligns_targets_to_the_base(pairs, tm
                                                          cancel=CancelToken())
     assert out[0].shape == (256, 256, 3) and details["base"] == "analytic"
     assert details["tile_fraction"] == pytest.approx(tuple(analytic["tile_fraction"]), abs=1e-6)
+
+
+def test_print_targets_warped_into_the_crops_frame_overlap_the_print_in_the_crop(tmp_path):
+    """synth records each print pair's first-order map from target to crop pixels; --align-targets warps
+    the print on black with it, so the target covers the pixels where the crop shows the print (measured
+    against the analytic backend's mask of the crop) far better than the upright, frame-filling target."""
+    from inference.compact.analytic_base import analytic_base
+    from inference.compact.training import make_batch
+    from inference.print_registration import print_in_crop_frame
+    from inference.synth.builder import build
+    from inference.synth.shards import iter_pairs
+    build(tmp_path, pairs=4, kind="print", split="test", workers=1, seed=0, data_root=SHARED, pairs_per_shard=4,
+          show_progress=False, contact_sheet=False)
+    units = [{"x": r.x, **r.target, "meta": r.meta, "key": r.key} for r in iter_pairs(tmp_path)]
+    iou = lambda a, b: (a & b).sum() / max(1, (a | b).sum())
+    gains = []
+    for u in units:
+        seen = analytic_base(u["x"], "print", 256).max(axis=2) > 0.12
+        warped = print_in_crop_frame(u["print_on_black"], u["meta"], (256, 256)).max(axis=2) > 0.12
+        upright = u["print_on_black"].max(axis=2) > 0.12
+        gains.append(iou(warped, seen) - iou(upright, seen))
+    assert np.mean(gains) > 0.1 and min(gains) > -0.05
+    batch = make_batch("print", units, np.random.default_rng(0), align_targets=True)
+    assert batch["target"].shape == (4, 3, 256, 256)
+    del units[0]["meta"]["print_affine_target_to_crop"]
+    with pytest.raises(ValueError, match="target-to-crop map"):
+        make_batch("print", units[:1], np.random.default_rng(0), align_targets=True)

@@ -67,3 +67,18 @@ def test_harness_tables_on_a_tiny_test_split(tmp_path):
     assert tail.pairs == 2 and tail.flatten[0].values["ssim"] == report.flatten[0].values["ssim"][2:]
     with pytest.raises(ValueError, match="skip"):
         evaluate(tmp_path, ("identity",), (), skip=4, limit=4, show_progress=False)
+
+
+def test_print_tables_score_in_the_crops_frame_too(tmp_path):
+    """Print pairs that carry their target-to-crop map get in-frame columns; the analytic print, which is
+    cut out where the crop has it and never rectified, scores far better there than against the upright
+    target."""
+    from inference.evaluation.harness import evaluate
+    from inference.synth.builder import build
+    build(tmp_path, pairs=3, kind="print", split="test", workers=1, seed=0, data_root=SHARED,
+          pairs_per_shard=3, show_progress=False, contact_sheet=False)
+    report = evaluate(tmp_path, ("identity", "analytic"), (), with_ps=False, show_progress=False)
+    assert "in-frame SSIM" in report.markdown() and "aligned SSIM" not in report.markdown()
+    analytic = report.flatten[1]
+    assert len(analytic.values["ssim_aligned"]) == 3
+    assert analytic.mean("ssim_aligned") > analytic.mean("ssim") + 0.05

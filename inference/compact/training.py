@@ -57,6 +57,7 @@ class TrainConfig:
     # Texture targets rolled (wrap-around) to the phase that best matches the crop: a tile has no origin,
     # and x0 starts where the material does while the crop starts anywhere, so unaligned targets teach a
     # pixel-wise loss to blur toward the mean colour (the only estimate that is right at every phase).
+    # Print targets warped into the crop's frame (print_in_crop_frame), for the same reason.
     align_targets: bool = False
     model: dict = field(default_factory=dict)   # overrides of DenoiserConfig / PBRConfig
 
@@ -103,6 +104,10 @@ def make_batch(kind: str, units: list[dict], rng: np.random.Generator,
     unflipped crop and flipped with it, and aligned texture targets follow the base's phase."""
     if base_cache is not None:
         units = [{**u, "base": base_cache(u["key"], u["x"])} for u in units]
+    if kind == "print" and align_targets:
+        from ..print_registration import print_in_crop_frame
+        units = [{**u, "print_on_black": print_in_crop_frame(u["print_on_black"], u["meta"], u["x"].shape[:2])}
+                 for u in units]
     flipped = [_flip_maps(u, bool(rng.random() < 0.5), bool(rng.random() < 0.5)) for u in units]
     extra = {"base": _tensor([u["base"] for u in flipped])} if base_cache is not None else {}
     if kind == "texture":

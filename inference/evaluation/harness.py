@@ -6,7 +6,9 @@ diffusion models output). `identity` is the crop itself: the floor every method 
 periodic component) and `mean-colour` are baselines too.
 Textures are scored twice: as they come, and rolled (wrap-around) to the phase that best matches x0
 (tileability.align_cyclic). A tile has no origin, so unaligned pixel metrics score a perfect result as a
-random shift of itself and rank the flat mean colour above it; the aligned ones do not.
+random shift of itself and rank the flat mean colour above it; the aligned ones do not. Prints from pairs
+that record their target-to-crop map are also scored against the print warped to where the crop shows it
+("in-frame", print_registration.py): neither the analytic backend nor the compact model rectifies a print.
 PBR: each estimator gets the flat ground truth x0 (as the paper evaluates its PBR stage) and its maps are
 compared with the true albedo, normal and roughness. `flat prior` (albedo = x0, flat normal, roughness
 0.708) is the floor there.
@@ -22,6 +24,7 @@ import cv2
 import numpy as np
 
 from ..extraction import CancelToken, ExtractOptions, no_progress
+from ..print_registration import AFFINE_KEY, print_in_crop_frame
 from ..synth.shards import ProgressLine, iter_pairs, read_index
 from . import metrics
 
@@ -58,12 +61,15 @@ class EvaluationReport:
     def markdown(self) -> str:
         lines = [f"Evaluated on {self.pairs} {self.kind} pairs from `{self.data}` (mean, std in brackets).", ""]
         seam = self.kind == "texture"
+        framed = not seam and any("ssim_aligned" in s.values for s in self.flatten)
         head = ["method", "SSIM ↑", "MS-SSIM ↑", "FLIP ↓"] + \
                (["aligned SSIM ↑", "aligned MS-SSIM ↑", "aligned FLIP ↓", "wrap-seam ratio (→1)"] if seam else []) + \
+               (["in-frame SSIM ↑", "in-frame MS-SSIM ↑", "in-frame FLIP ↓"] if framed else []) + \
                ["PS distance ↓", "s / sample"]
         lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for s in self.flatten:
-            keys = ["ssim", "ms_ssim", "flip"] + ([*ALIGNED_METRICS, "seam"] if seam else []) + ["ps", "seconds"]
+            keys = ["ssim", "ms_ssim", "flip"] + ([*ALIGNED_METRICS, "seam"] if seam else []) + \
+                   (list(ALIGNED_METRICS) if framed else []) + ["ps", "seconds"]
             cells = [s.name] + [_cell(s, k) for k in keys]
             lines.append("| " + " | ".join(cells) + " |")
         if self.pbr:
@@ -183,6 +189,11 @@ def evaluate(data: str | Path, backends=("identity", "analytic"), pbr_estimators
                 scores.add("ms_ssim_aligned", metrics.ms_ssim(aligned, reference))
                 scores.add("flip_aligned", metrics.flip(reference, aligned))
                 scores.add("seam", metrics.seam_ratio(out))
+            elif AFFINE_KEY in record.meta:           # prints: also against the print where the crop has it
+                framed = print_in_crop_frame(reference, record.meta, (size, size))
+                scores.add("ssim_aligned", metrics.ssim(out, framed))
+                scores.add("ms_ssim_aligned", metrics.ms_ssim(out, framed))
+                scores.add("flip_aligned", metrics.flip(framed, out))
             outputs.append(out)
         if ps is not None:
             stats = ps.statistics([reference] + outputs)

@@ -343,7 +343,7 @@ class PairRenderer:
         target = self._print_target(scene_key, rgba, art, print_seed, switched)
         if placed is None:
             return Scene(target, [])
-        panel, decal, box = placed
+        panel, decal, box, affine = placed
         x, light = self._render_crop(rng, setup, box)
         meta = {**setup["meta"], **light, "kind": "print", "crop_box_px": [round(v, 2) for v in box],
                 "layout_size": cfg.gbuffer_size, "panel": garment.panels[panel].name,
@@ -351,7 +351,8 @@ class PairRenderer:
                 "print_center_cm": [float(v) for v in decal.center_cm], "print_rotation_deg": decal.rotation_deg,
                 "print_roughness": roughness, "print_metallic": metallic, "background_srgb": list(map(float, background)),
                 "background_roughness": fabric_roughness, "switched_to_white": switched,
-                "material_id": f"print:{print_seed}"}
+                "material_id": f"print:{print_seed}",
+                "print_affine_target_to_crop": [[round(float(v), 6) for v in row] for row in affine]}
         return Scene(target, [Pair(x, meta, scene_key)])
 
     def _print_target(self, key, rgba, art, seed, switched) -> Target:
@@ -416,7 +417,15 @@ class PairRenderer:
         if not valid[iy0:iy1, ix0:ix1].all():
             return None
         self.garment_view.set_look(panel_index, PanelLook(look.material, look.tiling, [placed]))
-        return panel_index, placed, (float(x0), float(y0), float(side))
+        # Target canvas pixel (size² grid, y down) → crop pixel, to first order (the Jacobian at the print's
+        # centre; the cloth's curvature over the print is left out): for targets in the crop's frame.
+        s_px, k = float(cfg.size), cfg.size / side
+        d_lin = np.diag([longer / s_px, -longer / s_px])
+        d_off = np.array([longer * (0.5 / s_px - 0.5), longer * (0.5 - 0.5 / s_px)])
+        linear = k * jacobian @ rot @ d_lin
+        offset = k * (centre_screen + jacobian @ rot @ d_off - np.array([x0, y0])) - 0.5
+        affine = np.c_[linear, offset]
+        return panel_index, placed, (float(x0), float(y0), float(side)), affine
 
 
 def _desaturated(env: Environment, saturation: float) -> Environment:
