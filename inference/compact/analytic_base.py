@@ -8,10 +8,11 @@ output. For textures the analytic tile (delit, lattice-rectified, tileable) is r
 model's size, and training targets are rolled to its phase rather than the crop's.
 
 Measured (session 6, out/runs/print_analytic, 2200 steps on 7000 print pairs): it loses to the analytic
-backend it starts from (first 64 test prints, SSIM 0.47 against 0.72). The print targets are the flat,
-upright print, not the print as the warped, rotated crop shows it, so a pixel loss teaches the network a blur
-of where the print may be, and the 20 sampling steps add coloured noise to it. See the model card and the
-session-6 closing note.
+backend it starts from (first 64 test prints, SSIM 0.47 against 0.72). The print targets are the upright
+canvas filling the frame, not the print where the crop shows it (smaller, off-centre, foreshortened), so a
+pixel loss teaches the network a blur of where the print may be, and the 20 sampling steps add coloured noise
+to it. On targets put in the crop's frame (print_registration.py, out/runs/print_registered) it still loses:
+SSIM 0.60 against 0.72 (in frame 0.67 against 0.85); the noise stays (session-6 closing note).
 
 The base is computed with numpy and OpenCV outside the network (on the unflipped crop, then flipped with the
 rest of the training unit: the flipped base stands for the flipped crop's, which the analytic steps would
