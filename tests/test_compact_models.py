@@ -419,3 +419,46 @@ def test_print_targets_warped_into_the_crops_frame_overlap_the_print_in_the_crop
     del units[0]["meta"]["print_affine_target_to_crop"]
     with pytest.raises(ValueError, match="target-to-crop map"):
         make_batch("print", units[:1], np.random.default_rng(0), align_targets=True)
+
+
+def test_low_band_space_keeps_the_bases_detail_and_wraps(pairs, tmp_path):
+    """space='low_band': the diffusion runs on each 8x8 cell's mean colour; the output is the analytic base's
+    high band plus the sampled low band, upsampled periodically for textures (shifting the cells by one
+    shifts the image by 8 px), so its mean colour is the low band's; an untrained model samples the base
+    itself, guided or not; it needs the analytic residual; it trains, and the backend serves it."""
+    from inference.compact.analytic_base import analytic_base
+    from inference.compact.denoiser import ConditionalDenoiser, DenoiserConfig, encode
+    from inference.compact.low_band import cell_means, merge, upsample
+    from inference.compact.sampling import sample
+    from inference.synth.shards import iter_pairs
+    g = torch.Generator().manual_seed(0)
+    low = torch.rand(1, 3, 8, 8, generator=g)
+    assert torch.allclose(upsample(low.roll(1, dims=3), 8, wrap=True), upsample(low, 8, wrap=True).roll(8, dims=3),
+                          atol=1e-6)
+    assert not torch.allclose(upsample(low.roll(1, dims=3), 8, wrap=False),
+                              upsample(low, 8, wrap=False).roll(8, dims=3), atol=1e-3)
+    base_image, target_image = torch.rand(2, 3, 64, 64, generator=g).chunk(2)
+    base, target = encode(base_image, 8), encode(target_image, 8)
+    merged = merge(cell_means(target), base, 8, wrap=True)
+    assert torch.allclose(merged.mean(dim=(2, 3)), (target_image * 2 - 1).mean(dim=(2, 3)), atol=1e-5)
+    assert torch.allclose(merge(cell_means(base), base, 8, wrap=True), base_image * 2 - 1, atol=1e-6)
+    with pytest.raises(ValueError, match="residual 'analytic'"):
+        ConditionalDenoiser(DenoiserConfig(space="low_band", residual="periodic", process="residual_shift"))
+
+    crop = next(iter_pairs(pairs, limit=1)).x
+    cfg = DenoiserConfig(kind="texture", block_out_channels=(32, 32, 32), residual="analytic",
+                         process="residual_shift", space="low_band", shift_steps=8)
+    model = ConditionalDenoiser(cfg).eval()
+    assert model.unet.conv_in.weight.shape[1] == 3 + 2 * 192 and model.unet.conv_out.weight.shape[0] == 3
+    expected = analytic_base(crop, "texture", 256)
+    for guidance in (1.0, 1.5):
+        out = sample(model, crop, samples=2, steps=8, guidance=guidance, seed=1)
+        assert np.abs(out[1] - expected).max() < 1e-4
+    _train(pairs, tmp_path / "lb", 2, model={**TINY, "residual": "analytic", "process": "residual_shift",
+                                             "space": "low_band", "shift_steps": 8})
+    from inference.backends.compact import CompactBackend
+    from inference.extraction import CancelToken
+    out, details = CompactBackend(tmp_path / "lb").flatten(crop, kind="texture", samples=1, seed=0, steps=8,
+                                                         guidance=1.0, progress=lambda *a: None,
+                                                         cancel=CancelToken())
+    assert out[0].shape == (256, 256, 3) and details["base"] == "analytic"

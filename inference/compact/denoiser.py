@@ -18,7 +18,8 @@ Optionally (residual='periodic') the z0 estimate is the crop's periodic componen
 output: a learnt correction of a tileable copy of the crop (shading, colour, distortion) rather than an
 image drawn from scratch; see periodic_base.py for why. With residual='analytic' the base is the analytic
 backend's result for the crop, computed outside the network and shown to it as a second condition next to
-the crop (analytic_base.py). With process='residual_shift' the diffusion
+the crop (analytic_base.py); with space='low_band' as well, the diffusion runs on the mean colour of each
+cell only and the output keeps the analytic result's detail (low_band.py). With process='residual_shift' the diffusion
 itself runs from that base (plus noise) to the flat texture, so sampling starts where training did
 (residual_shift.py).
 
@@ -36,6 +37,7 @@ import torch.nn.functional as F
 
 from ..circular_padding import make_conv2d_circular
 from .config_dict import config_from_dict, config_to_dict
+from .low_band import cell_means, merge
 from .periodic_base import periodic_component
 
 
@@ -62,15 +64,25 @@ class DenoiserConfig:
     process: str = "ddpm"
     shift_kappa: float = 0.5
     shift_steps: int = 20
+    # 'pixels': the diffusion runs on the whole unshuffled image. 'low_band': on each cell's mean colour
+    # only (32² x 3), the output keeping the analytic base's high band (low_band.py); needs residual
+    # 'analytic'. The condition is the whole unshuffled crop (and base) either way.
+    space: str = "pixels"
+
+    @property
+    def cell_channels(self) -> int:
+        """Channels of an unshuffled image: what the condition is made of."""
+        return 3 * self.patch * self.patch
 
     @property
     def channels(self) -> int:
-        return 3 * self.patch * self.patch
+        """Channels of the space the diffusion runs in."""
+        return 3 if self.space == "low_band" else self.cell_channels
 
     @property
     def condition_channels(self) -> int:
         """The crop's encoding, and with residual 'analytic' the analytic base's after it."""
-        return self.channels * (2 if self.residual == "analytic" else 1)
+        return self.cell_channels * (2 if self.residual == "analytic" else 1)
 
     @property
     def grid(self) -> int:
@@ -121,6 +133,10 @@ class ConditionalDenoiser(nn.Module):
                 self.unet.conv_out.bias.zero_()
         if config.process not in ("ddpm", "residual_shift"):
             raise ValueError(f"process must be 'ddpm' or 'residual_shift', not '{config.process}'")
+        if config.space not in ("pixels", "low_band"):
+            raise ValueError(f"space must be 'pixels' or 'low_band', not '{config.space}'")
+        if config.space == "low_band" and config.residual != "analytic":
+            raise ValueError("space 'low_band' keeps the analytic base's high band: it needs residual 'analytic'")
         if config.process == "residual_shift" and config.residual == "none":
             raise ValueError("process 'residual_shift' ends at the residual's base: it needs a residual "
                              "('periodic' or 'analytic')")
@@ -147,10 +163,24 @@ class ConditionalDenoiser(nn.Module):
     def base(self, c: torch.Tensor) -> torch.Tensor:
         """The residual's base for condition c: the periodic component of the crop, encoded, or the analytic
         base that condition() put after the crop."""
+        cells = self.config.cell_channels
         if self.config.residual == "analytic":
-            return c[:, self.config.channels:]
+            return cell_means(c[:, cells:]) if self.config.space == "low_band" else c[:, cells:]
         p = self.config.patch
-        return F.pixel_unshuffle(periodic_component(F.pixel_shuffle(c[:, :self.config.channels], p)), p)
+        return F.pixel_unshuffle(periodic_component(F.pixel_shuffle(c[:, :cells], p)), p)
+
+    def encode_target(self, images: torch.Tensor) -> torch.Tensor:
+        """(B, 3, H, W) sRGB in [0, 1] → the space the diffusion runs in (z0 for a training target)."""
+        z = encode(images, self.config.patch)
+        return cell_means(z) if self.config.space == "low_band" else z
+
+    def to_images(self, z: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        """z in the model's space (and the condition it was sampled with) → (B, 3, H, W) sRGB in [0, 1]."""
+        p = self.config.patch
+        if self.config.space == "low_band":
+            merged = merge(z, c[:, self.config.cell_channels:], p, wrap=self.config.kind == "texture")
+            return ((merged + 1.0) / 2.0).clamp(0.0, 1.0)
+        return decode(z, p)
 
 
 def make_scheduler(config: DenoiserConfig):

@@ -16,7 +16,8 @@ import numpy as np
 import torch
 
 from ..extraction import CancelToken, ProgressFn, no_progress
-from .denoiser import ConditionalDenoiser, decode, encode, make_scheduler
+from .denoiser import ConditionalDenoiser, encode, make_scheduler
+from .low_band import cell_means
 
 
 @torch.no_grad()
@@ -51,7 +52,8 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
     if start < 1.0 and cfg.residual != "none":
         z = model.base(c)
     else:
-        z = c[:, :cfg.channels]                                                # the crop's own encoding
+        z = c[:, :cfg.cell_channels]                                           # the crop's own encoding
+        z = cell_means(z) if cfg.space == "low_band" else z
         if start == 1.0:
             z = (z - z.mean(dim=(1, 2, 3), keepdim=True)) / z.std(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
     noise = torch.randn(z.shape, generator=generator).to(device)
@@ -73,8 +75,8 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
         zt = scheduler.step(out, t, zt, generator=generator).prev_sample
         progress("flatten", i + 1, steps)
 
-    # 4. Decode: pixel shuffle back to the image.
-    images = decode(zt, cfg.patch).cpu().numpy().transpose(0, 2, 3, 1)
+    # 4. Decode: pixel shuffle back to the image (the low band: onto the analytic base's high band).
+    images = model.to_images(zt, c).cpu().numpy().transpose(0, 2, 3, 1)
     return [np.ascontiguousarray(im, dtype=np.float32) for im in images]
 
 
@@ -130,5 +132,5 @@ def _sample_residual_shift(model: ConditionalDenoiser, crop: np.ndarray, *, samp
         zt = schedule.step(z0_hat, zt, t, timesteps[i + 1] if i + 1 < len(timesteps) else None, generator)
         progress("flatten", i + 1, len(timesteps))
 
-    images = decode(zt, cfg.patch).cpu().numpy().transpose(0, 2, 3, 1)
+    images = model.to_images(zt, base_from[:samples]).cpu().numpy().transpose(0, 2, 3, 1)
     return [np.ascontiguousarray(im, dtype=np.float32) for im in images]

@@ -104,8 +104,7 @@ def _texture_pairs(model, cfg, data: str, limit: int, skip: int = 0):
             continue
         phase = r.x
         if cfg.residual == "analytic":
-            from inference.compact.denoiser import decode
-            phase = decode(model.base(c), cfg.patch)[0].numpy().transpose(1, 2, 0)
+            phase = model.to_images(model.base(c), c)[0].numpy().transpose(1, 2, 0)
         yield r.x, align_cyclic(r.target["x0"], phase), c
 
 
@@ -113,7 +112,7 @@ def texture(args) -> None:
     """A model against its own base: MSE of the base, of the one-step z0 estimate from the start of sampling,
     and of 20-step samples (guidance 1 and 1.5)."""
     from inference.backends.compact import load_compact
-    from inference.compact.denoiser import decode, make_scheduler
+    from inference.compact.denoiser import make_scheduler
     from inference.compact.sampling import sample
     model, cfg, card = load_compact(args.kind, args.model, "cpu")
     scores = {"base": [], "one-step z0 at t=T": [], "20 steps, guidance 1": [], "20 steps, guidance 1.5": []}
@@ -125,8 +124,8 @@ def texture(args) -> None:
             zt = schedule.start(base, torch.randn(base.shape, generator=torch.Generator().manual_seed(0)))
             zin, embed = schedule.model_input(zt, torch.tensor([schedule.steps - 1]))
             one = model(zin, embed, c)
-        scores["base"].append(err(decode(base, cfg.patch)[0].numpy().transpose(1, 2, 0)))
-        scores["one-step z0 at t=T"].append(err(decode(one, cfg.patch)[0].numpy().transpose(1, 2, 0)))
+        scores["base"].append(err(model.to_images(base, c)[0].numpy().transpose(1, 2, 0)))
+        scores["one-step z0 at t=T"].append(err(model.to_images(one, c)[0].numpy().transpose(1, 2, 0)))
         for g in (1.0, 1.5):
             scores[f"20 steps, guidance {g:g}"].append(err(sample(model, x, samples=1, guidance=g, seed=0,
                                                                    autocast=True)[0]))
@@ -141,14 +140,14 @@ def per_step(args) -> None:
     starts: what the network learnt at each noise level, and how much of it came from the true z0 leaking
     through z_t (MSE in the encoding's units, [-1, 1])."""
     from inference.backends.compact import load_compact
-    from inference.compact.denoiser import encode, make_scheduler
+    from inference.compact.denoiser import make_scheduler
     model, cfg, card = load_compact(args.kind, args.model, "cpu")
     if cfg.process != "residual_shift":
         raise SystemExit("per-step needs a residual-shift model")
     schedule = make_scheduler(cfg)
     rows = list(_texture_pairs(model, cfg, args.data, args.limit, args.skip))
     c = torch.cat([r[2] for r in rows])
-    z0 = encode(torch.from_numpy(np.stack([r[1].transpose(2, 0, 1) for r in rows])).float(), cfg.patch)
+    z0 = model.encode_target(torch.from_numpy(np.stack([r[1].transpose(2, 0, 1) for r in rows])).float())
     g = torch.Generator().manual_seed(0)
     mse = lambda a: float(((a - z0) ** 2).mean())
     with torch.no_grad():
