@@ -424,11 +424,12 @@ def test_print_targets_warped_into_the_crops_frame_overlap_the_print_in_the_crop
 def test_low_band_space_keeps_the_bases_detail_and_wraps(pairs, tmp_path):
     """space='low_band': the diffusion runs on each 8x8 cell's mean colour; the output is the analytic base's
     high band plus the sampled low band, upsampled periodically for textures (shifting the cells by one
-    shifts the image by 8 px), so its mean colour is the low band's; an untrained model samples the base
-    itself, guided or not; it needs the analytic residual; it trains, and the backend serves it."""
+    shifts the image by 8 px), so its mean colour is the low band's; with a cutoff only the smooth part of
+    the correction is applied; an untrained model samples the base itself, guided or not; it needs the
+    analytic residual; it trains (on smoothed targets), and the backend serves it."""
     from inference.compact.analytic_base import analytic_base
     from inference.compact.denoiser import ConditionalDenoiser, DenoiserConfig, encode
-    from inference.compact.low_band import cell_means, merge, upsample
+    from inference.compact.low_band import cell_means, merge, smooth, upsample
     from inference.compact.sampling import sample
     from inference.synth.shards import iter_pairs
     g = torch.Generator().manual_seed(0)
@@ -444,6 +445,19 @@ def test_low_band_space_keeps_the_bases_detail_and_wraps(pairs, tmp_path):
     assert torch.allclose(merge(cell_means(base), base, 8, wrap=True), base_image * 2 - 1, atol=1e-6)
     with pytest.raises(ValueError, match="residual 'analytic'"):
         ConditionalDenoiser(DenoiserConfig(space="low_band", residual="periodic", process="residual_shift"))
+    # the cutoff keeps only the smooth part of the correction: a projection (twice = once) that leaves the
+    # base's own pattern in place and passes a smooth colour change through
+    field = torch.randn(2, 3, 32, 32, generator=g)
+    assert torch.allclose(smooth(smooth(field, 2), 2), smooth(field, 2), atol=1e-5)
+    assert float(smooth(field, 2).std()) < 0.3 * float(field.std())
+    ramp = torch.cos(torch.arange(32) * 2 * np.pi / 32).view(1, 1, 1, 32).expand(1, 3, 32, 32)
+    assert torch.allclose(smooth(ramp, 2), ramp, atol=1e-5)
+    pattern = torch.cos(torch.arange(32) * 2 * np.pi * 6 / 32).view(1, 1, 1, 32).expand(1, 3, 32, 32)
+    big = encode(torch.rand(1, 3, 256, 256, generator=g), 8)
+    assert torch.allclose(merge(cell_means(big) + pattern + 0.2, big, 8, wrap=True, cutoff=2),
+                          merge(cell_means(big) + 0.2, big, 8, wrap=True), atol=1e-5)
+    with pytest.raises(ValueError, match="low_band_cutoff"):
+        ConditionalDenoiser(DenoiserConfig(kind="print", space="low_band", residual="analytic", low_band_cutoff=2))
 
     crop = next(iter_pairs(pairs, limit=1)).x
     cfg = DenoiserConfig(kind="texture", block_out_channels=(32, 32, 32), residual="analytic",
@@ -455,7 +469,7 @@ def test_low_band_space_keeps_the_bases_detail_and_wraps(pairs, tmp_path):
         out = sample(model, crop, samples=2, steps=8, guidance=guidance, seed=1)
         assert np.abs(out[1] - expected).max() < 1e-4
     _train(pairs, tmp_path / "lb", 2, model={**TINY, "residual": "analytic", "process": "residual_shift",
-                                             "space": "low_band", "shift_steps": 8})
+                                             "space": "low_band", "shift_steps": 8, "low_band_cutoff": 2})
     from inference.backends.compact import CompactBackend
     from inference.extraction import CancelToken
     out, details = CompactBackend(tmp_path / "lb").flatten(crop, kind="texture", samples=1, seed=0, steps=8,

@@ -37,7 +37,7 @@ import torch.nn.functional as F
 
 from ..circular_padding import make_conv2d_circular
 from .config_dict import config_from_dict, config_to_dict
-from .low_band import cell_means, merge
+from .low_band import cell_means, merge, smooth
 from .periodic_base import periodic_component
 
 
@@ -68,6 +68,10 @@ class DenoiserConfig:
     # only (32² x 3), the output keeping the analytic base's high band (low_band.py); needs residual
     # 'analytic'. The condition is the whole unshuffled crop (and base) either way.
     space: str = "pixels"
+    # With space 'low_band': apply (and train on) only the part of the correction of the base's low band up
+    # to this many cycles per image (0: all of it). A correction at the pattern's own scale is what a
+    # target out of register with the base teaches (ghosts of the pattern); colour and shading are smooth.
+    low_band_cutoff: int = 0
 
     @property
     def cell_channels(self) -> int:
@@ -137,6 +141,8 @@ class ConditionalDenoiser(nn.Module):
             raise ValueError(f"space must be 'pixels' or 'low_band', not '{config.space}'")
         if config.space == "low_band" and config.residual != "analytic":
             raise ValueError("space 'low_band' keeps the analytic base's high band: it needs residual 'analytic'")
+        if config.low_band_cutoff and (config.space != "low_band" or config.kind != "texture"):
+            raise ValueError("low_band_cutoff is for texture models in space 'low_band' (a periodic correction)")
         if config.process == "residual_shift" and config.residual == "none":
             raise ValueError("process 'residual_shift' ends at the residual's base: it needs a residual "
                              "('periodic' or 'analytic')")
@@ -174,11 +180,21 @@ class ConditionalDenoiser(nn.Module):
         z = encode(images, self.config.patch)
         return cell_means(z) if self.config.space == "low_band" else z
 
+    def training_target(self, images: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        """z0 for training: the target's encoding; with a low-band cutoff, the base's low band plus the
+        smooth part of the target's difference from it (what to_images applies)."""
+        z = self.encode_target(images)
+        if self.config.low_band_cutoff:
+            base = self.base(c)
+            z = base + smooth(z - base, self.config.low_band_cutoff)
+        return z
+
     def to_images(self, z: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
         """z in the model's space (and the condition it was sampled with) → (B, 3, H, W) sRGB in [0, 1]."""
         p = self.config.patch
         if self.config.space == "low_band":
-            merged = merge(z, c[:, self.config.cell_channels:], p, wrap=self.config.kind == "texture")
+            merged = merge(z, c[:, self.config.cell_channels:], p, wrap=self.config.kind == "texture",
+                           cutoff=self.config.low_band_cutoff)
             return ((merged + 1.0) / 2.0).clamp(0.0, 1.0)
         return decode(z, p)
 

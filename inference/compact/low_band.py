@@ -12,6 +12,17 @@ sampled low band, upsampled. The detail is the analytic backend's, so the sample
 
 Upsampling is bilinear between cell centres, wrapping around for textures (so the output still tiles) and
 clamped at the edges for prints.
+
+The cutoff (DenoiserConfig.low_band_cutoff): a pattern whose motifs are 16-60 px across lives partly in the
+low band, and the training targets are not in register with the analytic tile (another scale, the cloth's
+distortion), so a model free to change the whole low band learnt to blur the motifs into ghosts (session 7,
+out/runs/texture_lowband: better scores than analytic, visibly worse leopard spots). With a cutoff the
+correction is kept to its smooth part, a few cycles per tile: colour and shading, not the pattern.
+
+Measured (session 7, 20 steps, guidance 1, first 128 texture test pairs; SSIM / MS-SSIM / FLIP): analytic
+0.362 / 0.404 / 0.383, identity 0.322 / 0.432 / 0.379; the whole low band (out/runs/texture_lowband, 1822
+steps) 0.367 / 0.424 / 0.371, with the ghosts; cutoff 2 (out/runs/texture_lowband_smooth, 1160 more steps)
+0.359 / 0.403 / 0.372, the pattern kept. Neither beats identity's MS-SSIM; the smooth one gains only FLIP.
 """
 
 from __future__ import annotations
@@ -33,8 +44,21 @@ def upsample(low: torch.Tensor, patch: int, wrap: bool) -> torch.Tensor:
     return up[:, :, patch:-patch, patch:-patch]
 
 
-def merge(low: torch.Tensor, base_encoded: torch.Tensor, patch: int, wrap: bool) -> torch.Tensor:
+def smooth(field: torch.Tensor, cutoff: int) -> torch.Tensor:
+    """(B, C, g, g) periodic field → its Fourier series up to `cutoff` cycles per image on each axis (an
+    idempotent projection: smoothing a smooth field changes nothing)."""
+    spectrum = torch.fft.rfft2(field.float())
+    k = torch.fft.fftfreq(field.shape[-2], 1.0 / field.shape[-2]).abs()
+    keep = (k[:, None] <= cutoff) & (torch.arange(spectrum.shape[-1])[None, :] <= cutoff)
+    return torch.fft.irfft2(spectrum * keep.to(spectrum.device), s=field.shape[-2:]).to(field.dtype)
+
+
+def merge(low: torch.Tensor, base_encoded: torch.Tensor, patch: int, wrap: bool, cutoff: int = 0) -> torch.Tensor:
     """The image, in [-1, 1] (B, 3, H, W), whose low band is `low` and whose high band is the base's:
-    base + up(low - the base's own low band)."""
+    base + up(low - the base's own low band). cutoff > 0: only the smooth part of that correction (up to
+    `cutoff` cycles per image) is applied, so the base's pattern stays where it is (textures only)."""
     base = F.pixel_shuffle(base_encoded, patch)
-    return base + upsample(low - cell_means(base_encoded), patch, wrap)
+    correction = low - cell_means(base_encoded)
+    if cutoff:
+        correction = smooth(correction, cutoff)
+    return base + upsample(correction, patch, wrap)

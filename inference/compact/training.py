@@ -128,8 +128,8 @@ def diffusion_loss(model, scheduler, batch, generator, condition_dropout: float,
     a `condition_dropout` share of the batch (classifier-free guidance)."""
     core = model.module if hasattr(model, "module") else model
     patch = core.config.patch
-    z0 = core.encode_target(batch["target"])
     c = core.condition(encode(batch["x"], patch), encode(batch["base"], patch) if "base" in batch else None)
+    z0 = core.training_target(batch["target"], c)
     b = z0.shape[0]
     if isinstance(scheduler, ResidualShiftSchedule):
         return residual_shift_loss(model, scheduler, z0, c, generator, condition_dropout, autocast)
