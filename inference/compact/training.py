@@ -430,7 +430,8 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
             if done % cfg.checkpoint_every == 0:
                 save(done)
             if rank == 0 and cfg.sample_every and done % cfg.sample_every == 0:
-                write_sample_sheet(cfg.kind, mc, ema, preview, run / "samples" / f"step_{done:06d}.png", device)
+                write_sample_sheet(cfg.kind, mc, ema, preview, run / "samples" / f"step_{done:06d}.png", device,
+                                   cfg.align_targets)
     finally:
         if log:
             log.close()
@@ -438,7 +439,8 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
     if final_step % cfg.checkpoint_every:
         save(final_step)
     if rank == 0 and cfg.sample_every and final_step % cfg.sample_every:
-        write_sample_sheet(cfg.kind, mc, ema, preview, run / "samples" / f"step_{final_step:06d}.png", device)
+        write_sample_sheet(cfg.kind, mc, ema, preview, run / "samples" / f"step_{final_step:06d}.png", device,
+                           cfg.align_targets)
     if distributed:
         import torch.distributed as dist
         dist.barrier()
@@ -453,7 +455,7 @@ def _preview_units(data, kind: str, count: int = 4) -> list[dict]:
     for r in iter_pairs(data, limit=64 * count):
         if r.meta["target"] not in seen:
             seen.add(r.meta["target"])
-            units.append({"x": r.x, **r.target})
+            units.append({"x": r.x, **r.target, "meta": r.meta})
             if len(units) == count:
                 break
     return units
@@ -466,8 +468,20 @@ def load_model(kind: str, model_dict: dict, state: dict, device="cpu"):
     return model.to(device).eval(), mc
 
 
-def write_sample_sheet(kind: str, mc, ema: dict, units: list[dict], path: Path, device) -> None:
-    """Rows: input | model output | ground truth, from the EMA weights."""
+def sheet_target(kind: str, unit: dict, align_targets: bool = False) -> np.ndarray:
+    """The ground truth a sample sheet shows: what the run trains on (a print in the crop's frame with
+    --align-targets; a texture's flat tile as it is, since its phase is arbitrary)."""
+    if kind == "texture":
+        return unit["x0"]
+    if align_targets:
+        from ..print_registration import print_in_crop_frame
+        return print_in_crop_frame(unit["print_on_black"], unit["meta"], unit["x"].shape[:2])
+    return unit["print_on_black"]
+
+
+def write_sample_sheet(kind: str, mc, ema: dict, units: list[dict], path: Path, device,
+                       align_targets: bool = False) -> None:
+    """Rows: input | model output | ground truth (as trained on), from the EMA weights."""
     from renderer.image_io import write_image
     model, _ = load_model(kind, mc.to_dict(), ema, device)
     rows = []
@@ -482,6 +496,5 @@ def write_sample_sheet(kind: str, mc, ema: dict, units: list[dict], path: Path, 
         else:
             from .sampling import sample
             out = sample(model, u["x"], samples=1, steps=20, guidance=1.5, seed=0)[0]
-            target = u["x0"] if kind == "texture" else u["print_on_black"]
-            rows.append(np.concatenate([u["x"], out, target], axis=1))
+            rows.append(np.concatenate([u["x"], out, sheet_target(kind, u, align_targets)], axis=1))
     write_image(path, np.concatenate(rows, axis=0))
