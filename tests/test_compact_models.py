@@ -417,10 +417,10 @@ def test_print_targets_warped_into_the_crops_frame_overlap_the_print_in_the_crop
     batch = make_batch("print", units, np.random.default_rng(0), align_targets=True)
     assert batch["target"].shape == (4, 3, 256, 256)
     # the sample sheet of such a run shows the target it trains on, not the upright one
-    from inference.compact.training import sheet_target
-    assert np.array_equal(sheet_target("print", units[1], align_targets=True),
+    from inference.compact.training import print_target
+    assert np.array_equal(print_target(units[1], align_targets=True),
                           print_in_crop_frame(units[1]["print_on_black"], units[1]["meta"], (256, 256)))
-    assert sheet_target("print", units[1]) is units[1]["print_on_black"]
+    assert print_target(units[1]) is units[1]["print_on_black"]
     del units[0]["meta"]["print_affine_target_to_crop"]
     with pytest.raises(ValueError, match="target-to-crop map"):
         make_batch("print", units[:1], np.random.default_rng(0), align_targets=True)

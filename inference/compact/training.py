@@ -98,6 +98,15 @@ def _tensor(images: list[np.ndarray]) -> torch.Tensor:
     return torch.from_numpy(a.transpose(0, 3, 1, 2))
 
 
+def print_target(unit: dict, align_targets: bool = False) -> np.ndarray:
+    """A print pair's training target (and what its sample sheet shows): the print on black, in the crop's
+    frame with --align-targets."""
+    if not align_targets:
+        return unit["print_on_black"]
+    from ..print_registration import print_in_crop_frame
+    return print_in_crop_frame(unit["print_on_black"], unit["meta"], unit["x"].shape[:2])
+
+
 def make_batch(kind: str, units: list[dict], rng: np.random.Generator,
                align_targets: bool = False, base_cache=None) -> dict[str, torch.Tensor]:
     """base_cache: an analytic_base.BaseCache for residual-on-analytic models; the base is computed on the
@@ -105,9 +114,7 @@ def make_batch(kind: str, units: list[dict], rng: np.random.Generator,
     if base_cache is not None:
         units = [{**u, "base": base_cache(u["key"], u["x"])} for u in units]
     if kind == "print" and align_targets:
-        from ..print_registration import print_in_crop_frame
-        units = [{**u, "print_on_black": print_in_crop_frame(u["print_on_black"], u["meta"], u["x"].shape[:2])}
-                 for u in units]
+        units = [{**u, "print_on_black": print_target(u, align_targets)} for u in units]
     flipped = [_flip_maps(u, bool(rng.random() < 0.5), bool(rng.random() < 0.5)) for u in units]
     extra = {"base": _tensor([u["base"] for u in flipped])} if base_cache is not None else {}
     if kind == "texture":
@@ -468,17 +475,6 @@ def load_model(kind: str, model_dict: dict, state: dict, device="cpu"):
     return model.to(device).eval(), mc
 
 
-def sheet_target(kind: str, unit: dict, align_targets: bool = False) -> np.ndarray:
-    """The ground truth a sample sheet shows: what the run trains on (a print in the crop's frame with
-    --align-targets; a texture's flat tile as it is, since its phase is arbitrary)."""
-    if kind == "texture":
-        return unit["x0"]
-    if align_targets:
-        from ..print_registration import print_in_crop_frame
-        return print_in_crop_frame(unit["print_on_black"], unit["meta"], unit["x"].shape[:2])
-    return unit["print_on_black"]
-
-
 def write_sample_sheet(kind: str, mc, ema: dict, units: list[dict], path: Path, device,
                        align_targets: bool = False) -> None:
     """Rows: input | model output | ground truth (as trained on), from the EMA weights."""
@@ -496,5 +492,6 @@ def write_sample_sheet(kind: str, mc, ema: dict, units: list[dict], path: Path, 
         else:
             from .sampling import sample
             out = sample(model, u["x"], samples=1, steps=20, guidance=1.5, seed=0)[0]
-            rows.append(np.concatenate([u["x"], out, sheet_target(kind, u, align_targets)], axis=1))
+            target = u["x0"] if kind == "texture" else print_target(u, align_targets)
+            rows.append(np.concatenate([u["x"], out, target], axis=1))
     write_image(path, np.concatenate(rows, axis=0))

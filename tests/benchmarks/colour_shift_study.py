@@ -46,10 +46,12 @@ def main() -> None:
     print(f"mean shift regressed on {len(X)} training pairs: R² {r2:.3f}, mean |shift| {np.abs(Y).mean():.3f}")
 
     scores: dict[str, list] = {}
+    means = []
     for r in itertools.islice(iter_pairs(args.test), args.skip, args.skip + args.pairs):
         x0 = r.target["x0"]
         tile = analytic_base(r.x, "texture", 256)
         truth = x0.reshape(-1, 3).mean(0) - tile.reshape(-1, 3).mean(0)
+        means.append([x0.mean(), r.x.mean(), tile.mean()])
         outputs = {"identity": r.x, "analytic": tile,
                    "analytic + x0's mean shift (oracle)": np.clip(tile + truth, 0, 1),
                    "analytic + regressed mean shift": np.clip(tile + features(r.x, tile) @ W, 0, 1)}
@@ -58,7 +60,8 @@ def main() -> None:
             scores.setdefault(name, []).append([metrics.ssim(out, x0), metrics.ms_ssim(out, x0), metrics.flip(x0, out),
                                                 metrics.ssim(aligned, x0), metrics.ms_ssim(aligned, x0),
                                                 metrics.flip(x0, aligned)])
-    print(f"\npairs {args.skip}-{args.skip + args.pairs} of {args.test}\n")
+    print(f"\npairs {args.skip}-{args.skip + args.pairs} of {args.test}; mean sRGB of x0, the crop, the analytic "
+          f"tile: " + ", ".join(f"{m:.3f}" for m in np.mean(means, 0)) + "\n")
     print("| output | SSIM ↑ | MS-SSIM ↑ | FLIP ↓ | aligned SSIM ↑ | aligned MS-SSIM ↑ | aligned FLIP ↓ |")
     print("|---|---|---|---|---|---|---|")
     for name, v in scores.items():
