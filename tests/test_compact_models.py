@@ -481,3 +481,55 @@ def test_low_band_space_keeps_the_bases_detail_and_wraps(pairs, tmp_path):
                                                          guidance=1.0, progress=lambda *a: None,
                                                          cancel=CancelToken())
     assert out[0].shape == (256, 256, 3) and details["base"] == "analytic"
+
+
+def test_base_at_the_crops_extent_repeats_the_analytic_tile(pairs, tmp_path):
+    """base_extent='crop': the analytic tile repeated the whole number of times closest to the crop's extent
+    (a tile of half the crop twice, of a quarter four times, never zero times), so the base shows the
+    pattern at the crop's scale; it still tiles, its tile_fraction is the repeated tile's, an untrained
+    model samples it exactly, the model refuses it where there is no analytic texture tile, and the backend
+    serves it and reports the extent."""
+    from inference.compact.analytic_base import analytic_base, analytic_base_and_details, repeats_to_cover
+    from inference.compact.denoiser import ConditionalDenoiser, DenoiserConfig
+    from inference.compact.sampling import sample
+    from inference.evaluation.metrics import seam_ratio
+    from inference.synth.shards import iter_pairs
+    assert repeats_to_cover((0.5, 0.26)) == (2, 4)
+    assert repeats_to_cover((0.74, 1.3)) == (1, 1) and repeats_to_cover((0.3, 0.9)) == (3, 1)
+    crops = [r.x for r in iter_pairs(pairs, limit=4)]
+    repeated = 0
+    for crop in crops:
+        tile, details = analytic_base_and_details(crop, "texture", 256)
+        base, extent = analytic_base_and_details(crop, "texture", 256, "crop")
+        nx, ny = extent["repeats"]
+        assert (nx, ny) == repeats_to_cover(details["tile_fraction"])
+        assert np.allclose(extent["tile_fraction"], [nx * details["tile_fraction"][0],
+                                                     ny * details["tile_fraction"][1]])
+        assert base.shape == (256, 256, 3) and seam_ratio(base) < 1.5
+        if (nx, ny) == (1, 1):
+            assert np.abs(base - tile).max() < 1e-5
+        else:
+            repeated += 1      # one period of the base is the tile at 1/n of the size
+            assert not np.allclose(base, tile, atol=1e-2)
+            assert np.abs(np.roll(base, (256 // ny, 256 // nx), axis=(0, 1)) - base).mean() < 0.03
+    assert repeated >= 1
+    with pytest.raises(ValueError, match="extent"):
+        analytic_base(crops[0], "texture", 256, "garment")
+    with pytest.raises(ValueError, match="base_extent"):
+        ConditionalDenoiser(DenoiserConfig(kind="print", residual="analytic", base_extent="crop"))
+    with pytest.raises(ValueError, match="base_extent"):
+        ConditionalDenoiser(DenoiserConfig(residual="periodic", base_extent="crop"))
+    crop = crops[0]
+    cfg = DenoiserConfig(kind="texture", block_out_channels=(32, 32, 32), residual="analytic",
+                         process="residual_shift", space="low_band", shift_steps=8, base_extent="crop")
+    out = sample(ConditionalDenoiser(cfg).eval(), crop, samples=1, steps=8, guidance=1.0, seed=1)
+    assert np.abs(out[0] - analytic_base(crop, "texture", 256, "crop")).max() < 1e-4
+    _train(pairs, tmp_path / "extent", 2, model={**TINY, "residual": "analytic", "process": "residual_shift",
+                                                 "space": "low_band", "shift_steps": 8, "base_extent": "crop"})
+    from inference.backends.compact import CompactBackend
+    from inference.extraction import CancelToken
+    out, details = CompactBackend(tmp_path / "extent").flatten(crop, kind="texture", samples=1, seed=0, steps=8,
+                                                             guidance=1.0, progress=lambda *a: None,
+                                                             cancel=CancelToken())
+    expected = analytic_base_and_details(crop, "texture", 256, "crop")[1]["tile_fraction"]
+    assert out[0].shape == (256, 256, 3) and np.allclose(details["tile_fraction"], expected)

@@ -104,7 +104,7 @@ class CompactBackend:
         base, fraction, method = None, (1.0, 1.0), None
         if config.residual == "analytic":     # it corrects the analytic result and keeps that tile's extent
             from ..compact.analytic_base import analytic_base_and_details
-            base, analytic = analytic_base_and_details(x, kind, size)
+            base, analytic = analytic_base_and_details(x, kind, size, config.base_extent)
             fraction, method = analytic.get("tile_fraction", fraction), analytic.get("method")
         out = sample(model, x, samples=samples, steps=steps, guidance=guidance, seed=seed, progress=progress,
                      cancel=cancel, autocast=self.device == "cpu", start=start, analytic=base)

@@ -25,15 +25,33 @@ from __future__ import annotations
 import numpy as np
 
 
-def analytic_base(crop: np.ndarray, kind: str, size: int) -> np.ndarray:
+EXTENTS = ("tile", "crop")
+
+
+def analytic_base(crop: np.ndarray, kind: str, size: int, extent: str = "tile") -> np.ndarray:
     """size x size x 3 float32 in [0, 1]: the analytic backend's first candidate for the crop at the model's
     size (a texture tile resized with wrap-around filtering, so it still tiles)."""
-    return analytic_base_and_details(crop, kind, size)[0]
+    return analytic_base_and_details(crop, kind, size, extent)[0]
 
 
-def analytic_base_and_details(crop: np.ndarray, kind: str, size: int) -> tuple[np.ndarray, dict]:
+def repeats_to_cover(tile_fraction) -> tuple[int, int]:
+    """(nx, ny): whole repeats of a tile covering tile_fraction of the crop that come closest to the crop."""
+    return tuple(max(1, int(round(1.0 / max(float(f), 1e-6)))) for f in tile_fraction)
+
+
+def analytic_base_and_details(crop: np.ndarray, kind: str, size: int,
+                              extent: str = "tile") -> tuple[np.ndarray, dict]:
     """The base and the analytic backend's details for it: a model that corrects the analytic tile keeps its
-    layout, so the tile's extent in the crop (tile_fraction, which the tile-size estimate needs) carries over."""
+    layout, so the tile's extent in the crop (tile_fraction, which the tile-size estimate needs) carries over.
+
+    extent 'crop' (textures): the tile repeated the whole number of times that comes closest to the crop's
+    extent, then resized to size. The analytic tile is often a few lattice cells, a quarter to three quarters
+    of the crop (first 128 test pairs: median 0.49), so at 'tile' the base shows the pattern magnified about
+    twice against a target that spans about one crop, and a target rolled into register with it
+    (--align-targets) still disagrees everywhere but at one point; at 'crop' the scales agree to within
+    the rounding. tile_fraction then becomes the repeated tile's."""
+    if extent not in EXTENTS:
+        raise ValueError(f"extent must be one of {EXTENTS}, not '{extent}'")
     import cv2
     from ..backends.analytic import AnalyticBackend
     from ..lattice import resize_periodic
@@ -42,6 +60,11 @@ def analytic_base_and_details(crop: np.ndarray, kind: str, size: int) -> tuple[n
         x = cv2.resize(x, (size, size), interpolation=cv2.INTER_AREA if max(x.shape[:2]) > size else cv2.INTER_CUBIC)
     candidates, details = AnalyticBackend().flatten(x, kind=kind, samples=1, seed=0)
     out = np.asarray(candidates[0], np.float32)[:, :, :3]
+    if kind == "texture" and extent == "crop":
+        nx, ny = repeats_to_cover(details["tile_fraction"])
+        out = np.tile(out, (ny, nx, 1))
+        details = {**details, "tile_fraction": [float(nx * details["tile_fraction"][0]),
+                                                float(ny * details["tile_fraction"][1])], "repeats": [nx, ny]}
     if out.shape[:2] != (size, size):
         out = resize_periodic(out, (size, size)) if kind == "texture" else cv2.resize(out, (size, size),
                                                                                    interpolation=cv2.INTER_AREA)
@@ -51,14 +74,14 @@ def analytic_base_and_details(crop: np.ndarray, kind: str, size: int) -> tuple[n
 class BaseCache:
     """Analytic bases of training pairs by pair key, as float16 (a 256² base is 384 KB): 7000 pairs ≈ 2.7 GB."""
 
-    def __init__(self, kind: str, size: int):
-        self.kind, self.size = kind, int(size)
+    def __init__(self, kind: str, size: int, extent: str = "tile"):
+        self.kind, self.size, self.extent = kind, int(size), extent
         self._bases: dict[str, np.ndarray] = {}
 
     def __call__(self, key: str, crop: np.ndarray) -> np.ndarray:
         base = self._bases.get(key)
         if base is None:
-            base = analytic_base(crop, self.kind, self.size).astype(np.float16)
+            base = analytic_base(crop, self.kind, self.size, self.extent).astype(np.float16)
             self._bases[key] = base
         return base.astype(np.float32)
 

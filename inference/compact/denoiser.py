@@ -72,6 +72,10 @@ class DenoiserConfig:
     # to this many cycles per image (0: all of it). A correction at the pattern's own scale is what a
     # target out of register with the base teaches (ghosts of the pattern); colour and shading are smooth.
     low_band_cutoff: int = 0
+    # With residual 'analytic', textures: 'tile' bases on the analytic tile as it is (often a few lattice
+    # cells, shown magnified at the model's size); 'crop' on it repeated to about the crop's extent, the
+    # scale of the crop and of its target (analytic_base.py).
+    base_extent: str = "tile"
 
     @property
     def cell_channels(self) -> int:
@@ -143,6 +147,11 @@ class ConditionalDenoiser(nn.Module):
             raise ValueError("space 'low_band' keeps the analytic base's high band: it needs residual 'analytic'")
         if config.low_band_cutoff and (config.space != "low_band" or config.kind != "texture"):
             raise ValueError("low_band_cutoff is for texture models in space 'low_band' (a periodic correction)")
+        if config.base_extent not in ("tile", "crop"):
+            raise ValueError(f"base_extent must be 'tile' or 'crop', not '{config.base_extent}'")
+        if config.base_extent == "crop" and (config.residual != "analytic" or config.kind != "texture"):
+            raise ValueError("base_extent 'crop' repeats the analytic texture tile: it needs residual 'analytic' "
+                             "and kind 'texture'")
         if config.process == "residual_shift" and config.residual == "none":
             raise ValueError("process 'residual_shift' ends at the residual's base: it needs a residual "
                              "('periodic' or 'analytic')")

@@ -95,7 +95,7 @@ def _condition(model: ConditionalDenoiser, crop: np.ndarray, samples: int, guide
     base = None
     if cfg.residual == "analytic":
         from .analytic_base import analytic_base
-        base = encoded(analytic_base(crop, cfg.kind, cfg.image_size) if analytic is None else analytic)
+        base = encoded(analytic_base(crop, cfg.kind, cfg.image_size, cfg.base_extent) if analytic is None else analytic)
     c = model.condition(encoded(crop), base).repeat(samples, 1, 1, 1)
     if not guided:
         return c, c

@@ -365,7 +365,7 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
     base_cache = None
     if cfg.kind != "pbr" and mc.residual == "analytic":
         from .analytic_base import BaseCache
-        base_cache = BaseCache(cfg.kind, mc.image_size)
+        base_cache = BaseCache(cfg.kind, mc.image_size, mc.base_extent)
     preview = _preview_units(data, cfg.kind)
     params = parameter_count(model)
     if rank == 0 and start_step == 0:
