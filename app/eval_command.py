@@ -26,6 +26,9 @@ def add_parser(sub) -> None:
     p.add_argument("--guidance", type=float, default=1.5, help="image guidance of the diffusion backends "
                                                               "(1.5: the released recipe; 1 turns it off)")
     p.add_argument("--no-ps", action="store_true", help="skip the (slow) Portilla-Simoncelli distance")
+    p.add_argument("--at-tile-extent", action="store_true",
+                   help="show each texture at the extent its tile covers in the crop (as the garment shows it) "
+                        "instead of resized to the pair size")
     p.add_argument("--json", help="also write the scores to this JSON file")
     p.set_defaults(run=run)
 
@@ -42,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     if args.checkpoint:
         options["checkpoint"] = args.checkpoint
     report = evaluate(args.data, backends, pbr, limit=args.limit, skip=args.skip, with_ps=not args.no_ps,
-                      options=options)
+                      options=options, at_extent=args.at_tile_extent)
     print(report.markdown())
     if args.json:
         path = Path(args.json)

@@ -69,6 +69,33 @@ def test_harness_tables_on_a_tiny_test_split(tmp_path):
         evaluate(tmp_path, ("identity",), (), skip=4, limit=4, show_progress=False)
 
 
+def test_textures_can_be_scored_at_their_tiles_extent(tmp_path):
+    """--at-tile-extent: a tile covering (fx, fy) of the crop is resized to that fraction of the pair size and
+    repeated over the frame from its origin (what the garment shows over the crop's extent); a tile of the
+    whole crop is scored as before; the seam ratio stays the tile's own, and the report says which it is."""
+    from inference.evaluation.harness import at_extent_image, evaluate
+    from inference.synth.builder import build
+    tile = np.random.default_rng(0).random((64, 64, 3)).astype(np.float32)
+    shown = at_extent_image(tile, (0.5, 0.25), 128)
+    assert shown.shape == (128, 128, 3)
+    from inference.lattice import resize_periodic
+    assert np.allclose(shown[:32, :64], np.clip(resize_periodic(tile, (32, 64)), 0, 1), atol=1e-5)
+    assert np.array_equal(shown[:32, :64], shown[32:64, 64:])
+    assert np.array_equal(shown[:, :64], np.tile(shown[:32, :64], (4, 1, 1)))
+    assert np.allclose(at_extent_image(tile, (1.0, 1.0), 64), tile, atol=1e-5)
+    wide = at_extent_image(tile, (1.5, 0.7), 64)          # a tile wider than the crop: its first 2/3 shows
+    assert wide.shape == (64, 64, 3)
+    build(tmp_path, pairs=3, kind="texture", split="test", workers=1, seed=0, data_root=SHARED,
+          pairs_per_shard=3, show_progress=False, contact_sheet=False)
+    plain = evaluate(tmp_path, ("identity", "analytic"), (), with_ps=False, show_progress=False)
+    extent = evaluate(tmp_path, ("identity", "analytic"), (), with_ps=False, show_progress=False, at_extent=True)
+    assert extent.at_extent and not plain.at_extent and "--at-tile-extent" in extent.markdown()
+    assert extent.to_dict()["at_tile_extent"] is True
+    assert np.allclose(extent.flatten[0].values["ssim"], plain.flatten[0].values["ssim"], atol=1e-5)
+    assert extent.flatten[1].values["seam"] == plain.flatten[1].values["seam"]
+    assert extent.flatten[1].values["ssim"] != plain.flatten[1].values["ssim"]   # its tiles cover part of the crop
+
+
 def test_print_tables_score_in_the_crops_frame_too(tmp_path):
     """Print pairs that carry their target-to-crop map get in-frame columns; the analytic print, which is
     cut out where the crop has it and never rectified, scores far better there than against the upright

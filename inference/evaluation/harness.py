@@ -9,6 +9,13 @@ Textures are scored twice: as they come, and rolled (wrap-around) to the phase t
 random shift of itself and rank the flat mean colour above it; the aligned ones do not. Prints from pairs
 that record their target-to-crop map are also scored against the print warped to where the crop shows it
 ("in-frame", print_registration.py): neither the analytic backend nor the compact model rectifies a print.
+With at_extent (`eval --at-tile-extent`), each texture is instead shown at the extent its backend says its
+tile covers in the crop (details["tile_fraction"]; the baselines span the crop): resized to that fraction of
+the pair size and repeated over the frame, as the app tiles it on the garment. x0 is one tile and the crop
+about one tile wide, so this compares like with like; resizing every output to the pair size instead
+magnifies a tile of a few lattice cells (the analytic tile: a median 0.49 of the crop on the first 128 test
+pairs) about twice, which blurs it, and blur is what unaligned pixel metrics reward. The wrap-seam ratio is
+always the tile's own.
 PBR: each estimator gets the flat ground truth x0 (as the paper evaluates its PBR stage) and its maps are
 compared with the true albedo, normal and roughness. `flat prior` (albedo = x0, flat normal, roughness
 0.708) is the floor there.
@@ -57,9 +64,12 @@ class EvaluationReport:
     pairs: int
     flatten: list[BackendScores]
     pbr: list[BackendScores]
+    at_extent: bool = False          # textures shown at their tile's extent in the crop, not resized to the pair
 
     def markdown(self) -> str:
-        lines = [f"Evaluated on {self.pairs} {self.kind} pairs from `{self.data}` (mean, std in brackets).", ""]
+        shown = (" Each texture is shown at the extent its tile covers in the crop (--at-tile-extent)."
+                 if self.at_extent else "")
+        lines = [f"Evaluated on {self.pairs} {self.kind} pairs from `{self.data}` (mean, std in brackets).{shown}", ""]
         seam = self.kind == "texture"
         framed = not seam and any("ssim_aligned" in s.values for s in self.flatten)
         head = ["method", "SSIM ↑", "MS-SSIM ↑", "FLIP ↓"] + \
@@ -86,7 +96,8 @@ class EvaluationReport:
         def table(rows):
             return {s.name: {k: {"mean": s.mean(k), "std": s.std(k), "n": len(v)} for k, v in s.values.items()}
                     for s in rows}
-        return {"data": self.data, "kind": self.kind, "pairs": self.pairs, "flatten": table(self.flatten),
+        return {"data": self.data, "kind": self.kind, "pairs": self.pairs, "at_tile_extent": self.at_extent,
+                "flatten": table(self.flatten),
                 "pbr": table(self.pbr)}
 
 
@@ -111,23 +122,39 @@ def _to_size(image: np.ndarray, size: int, periodic: bool = True) -> np.ndarray:
 BASELINES = ("identity", "periodic", "mean-colour")
 
 
+def at_extent_image(tile: np.ndarray, fraction, size: int) -> np.ndarray:
+    """size x size: a texture tile covering fraction (fx, fy) of the crop, shown over a frame that spans the
+    crop: resized (periodically) to fraction of size and repeated from the frame's origin."""
+    fx, fy = (float(f) for f in fraction)
+    th, tw = max(4, int(round(size * fy))), max(4, int(round(size * fx)))
+    from ..lattice import resize_periodic
+    t = np.clip(resize_periodic(tile.astype(np.float32), (th, tw)), 0, 1)
+    reps = (-(-size // th), -(-size // tw), 1)
+    return np.ascontiguousarray(np.tile(t, reps)[:size, :size], dtype=np.float32)
+
+
 def _flatten(name: str, x: np.ndarray, kind: str, options: dict) -> np.ndarray:
+    return _flatten_with_extent(name, x, kind, options)[0]
+
+
+def _flatten_with_extent(name: str, x: np.ndarray, kind: str, options: dict) -> tuple[np.ndarray, tuple]:
     """A backend's first candidate, or a baseline: the crop itself, its periodic component (the base the
     compact normaliser's residual starts from) or its mean colour everywhere (what phase-blind pixel
     metrics favour)."""
+    whole = (1.0, 1.0)
     if name == "identity":
-        return x
+        return x, whole
     if name == "periodic":
         from ..tileability import periodic_smooth
-        return np.clip(periodic_smooth(x)[0], 0.0, 1.0).astype(np.float32)
+        return np.clip(periodic_smooth(x)[0], 0.0, 1.0).astype(np.float32), whole
     if name == "mean-colour":
-        return np.broadcast_to(x.reshape(-1, x.shape[-1]).mean(axis=0), x.shape).astype(np.float32)
+        return np.broadcast_to(x.reshape(-1, x.shape[-1]).mean(axis=0), x.shape).astype(np.float32), whole
     from ..pipeline import get_backend
     opts = ExtractOptions(backend=name, kind=kind, samples=1, **options)
     backend = get_backend(opts)
-    candidates, _ = backend.flatten(x, kind=kind, samples=1, seed=opts.seed, steps=opts.steps,
-                                    guidance=opts.guidance, progress=no_progress, cancel=CancelToken())
-    return candidates[0]
+    candidates, details = backend.flatten(x, kind=kind, samples=1, seed=opts.seed, steps=opts.steps,
+                                          guidance=opts.guidance, progress=no_progress, cancel=CancelToken())
+    return candidates[0], tuple(details.get("tile_fraction") or whole)
 
 
 def _estimate_pbr(name: str, flat: np.ndarray, options: dict):
@@ -150,8 +177,9 @@ def _estimate_pbr(name: str, flat: np.ndarray, options: dict):
 
 def evaluate(data: str | Path, backends=("identity", "analytic"), pbr_estimators=("flat prior", "analytic"),
              limit: int | None = None, with_ps: bool = True, options: dict | None = None,
-             show_progress: bool = True, skip: int = 0) -> EvaluationReport:
-    """Pairs [skip, limit) of the split (all of them by default)."""
+             show_progress: bool = True, skip: int = 0, at_extent: bool = False) -> EvaluationReport:
+    """Pairs [skip, limit) of the split (all of them by default); at_extent: textures at their tile's extent
+    (see the module docstring)."""
     index = read_index(data)
     if index is None:
         raise ValueError(f"{data}: no index.json (build a test split with `fabricdiffusion synth --split test`)")
@@ -178,8 +206,13 @@ def evaluate(data: str | Path, backends=("identity", "analytic"), pbr_estimators
         outputs = []
         for scores in flatten:
             t = time.perf_counter()
-            out = _to_size(_flatten(scores.name, record.x, kind, options), size, periodic=kind == "texture")
+            result, fraction = _flatten_with_extent(scores.name, record.x, kind, options)
+            out = _to_size(result, size, periodic=kind == "texture")
             scores.add("seconds", time.perf_counter() - t)
+            if kind == "texture":
+                scores.add("seam", metrics.seam_ratio(out))
+                if at_extent:
+                    out = at_extent_image(result, fraction, size)
             scores.add("ssim", metrics.ssim(out, reference))
             scores.add("ms_ssim", metrics.ms_ssim(out, reference))
             scores.add("flip", metrics.flip(reference, out))
@@ -188,7 +221,6 @@ def evaluate(data: str | Path, backends=("identity", "analytic"), pbr_estimators
                 scores.add("ssim_aligned", metrics.ssim(aligned, reference))
                 scores.add("ms_ssim_aligned", metrics.ms_ssim(aligned, reference))
                 scores.add("flip_aligned", metrics.flip(reference, aligned))
-                scores.add("seam", metrics.seam_ratio(out))
             elif AFFINE_KEY in record.meta:           # prints: also against the print where the crop has it
                 framed = print_in_crop_frame(reference, record.meta, (size, size))
                 scores.add("ssim_aligned", metrics.ssim(out, framed))
@@ -217,4 +249,4 @@ def evaluate(data: str | Path, backends=("identity", "analytic"), pbr_estimators
             progress.update(done)
     if progress:
         progress.close()
-    return EvaluationReport(str(data), kind, done, flatten, pbr)
+    return EvaluationReport(str(data), kind, done, flatten, pbr, at_extent=bool(at_extent and kind == "texture"))
