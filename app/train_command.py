@@ -21,6 +21,8 @@ def add_parser(sub) -> None:
     p.add_argument("--max-minutes", type=float, help="stop and checkpoint after this much wall time")
     p.add_argument("--checkpoint-every", type=int, default=100)
     p.add_argument("--sample-every", type=int, default=250)
+    p.add_argument("--sample-guidance", type=float, default=1.5,
+                   help="image guidance of the sample sheets (1.5: the released recipe; 1: off)")
     p.add_argument("--log-every", type=int, default=10)
     p.add_argument("--no-bf16", action="store_true", help="train in fp32")
     p.add_argument("--init-from", help="start from another run's weights (folder or .safetensors), e.g. the "
@@ -60,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--model is not valid JSON ({exc})")
     cfg = TrainConfig(kind=args.kind, steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
                       max_minutes=args.max_minutes, checkpoint_every=args.checkpoint_every,
-                      sample_every=args.sample_every, log_every=args.log_every, bf16=not args.no_bf16,
+                      sample_every=args.sample_every, sample_guidance=args.sample_guidance,
+                      log_every=args.log_every, bf16=not args.no_bf16,
                       model=model, init_from=args.init_from,
                       align_targets=args.align_targets)
     result = train(cfg, args.data, args.out, resume=args.resume, print_fn=lambda m: print(m, flush=True))

@@ -533,3 +533,21 @@ def test_base_at_the_crops_extent_repeats_the_analytic_tile(pairs, tmp_path):
                                                              cancel=CancelToken())
     expected = analytic_base_and_details(crop, "texture", 256, "crop")[1]["tile_fraction"]
     assert out[0].shape == (256, 256, 3) and np.allclose(details["tile_fraction"], expected)
+
+
+def test_sample_sheets_are_drawn_at_the_configured_guidance(pairs, tmp_path, monkeypatch):
+    """sample_guidance (train --sample-guidance) reaches the sheets' sampler, and the sheet is written."""
+    from inference.compact import sampling
+    from inference.compact.training import TrainConfig, train
+    seen = []
+    real = sampling.sample
+
+    def recording(*args, **kwargs):
+        seen.append(kwargs["guidance"])
+        return real(*args, **{**kwargs, "steps": 2})
+    monkeypatch.setattr(sampling, "sample", recording)
+    cfg = TrainConfig(kind="texture", steps=1, batch_size=2, warmup_steps=1, log_every=1, checkpoint_every=1,
+                      sample_every=1, sample_guidance=1.0, model=TINY, threads=2)
+    train(cfg, pairs, tmp_path / "run", print_fn=lambda m: None)
+    assert seen and set(seen) == {1.0}
+    assert (tmp_path / "run" / "samples" / "step_000001.png").is_file()

@@ -51,6 +51,7 @@ class TrainConfig:
     log_every: int = 10
     checkpoint_every: int = 100
     sample_every: int = 250
+    sample_guidance: float = 1.5      # the sample sheets' image guidance (1.5: the released recipe; 1: off)
     max_minutes: float | None = None  # stop (and checkpoint) after this much wall time
     threads: int | None = None        # torch CPU threads (default: all cores / processes)
     init_from: str | None = None      # start from another run's EMA weights of the same shapes (fine-tuning)
@@ -337,7 +338,8 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
     start_step, elapsed_before = 0, 0.0
     if resume and checkpoint_path.exists():
         state = torch.load(checkpoint_path, map_location=device, weights_only=False)
-        may_change = ("steps", "max_minutes", "log_every", "checkpoint_every", "sample_every", "threads")
+        may_change = ("steps", "max_minutes", "log_every", "checkpoint_every", "sample_every", "sample_guidance",
+                      "threads")
         saved = {k: v for k, v in state["config"].items() if k not in may_change}
         now = {k: v for k, v in asdict(cfg).items() if k not in may_change}
         if saved != now:
@@ -438,7 +440,7 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
                 save(done)
             if rank == 0 and cfg.sample_every and done % cfg.sample_every == 0:
                 write_sample_sheet(cfg.kind, mc, ema, preview, run / "samples" / f"step_{done:06d}.png", device,
-                                   cfg.align_targets)
+                                   cfg.align_targets, cfg.sample_guidance)
     finally:
         if log:
             log.close()
@@ -447,7 +449,7 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
         save(final_step)
     if rank == 0 and cfg.sample_every and final_step % cfg.sample_every:
         write_sample_sheet(cfg.kind, mc, ema, preview, run / "samples" / f"step_{final_step:06d}.png", device,
-                           cfg.align_targets)
+                           cfg.align_targets, cfg.sample_guidance)
     if distributed:
         import torch.distributed as dist
         dist.barrier()
@@ -476,8 +478,9 @@ def load_model(kind: str, model_dict: dict, state: dict, device="cpu"):
 
 
 def write_sample_sheet(kind: str, mc, ema: dict, units: list[dict], path: Path, device,
-                       align_targets: bool = False) -> None:
-    """Rows: input | model output | ground truth (as trained on), from the EMA weights."""
+                       align_targets: bool = False, guidance: float = 1.5) -> None:
+    """Rows: input | model output (20 steps at this guidance) | ground truth (as trained on), from the EMA
+    weights."""
     from renderer.image_io import write_image
     model, _ = load_model(kind, mc.to_dict(), ema, device)
     rows = []
@@ -491,7 +494,7 @@ def write_sample_sheet(kind: str, mc, ema: dict, units: list[dict], path: Path, 
             rows.append(np.concatenate([u["x0"], *pred, *truth], axis=1))
         else:
             from .sampling import sample
-            out = sample(model, u["x"], samples=1, steps=20, guidance=1.5, seed=0)[0]
+            out = sample(model, u["x"], samples=1, steps=20, guidance=guidance, seed=0)[0]
             target = u["x0"] if kind == "texture" else print_target(u, align_targets)
             rows.append(np.concatenate([u["x"], out, target], axis=1))
     write_image(path, np.concatenate(rows, axis=0))
