@@ -107,5 +107,5 @@ def test_print_tables_score_in_the_crops_frame_too(tmp_path):
     report = evaluate(tmp_path, ("identity", "analytic"), (), with_ps=False, show_progress=False)
     assert "in-frame SSIM" in report.markdown() and "aligned SSIM" not in report.markdown()
     analytic = report.flatten[1]
-    assert len(analytic.values["ssim_aligned"]) == 3
-    assert analytic.mean("ssim_aligned") > analytic.mean("ssim") + 0.05
+    assert len(analytic.values["ssim_in_frame"]) == 3 and "ssim_aligned" not in analytic.values
+    assert analytic.mean("ssim_in_frame") > analytic.mean("ssim") + 0.05

@@ -37,6 +37,7 @@ from . import metrics
 
 TEXTURE_METRICS = ("ssim", "ms_ssim", "flip", "seam", "ps", "seconds")
 ALIGNED_METRICS = ("ssim_aligned", "ms_ssim_aligned", "flip_aligned")    # textures: after the best cyclic shift
+IN_FRAME_METRICS = ("ssim_in_frame", "ms_ssim_in_frame", "flip_in_frame")   # prints: against the print in frame
 PBR_MAPS = ("albedo", "normal", "roughness")
 
 
@@ -69,9 +70,10 @@ class EvaluationReport:
     def markdown(self) -> str:
         shown = (" Each texture is shown at the extent its tile covers in the crop (--at-tile-extent)."
                  if self.at_extent else "")
-        lines = [f"Evaluated on {self.pairs} {self.kind} pairs from `{self.data}` (mean, std in brackets).{shown}", ""]
+        lines = [f"Evaluated on {self.pairs} {self.kind} pairs from `{self.data}` (mean, std in brackets).{shown}",
+                 ""]
         seam = self.kind == "texture"
-        framed = not seam and any("ssim_aligned" in s.values for s in self.flatten)
+        framed = not seam and any("ssim_in_frame" in s.values for s in self.flatten)
         head = ["method", "SSIM ↑", "MS-SSIM ↑", "FLIP ↓"] + \
                (["aligned SSIM ↑", "aligned MS-SSIM ↑", "aligned FLIP ↓", "wrap-seam ratio (→1)"] if seam else []) + \
                (["in-frame SSIM ↑", "in-frame MS-SSIM ↑", "in-frame FLIP ↓"] if framed else []) + \
@@ -79,7 +81,7 @@ class EvaluationReport:
         lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for s in self.flatten:
             keys = ["ssim", "ms_ssim", "flip"] + ([*ALIGNED_METRICS, "seam"] if seam else []) + \
-                   (list(ALIGNED_METRICS) if framed else []) + ["ps", "seconds"]
+                   (list(IN_FRAME_METRICS) if framed else []) + ["ps", "seconds"]
             cells = [s.name] + [_cell(s, k) for k in keys]
             lines.append("| " + " | ".join(cells) + " |")
         if self.pbr:
@@ -223,9 +225,9 @@ def evaluate(data: str | Path, backends=("identity", "analytic"), pbr_estimators
                 scores.add("flip_aligned", metrics.flip(reference, aligned))
             elif AFFINE_KEY in record.meta:           # prints: also against the print where the crop has it
                 framed = print_in_crop_frame(reference, record.meta, (size, size))
-                scores.add("ssim_aligned", metrics.ssim(out, framed))
-                scores.add("ms_ssim_aligned", metrics.ms_ssim(out, framed))
-                scores.add("flip_aligned", metrics.flip(framed, out))
+                scores.add("ssim_in_frame", metrics.ssim(out, framed))
+                scores.add("ms_ssim_in_frame", metrics.ms_ssim(out, framed))
+                scores.add("flip_in_frame", metrics.flip(framed, out))
             outputs.append(out)
         if ps is not None:
             stats = ps.statistics([reference] + outputs)

@@ -8,6 +8,9 @@
         --data out/data/texture_train --limit 6    # a texture model against its own base, on the pairs it trained on
     PYTHONPATH=. .venv/bin/python tests/benchmarks/compact_diagnostics.py per-step --model out/runs/texture_shift \
         --data out/data/texture_train --limit 16   # a residual-shift model's z0 estimate at every step (session 6)
+    PYTHONPATH=. .venv/bin/python tests/benchmarks/compact_diagnostics.py sheet --models out/runs/a,out/runs/b \
+        --data out/data/texture_test --skip 128 --limit 134 --out out/sheet.png --at-tile-extent
+        # rows: crop | analytic | each model (20 steps, guidance 1) | x0, as eval scores them (session 8)
 """
 
 from __future__ import annotations
@@ -165,6 +168,29 @@ def per_step(args) -> None:
             print(line + f"  (z_t itself {mse(schedule.add_noise(z0, base, noise, tt)):.4f})")
 
 
+def sheet(args) -> None:
+    """Outputs side by side as the harness scores them (resized to the pair size, or at their tile's extent
+    with --at-tile-extent): crop | analytic | each model, 20 steps at --guidance | x0."""
+    from inference.evaluation.harness import _flatten_with_extent, _to_size, at_extent_image
+    from inference.synth.shards import iter_pairs
+    from renderer.image_io import write_image
+    names = ["analytic"] + [m for m in args.models.split(",") if m]
+    rows = []
+    for i, r in enumerate(iter_pairs(args.data, limit=args.limit)):
+        if i < args.skip:
+            continue
+        size = r.target["x0"].shape[0]
+        cells = [r.x]
+        for name in names:
+            options = {} if name == "analytic" else {"checkpoint": name, "steps": 20, "guidance": args.guidance}
+            out, fraction = _flatten_with_extent("analytic" if name == "analytic" else "compact", r.x, "texture",
+                                                 options)
+            cells.append(at_extent_image(out, fraction, size) if args.at_tile_extent else _to_size(out, size))
+        rows.append(np.concatenate(cells + [r.target["x0"]], axis=1))
+    write_image(args.out, np.concatenate(rows, axis=0))
+    print(f"{args.out}: {len(rows)} rows; columns crop | " + " | ".join(names) + " | x0")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="what", required=True)
@@ -185,9 +211,18 @@ def main() -> None:
         p.add_argument("--kind", default="texture", choices=("texture", "print"))
         p.add_argument("--skip", type=int, default=0)
         p.add_argument("--limit", type=int, default=6 if name == "texture" else 16)
+    p = sub.add_parser("sheet")
+    p.add_argument("--models", required=True, help="comma list of run or weights folders")
+    p.add_argument("--data", required=True)
+    p.add_argument("--skip", type=int, default=128)
+    p.add_argument("--limit", type=int, default=134)
+    p.add_argument("--guidance", type=float, default=1.0)
+    p.add_argument("--at-tile-extent", action="store_true")
+    p.add_argument("--out", required=True)
     args = parser.parse_args()
     torch.set_num_threads(2)
-    {"albedo-gain": albedo_gain, "pbr": pbr, "texture": texture, "per-step": per_step}[args.what](args)
+    {"albedo-gain": albedo_gain, "pbr": pbr, "texture": texture, "per-step": per_step,
+     "sheet": sheet}[args.what](args)
 
 
 if __name__ == "__main__":
