@@ -551,3 +551,19 @@ def test_sample_sheets_are_drawn_at_the_configured_guidance(pairs, tmp_path, mon
     train(cfg, pairs, tmp_path / "run", print_fn=lambda m: None)
     assert seen and set(seen) == {1.0}
     assert (tmp_path / "run" / "samples" / "step_000001.png").is_file()
+
+
+def test_bf16_autocast_only_where_the_cpu_computes_bf16_natively(pairs, tmp_path):
+    """On a CPU without AVX512-BF16 or AMX, bf16 is emulated and slower than fp32: training and the card say so."""
+    from inference.compact.precision import bf16_is_native
+    flags = set()
+    for line in open("/proc/cpuinfo"):
+        if line.startswith("flags"):
+            flags = set(line.split(":", 1)[1].split())
+            break
+    native = "avx512_bf16" in flags or "amx_tile" in flags or "amx_bf16" in flags
+    assert bf16_is_native("cpu") == native
+    assert bf16_is_native("meta") is False
+    _train(pairs, tmp_path / "run", 1)
+    card = json.loads((tmp_path / "run" / "model_card.json").read_text())
+    assert card["precision"] == ("bf16 autocast" if native else "fp32")

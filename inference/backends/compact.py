@@ -94,6 +94,7 @@ class CompactBackend:
 
     def flatten(self, crop, *, kind, samples, seed, steps, guidance, progress: ProgressFn, cancel: CancelToken):
         import cv2
+        from ..compact.precision import bf16_is_native
         from ..compact.sampling import sample
         model, config, card = load_compact(kind, self.folder, self.device)
         size = config.image_size
@@ -107,7 +108,7 @@ class CompactBackend:
             base, analytic = analytic_base_and_details(x, kind, size, config.base_extent)
             fraction, method = analytic.get("tile_fraction", fraction), analytic.get("method")
         out = sample(model, x, samples=samples, steps=steps, guidance=guidance, seed=seed, progress=progress,
-                     cancel=cancel, autocast=self.device == "cpu", start=start, analytic=base)
+                     cancel=cancel, autocast=bf16_is_native(self.device), start=start, analytic=base)
         return out, {"confidence": None, "model": card.get("weights"), "steps_trained": card.get("steps"),
                      "tile_fraction": tuple(fraction), "device": self.device, "sampling_start": start,
                      "base": config.residual, "analytic_method": method}

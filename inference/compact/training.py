@@ -2,9 +2,9 @@
 
 One loop for the three models. Seeds everything from (seed, step, rank), so the data order, the noise and
 the condition dropout of step s are the same whether a run went straight through or was resumed at s;
-checkpoints are written atomically (temporary file, then rename). Runs on CPU (bf16 autocast, native on
-this CPU) or a GPU unchanged, and scales out with torchrun (DistributedDataParallel; gloo on CPU, NCCL on
-GPU): each process takes its share of every global batch.
+checkpoints are written atomically (temporary file, then rename). Runs on CPU or a GPU unchanged (bf16
+autocast where the hardware has it natively, fp32 elsewhere: precision.py), and scales out with torchrun
+(DistributedDataParallel; gloo on CPU, NCCL on GPU): each process takes its share of every global batch.
 
 The run folder holds config.json, log.jsonl (loss, learning rate, images/s), samples/step_NNNNNN.png,
 checkpoint.pt (model, EMA, optimiser, step) and, at every checkpoint, model.safetensors (EMA weights) with
@@ -30,6 +30,7 @@ from ..tileability import align_cyclic
 from .data_stream import PairStream
 from .denoiser import ConditionalDenoiser, DenoiserConfig, encode, make_scheduler, parameter_count
 from .pbr_net import PBRConfig, PBREstimator
+from .precision import bf16_is_native
 from .residual_shift import ResidualShiftSchedule
 
 KINDS = ("texture", "print", "pbr")
@@ -309,7 +310,7 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     if device.type == "cpu":
         torch.set_num_threads(cfg.threads or max(1, (os.cpu_count() or 2) // world))
-    autocast = cfg.bf16 and (device.type == "cpu" or torch.cuda.is_bf16_supported())
+    autocast = cfg.bf16 and bf16_is_native(device)     # emulated bf16 is slower than fp32
 
     run = Path(out)
     run.mkdir(parents=True, exist_ok=True)
@@ -391,6 +392,7 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
                                   "batch_size": cfg.batch_size, "data": str(data),
                                   "data_units": stream.epoch_length, "wall_time_s": round(elapsed, 1),
                                   "hardware": hardware(), "processes": world, "parameters": params,
+                                  "precision": "bf16 autocast" if autocast else "fp32",
                                   "train": asdict(cfg)})
 
     try:

@@ -20,6 +20,8 @@ import argparse
 import numpy as np
 import torch
 
+from inference.compact.precision import bf16_is_native
+
 
 def targets(data: str, limit: int, skip: int = 0):
     """One record per target (pairs of a scene share it), from pairs [skip, limit)."""
@@ -131,7 +133,7 @@ def texture(args) -> None:
         scores["one-step z0 at t=T"].append(err(model.to_images(one, c)[0].numpy().transpose(1, 2, 0)))
         for g in (1.0, 1.5):
             scores[f"20 steps, guidance {g:g}"].append(err(sample(model, x, samples=1, guidance=g, seed=0,
-                                                                   autocast=True)[0]))
+                                                                   autocast=bf16_is_native("cpu"))[0]))
     print(f"{card.get('steps')} steps; MSE against the target over {args.limit} pairs of {args.data}:")
     for k, v in scores.items():
         print(f"  {k}: {np.mean(v):.4f}")
@@ -163,7 +165,7 @@ def per_step(args) -> None:
             for name, source in (("from z0", z0), ("from the base", base)):
                 zt = schedule.add_noise(source, base, noise, tt)
                 zin, embed = schedule.model_input(zt, tt)
-                with torch.autocast("cpu", dtype=torch.bfloat16):
+                with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16_is_native("cpu")):
                     line += f"  {name} {mse(model(zin, embed, c).float()):.4f}"
             print(line + f"  (z_t itself {mse(schedule.add_noise(z0, base, noise, tt)):.4f})")
 

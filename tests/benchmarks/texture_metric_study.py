@@ -19,6 +19,7 @@ import argparse
 import cv2
 import numpy as np
 
+from inference.compact.precision import bf16_is_native
 from inference.evaluation import metrics
 from inference.evaluation.harness import _flatten, _to_size
 from inference.synth.shards import iter_pairs
@@ -71,7 +72,7 @@ def main() -> None:
             report(name, [scores(_to_size(_flatten(name, x, "texture", {}), x0.shape[0]), x0) for x, x0 in pairs])
         for setting in args.grid.split(","):
             start, guidance = (float(v) for v in setting.split(":"))
-            rows = [scores(sample(model, x, samples=1, guidance=guidance, start=start, autocast=True)[0], x0)
+            rows = [scores(sample(model, x, samples=1, guidance=guidance, start=start, autocast=bf16_is_native("cpu"))[0], x0)
                     for x, x0 in pairs]
             report(f"compact start {start}, guidance {guidance}", rows)
 
