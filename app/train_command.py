@@ -24,7 +24,10 @@ def add_parser(sub) -> None:
     p.add_argument("--sample-guidance", type=float, default=1.5,
                    help="image guidance of the sample sheets (1.5: the released recipe; 1: off)")
     p.add_argument("--log-every", type=int, default=10)
-    p.add_argument("--no-bf16", action="store_true", help="train in fp32")
+    p.add_argument("--no-bf16", action="store_true", help="train in fp32 (it does anyway where bf16 is emulated)")
+    p.add_argument("--no-base-cache", action="store_true",
+                   help="keep the analytic bases of residual-on-analytic models in memory only, not beside "
+                        "the shards (DATA/analytic_bases, about 3 GB per 8000 pairs)")
     p.add_argument("--init-from", help="start from another run's weights (folder or .safetensors), e.g. the "
                                         "print model from the texture normaliser")
     p.add_argument("--align-targets", action="store_true",
@@ -65,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
                       sample_every=args.sample_every, sample_guidance=args.sample_guidance,
                       log_every=args.log_every, bf16=not args.no_bf16,
                       model=model, init_from=args.init_from,
-                      align_targets=args.align_targets)
+                      align_targets=args.align_targets, base_cache_on_disk=not args.no_base_cache)
     result = train(cfg, args.data, args.out, resume=args.resume, print_fn=lambda m: print(m, flush=True))
     print(f"trained to step {result['step']}; weights and model card in {result['run']}")
     return 0

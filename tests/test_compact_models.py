@@ -567,3 +567,31 @@ def test_bf16_autocast_only_where_the_cpu_computes_bf16_natively(pairs, tmp_path
     _train(pairs, tmp_path / "run", 1)
     card = json.loads((tmp_path / "run" / "model_card.json").read_text())
     assert card["precision"] == ("bf16 autocast" if native else "fp32")
+
+
+def test_analytic_bases_are_kept_beside_the_shards_for_the_next_run(pairs, tmp_path, monkeypatch):
+    """A second run on the same pairs reads the first run's bases instead of computing them again."""
+    from inference.compact import analytic_base as ab
+    from inference.synth.shards import iter_pairs
+    data = tmp_path / "data"
+    shutil.copytree(pairs, data, ignore=shutil.ignore_patterns("analytic_bases"))   # other tests' bases
+    model = {**TINY, "residual": "analytic", "process": "residual_shift", "shift_steps": 8}
+    _train(data, tmp_path / "first", 2, model=model)
+    folder = ab.cache_folder(data, "texture", 256, "tile")
+    files = sorted(folder.glob("*.npy"))
+    assert len(files) == 4 and not list(folder.glob(".*"))             # 2 steps of 2 pairs, no temporaries
+    crops = {r.key.replace("/", "__"): r.x for r in iter_pairs(data)}
+    for f in files[:2]:
+        stored = np.load(f)
+        assert stored.dtype == np.float16
+        assert np.abs(stored.astype(np.float32) - ab.analytic_base(crops[f.stem], "texture", 256)).max() < 2e-3
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the base was computed again")
+    monkeypatch.setattr(ab, "analytic_base", refuse)
+    _train(data, tmp_path / "second", 2, model=model)                 # the same seed: the same four pairs
+    cache = ab.BaseCache("texture", 256, "tile", folder)
+    key = files[0].stem.replace("__", "/")
+    assert cache(key, crops[files[0].stem]).shape == (256, 256, 3) and cache.read == 1 and cache.computed == 0
+    with pytest.raises(AssertionError, match="computed again"):       # another extent has no bases yet
+        ab.BaseCache("texture", 256, "crop", ab.cache_folder(data, "texture", 256, "crop"))(key, crops[files[0].stem])

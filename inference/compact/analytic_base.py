@@ -16,11 +16,15 @@ SSIM 0.60 against 0.72 (in frame 0.67 against 0.85); the noise stays (session-6 
 
 The base is computed with numpy and OpenCV outside the network (on the unflipped crop, then flipped with the
 rest of the training unit: the flipped base stands for the flipped crop's, which the analytic steps would
-give up to their choice of phase) and cached per pair in
-training, so each pair pays its 30-65 ms once per run.
+give up to their choice of phase) and cached per pair, in memory and beside the shards (BaseCache), so each
+pair pays its 30-80 ms once per version of the analytic code.
 """
 
 from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
 
 import numpy as np
 
@@ -72,18 +76,76 @@ def analytic_base_and_details(crop: np.ndarray, kind: str, size: int,
 
 
 class BaseCache:
-    """Analytic bases of training pairs by pair key, as float16 (a 256² base is 384 KB): 7000 pairs ≈ 2.7 GB."""
+    """Analytic bases of training pairs by pair key, as float16 (a 256² base is 384 KB): 7000 pairs ≈ 2.7 GB.
 
-    def __init__(self, kind: str, size: int, extent: str = "tile"):
+    folder: also kept on disk (one .npy per pair, written atomically), so the next run on the same pairs
+    reads them instead of paying the first epoch's 65-80 ms per pair again (about 9 minutes for 8000 pairs on
+    2 cores). fingerprint() names the folder, so a change to the analytic code starts a new one. A folder
+    that cannot be written (read-only data) leaves the cache in memory, with one message."""
+
+    def __init__(self, kind: str, size: int, extent: str = "tile", folder=None, print_fn=print):
         self.kind, self.size, self.extent = kind, int(size), extent
         self._bases: dict[str, np.ndarray] = {}
+        self.folder = None if folder is None else Path(folder)
+        self._print = print_fn
+        self.read = self.computed = 0
 
     def __call__(self, key: str, crop: np.ndarray) -> np.ndarray:
         base = self._bases.get(key)
         if base is None:
-            base = analytic_base(crop, self.kind, self.size, self.extent).astype(np.float16)
+            base = self._from_disk(key)
+            if base is None:
+                base = analytic_base(crop, self.kind, self.size, self.extent).astype(np.float16)
+                self.computed += 1
+                self._to_disk(key, base)
             self._bases[key] = base
         return base.astype(np.float32)
 
     def __len__(self) -> int:
         return len(self._bases)
+
+    def _path(self, key: str) -> Path:
+        return self.folder / (key.replace("/", "__") + ".npy")
+
+    def _from_disk(self, key: str):
+        if self.folder is None:
+            return None
+        try:
+            base = np.load(self._path(key), allow_pickle=False)
+        except (OSError, ValueError):
+            return None
+        if base.shape != (self.size, self.size, 3) or base.dtype != np.float16:
+            return None
+        self.read += 1
+        return base
+
+    def _to_disk(self, key: str, base: np.ndarray) -> None:
+        if self.folder is None:
+            return
+        path = self._path(key)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            with open(tmp, "wb") as f:
+                np.save(f, base, allow_pickle=False)
+            os.replace(tmp, path)
+        except OSError as error:
+            tmp.unlink(missing_ok=True)
+            self._print(f"analytic bases kept in memory only: cannot write {self.folder} ({error})")
+            self.folder = None
+
+
+def fingerprint() -> str:
+    """12 hex digits of the sources the analytic base comes from (the inference package's top-level modules,
+    the analytic backend and this file): a cache folder named by it is never read by changed code."""
+    root = Path(__file__).resolve().parents[1]
+    files = sorted(root.glob("*.py")) + [root / "backends" / "analytic.py", Path(__file__).resolve()]
+    digest = hashlib.sha256()
+    for f in files:
+        digest.update(f.name.encode() + b"\0" + f.read_bytes())
+    return digest.hexdigest()[:12]
+
+
+def cache_folder(data, kind: str, size: int, extent: str) -> Path:
+    """Where the bases of the pairs in a synth folder are kept: beside its shards."""
+    return Path(data) / "analytic_bases" / f"{kind}-{size}-{extent}-{fingerprint()}"

@@ -48,7 +48,7 @@ class TrainConfig:
     ema_decay: float = 0.999
     grad_clip: float = 1.0
     seed: int = 0
-    bf16: bool = True                 # autocast; 1.85x faster than fp32 on this CPU (reference_facts.md)
+    bf16: bool = True                 # autocast where the hardware has bf16 natively (precision.py)
     log_every: int = 10
     checkpoint_every: int = 100
     sample_every: int = 250
@@ -61,6 +61,7 @@ class TrainConfig:
     # pixel-wise loss to blur toward the mean colour (the only estimate that is right at every phase).
     # Print targets warped into the crop's frame (print_in_crop_frame), for the same reason.
     align_targets: bool = False
+    base_cache_on_disk: bool = True   # analytic bases kept beside the shards for the next run (BaseCache)
     model: dict = field(default_factory=dict)   # overrides of DenoiserConfig / PBRConfig
 
 
@@ -340,7 +341,7 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
     if resume and checkpoint_path.exists():
         state = torch.load(checkpoint_path, map_location=device, weights_only=False)
         may_change = ("steps", "max_minutes", "log_every", "checkpoint_every", "sample_every", "sample_guidance",
-                      "threads")
+                      "threads", "base_cache_on_disk")
         saved = {k: v for k, v in state["config"].items() if k not in may_change}
         now = {k: v for k, v in asdict(cfg).items() if k not in may_change}
         if saved != now:
@@ -367,8 +368,10 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
     scheduler = make_scheduler(mc) if cfg.kind != "pbr" else None
     base_cache = None
     if cfg.kind != "pbr" and mc.residual == "analytic":
-        from .analytic_base import BaseCache
-        base_cache = BaseCache(cfg.kind, mc.image_size, mc.base_extent)
+        from .analytic_base import BaseCache, cache_folder
+        folder = cache_folder(data, cfg.kind, mc.image_size, mc.base_extent) if cfg.base_cache_on_disk else None
+        base_cache = BaseCache(cfg.kind, mc.image_size, mc.base_extent, folder,
+                               print_fn=print_fn if rank == 0 else (lambda m: None))
     preview = _preview_units(data, cfg.kind)
     params = parameter_count(model)
     if rank == 0 and start_step == 0:
