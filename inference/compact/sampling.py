@@ -20,7 +20,7 @@ from .denoiser import ConditionalDenoiser, encode, make_scheduler
 from .low_band import cell_means
 
 
-@torch.no_grad()
+@torch.inference_mode()
 def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, steps: int = 20,
            guidance: float = 1.5, seed: int = 0, progress: ProgressFn = no_progress,
            cancel: CancelToken | None = None, autocast: bool = False, start: float = 1.0,
