@@ -17,7 +17,7 @@ SSIM 0.60 against 0.72 (in frame 0.67 against 0.85); the noise stays (session-6 
 The base is computed with numpy and OpenCV outside the network (on the unflipped crop, then flipped with the
 rest of the training unit: the flipped base stands for the flipped crop's, which the analytic steps would
 give up to their choice of phase) and cached per pair, in memory and beside the shards (BaseCache), so each
-pair pays its 30-80 ms once per version of the analytic code.
+pair pays its 30-65 ms once per version of the analytic code.
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ class BaseCache:
     """Analytic bases of training pairs by pair key, as float16 (a 256² base is 384 KB): 7000 pairs ≈ 2.7 GB.
 
     folder: also kept on disk (one .npy per pair, written atomically), so the next run on the same pairs
-    reads them instead of paying the first epoch's 65-80 ms per pair again (about 9 minutes for 8000 pairs on
+    reads them instead of paying the first epoch's 50-65 ms per pair again (7-9 minutes for 8000 pairs on
     2 cores). fingerprint() names the folder, so a change to the analytic code starts a new one. A folder
     that cannot be written (read-only data) leaves the cache in memory, with one message."""
 
