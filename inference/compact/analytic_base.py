@@ -112,7 +112,7 @@ class BaseCache:
             return None
         try:
             base = np.load(self._path(key), allow_pickle=False)
-        except (OSError, ValueError):
+        except (OSError, ValueError, EOFError):       # missing, or damaged: computed again
             return None
         if base.shape != (self.size, self.size, 3) or base.dtype != np.float16:
             return None

@@ -1,5 +1,5 @@
-"""Whether bf16 autocast pays on a device: it halves the time of the compact models where the hardware computes
-in bf16 natively (CUDA with bf16, x86 CPUs with AVX512-BF16 or AMX) and is emulated, several times slower
+"""Whether bf16 autocast pays on a device: it made a training step 1.85x faster on a CPU that computes bf16 natively
+(reference_facts.md; CUDA with bf16, x86 CPUs with AVX512-BF16 or AMX) and is emulated, many times slower
 than fp32, everywhere else.
 
 Measured (session 9, AMD EPYC with AVX2 only, torch 2.13.0+cpu): the texture normaliser's training step
@@ -18,5 +18,6 @@ def bf16_is_native(device: torch.device | str) -> bool:
     if device.type == "cuda":
         return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
     if device.type == "cpu":
-        return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+        probes = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")     # torch.cpu's own CPUID checks
+        return any(bool(getattr(torch.cpu, name, lambda: False)()) for name in probes)
     return False
