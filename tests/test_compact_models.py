@@ -82,6 +82,30 @@ def test_texture_denoiser_is_circular_and_print_is_not():
         assert (error < 1e-4) == circular, (kind, error)
 
 
+def test_condition_share_computed_once_gives_the_per_step_output():
+    """The sampler computes the condition's part of the first convolution once (condition_share.py): the
+    denoiser's output with it equals the plain [z_t, c] pass for circular and zero padding, guided rows
+    (a zero condition) included; the checkpoint keys are the plain convolution's; a wrong input is refused."""
+    from inference.compact.denoiser import ConditionalDenoiser, DenoiserConfig
+    torch.manual_seed(0)
+    for kind in ("texture", "print"):
+        net = ConditionalDenoiser(DenoiserConfig(kind=kind, block_out_channels=(32, 32, 32))).eval()
+        assert {"unet.conv_in.weight", "unet.conv_in.bias"} <= set(net.state_dict())
+        assert net.unet.conv_in.padding_mode == ("circular" if kind == "texture" else "zeros")
+        with torch.no_grad():
+            for p in net.parameters():               # the condition weights start at zero: wake them up
+                p.add_(torch.randn_like(p) * 0.02)
+            z, c = torch.randn(2, 192, 32, 32), torch.randn(1, 192, 32, 32)
+            c = torch.cat([c, torch.zeros_like(c)])  # conditional and unconditional rows
+            t = torch.tensor([500, 500])
+            plain = net(z, t, c)
+            shared = net(z, t, c, share=net.condition_share(c))
+            assert float((plain - shared).abs().max()) < 1e-5, kind
+            assert net.unet.conv_in._share is None   # nothing left behind for the next call
+            with pytest.raises(ValueError, match="input channels"):
+                net.unet.conv_in(z)                  # z_t alone, outside sharing()
+
+
 def _install(run, folder, kind):
     """As the product ships them: fp16 safetensors + model card with the sha256 (train --ship)."""
     from inference.backends.compact import NAMES

@@ -37,6 +37,7 @@ import torch.nn.functional as F
 
 from ..circular_padding import make_conv2d_circular
 from .config_dict import config_from_dict, config_to_dict
+from .condition_share import SplitInputConv
 from .low_band import cell_means, merge, smooth
 from .periodic_base import periodic_component
 
@@ -156,16 +157,26 @@ class ConditionalDenoiser(nn.Module):
             raise ValueError("process 'residual_shift' ends at the residual's base: it needs a residual "
                              "('periodic' or 'analytic')")
         self.circular_convs = make_conv2d_circular(self.unet) if config.kind == "texture" else 0
+        self.unet.conv_in = SplitInputConv.replacing(self.unet.conv_in, leading=c)   # condition_share.py
 
     def forward(self, zt: torch.Tensor, t: torch.Tensor, c: torch.Tensor,
-                base_from: torch.Tensor | None = None) -> torch.Tensor:
+                base_from: torch.Tensor | None = None, share: torch.Tensor | None = None) -> torch.Tensor:
         """base_from: the condition the residual's base comes from, when the network's own condition c is
         dropped (zeros) for classifier-free guidance: the base stays, only the network loses sight of the
-        crop, so guidance extrapolates what the network does with the crop, not the crop's contrast."""
-        out = self.unet(torch.cat([zt, c], dim=1), t).sample
+        crop, so guidance extrapolates what the network does with the crop, not the crop's contrast.
+        share: condition_share(c), when a sampler has computed it once for all its steps."""
+        if share is None:
+            out = self.unet(torch.cat([zt, c], dim=1), t).sample
+        else:
+            with self.unet.conv_in.sharing(share):
+                out = self.unet(zt, t).sample
         if self.config.residual != "none":
             out = out + self.base(c if base_from is None else base_from)
         return out
+
+    def condition_share(self, c: torch.Tensor) -> torch.Tensor:
+        """The condition's part of the first convolution (condition_share.py): the same at every step."""
+        return self.unet.conv_in.condition_share(c)
 
     def condition(self, crop: torch.Tensor, analytic: torch.Tensor | None = None) -> torch.Tensor:
         """The network's condition from the encoded crop (and, residual 'analytic', the encoded analytic base)."""

@@ -58,6 +58,8 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
             z = (z - z.mean(dim=(1, 2, 3), keepdim=True)) / z.std(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
     noise = torch.randn(z.shape, generator=generator).to(device)
     zt = scheduler.add_noise(z, noise, timesteps[:1].repeat(samples))
+    with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
+        share = model.condition_share(cond)                  # the same at every step (condition_share.py)
 
     # 3. Denoising loop: the model's output (z0 estimate, or v / eps) from the conditional and unconditional
     #    rows, guided: out = uncond + guidance * (cond - uncond).
@@ -68,7 +70,7 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
         rows = torch.cat([zt, zt]) if guided else zt
         tt = t.repeat(rows.shape[0]).to(device)
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
-            out = model(rows, tt, cond, base_from=base_from).float()
+            out = model(rows, tt, cond, base_from=base_from, share=share).float()
         if guided:
             out_cond, out_uncond = out.chunk(2)
             out = out_uncond + guidance * (out_cond - out_uncond)
@@ -116,6 +118,8 @@ def _sample_residual_shift(model: ConditionalDenoiser, crop: np.ndarray, *, samp
     cond, base_from = _condition(model, crop, samples, guided, analytic)
     base = model.base(base_from[:samples])
     zt = schedule.start(base, torch.randn(base.shape, generator=generator).to(device))
+    with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
+        share = model.condition_share(cond)                  # the same at every step (condition_share.py)
 
     progress("flatten", 0, len(timesteps))
     for i, t in enumerate(timesteps):
@@ -125,7 +129,7 @@ def _sample_residual_shift(model: ConditionalDenoiser, crop: np.ndarray, *, samp
         zin, embed = schedule.model_input(zt, tt)
         rows, embed = (torch.cat([zin, zin]), torch.cat([embed, embed])) if guided else (zin, embed)
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
-            z0_hat = model(rows, embed, cond, base_from=base_from).float()
+            z0_hat = model(rows, embed, cond, base_from=base_from, share=share).float()
         if guided:
             z_cond, z_uncond = z0_hat.chunk(2)
             z0_hat = z_uncond + guidance * (z_cond - z_uncond)

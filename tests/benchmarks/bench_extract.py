@@ -59,6 +59,16 @@ def main() -> None:
         rows.append(("compact texture, 1 sample, 20 guided steps, 256²", best_of(lambda: compact.flatten(
             crop256, kind="texture", samples=1, seed=0, steps=20, guidance=1.5, progress=no_progress,
             cancel=CancelToken()), 3), 1.5))
+        from inference.compact.denoiser import ConditionalDenoiser
+        shared = ConditionalDenoiser.condition_share
+        ConditionalDenoiser.condition_share = lambda self, c: None      # the first convolution reads c every step
+        try:
+            rows.append(("  the same, the condition's share recomputed every step (before session 10)",
+                         best_of(lambda: compact.flatten(crop256, kind="texture", samples=1, seed=0, steps=20,
+                                                         guidance=1.5, progress=no_progress,
+                                                         cancel=CancelToken()), 3), None))
+        finally:
+            ConditionalDenoiser.condition_share = shared
         rows.append(("compact texture, 3 samples batched, per sample", best_of(lambda: compact.flatten(
             crop256, kind="texture", samples=3, seed=0, steps=20, guidance=1.5, progress=no_progress,
             cancel=CancelToken()), 2) / 3, 1.5))

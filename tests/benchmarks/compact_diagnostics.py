@@ -11,6 +11,9 @@
     PYTHONPATH=. .venv/bin/python tests/benchmarks/compact_diagnostics.py sheet --models out/runs/a,out/runs/b \
         --data out/data/texture_test --skip 128 --limit 134 --out out/sheet.png --at-tile-extent
         # rows: crop | analytic | each model (20 steps, guidance 1) | x0, as eval scores them (session 8)
+    PYTHONPATH=. .venv/bin/python tests/benchmarks/compact_diagnostics.py brightness --models out/runs/texture_extent \
+        --train out/data/texture_train --data out/data/texture_test --limit 128
+        # how far each output's mean colour is from x0's, and how much of it a CNN regressor predicts (session 10)
 """
 
 from __future__ import annotations
@@ -193,6 +196,105 @@ def sheet(args) -> None:
     print(f"{args.out}: {len(rows)} rows; columns crop | " + " | ".join(names) + " | x0")
 
 
+def _log_mean(image: np.ndarray) -> np.ndarray:
+    """Per-channel log of the mean linear colour: brightness errors in stops-like units (ln)."""
+    return np.log(linear(image).reshape(-1, 3).mean(axis=0) + 1e-4)
+
+
+def brightness(args) -> None:
+    """How much of the flat target's mean colour the outputs get right, and how much of it the crop predicts.
+
+    For each pair: e = log mean(x0) - log mean(output), per channel in linear light. Printed per method: the
+    RMS of e over pairs and channels, and its luminance part. A small CNN is then trained on --train pairs to
+    predict log mean(x0) - log mean(crop) from the crop alone (64², linear), and scored on the same test
+    pairs: the part of the brightness gap a network can learn from these crops."""
+    from inference.synth.shards import iter_pairs
+    names = ["identity", "analytic"] + [m for m in args.models.split(",") if m]
+    errors = {n: [] for n in names}
+    crops, gaps = [], []
+    for i, r in enumerate(iter_pairs(args.data, limit=args.limit)):
+        if i < args.skip:
+            continue
+        target = _log_mean(r.target["x0"])
+        for name in names:
+            if name == "identity":
+                out = r.x
+            else:
+                from inference.evaluation.harness import _flatten_with_extent
+                options = {} if name == "analytic" else {"checkpoint": name, "steps": args.steps, "guidance": 1.0}
+                out, _ = _flatten_with_extent("analytic" if name == "analytic" else "compact", r.x, "texture",
+                                              options)
+            errors[name].append(target - _log_mean(out))
+        crops.append(_small_linear(r.x))
+        gaps.append(target - _log_mean(r.x))
+    print(f"{len(gaps)} pairs of {args.data}; e = log mean(x0) - log mean(output), linear, per channel")
+    for name, e in errors.items():
+        e = np.array(e)
+        print(f"  {name}: RMS e {np.sqrt((e ** 2).mean()):.3f}, luminance e mean {(e @ LUMINANCE).mean():+.3f} "
+              f"sd {(e @ LUMINANCE).std():.3f}, chroma e sd {(e - (e @ LUMINANCE)[:, None]).std():.3f}")
+    train_x, train_y = [], []
+    for r in iter_pairs(args.train, limit=args.train_limit):
+        train_x.append(_small_linear(r.x))
+        train_y.append(_log_mean(r.target["x0"]) - _log_mean(r.x))
+    net = _train_gap_regressor(np.stack(train_x), np.stack(train_y), args.epochs)
+    with torch.no_grad():
+        pred = net(torch.from_numpy(np.stack(crops))).numpy()
+    gaps = np.stack(gaps)
+    mean_gap = np.stack(train_y).mean(axis=0)
+    for label, p in (("constant (train mean)", np.broadcast_to(mean_gap, gaps.shape)), ("CNN", pred)):
+        e = gaps - p
+        r2 = 1 - ((e @ LUMINANCE) ** 2).mean() / (((gaps - gaps.mean(0)) @ LUMINANCE) ** 2).mean()
+        print(f"  crop x {label}: RMS e {np.sqrt((e ** 2).mean()):.3f}, luminance e sd {(e @ LUMINANCE).std():.3f}, "
+              f"R² of luminance gap {r2:.2f}")
+
+
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722], np.float32)
+
+
+def _small_linear(x: np.ndarray) -> np.ndarray:
+    import cv2
+    return np.ascontiguousarray(linear(cv2.resize(x, (64, 64), interpolation=cv2.INTER_AREA)).transpose(2, 0, 1))
+
+
+def _train_gap_regressor(x: np.ndarray, y: np.ndarray, epochs: int):
+    """Four strided convolutions, global mean and max pooling, a linear head: enough to see highlights."""
+    from torch import nn
+
+    class GapRegressor(nn.Module):
+        def __init__(self):
+            super().__init__()
+            layers, c = [], 3
+            for width in (32, 64, 96, 128):
+                layers += [nn.Conv2d(c, width, 3, stride=2, padding=1), nn.GroupNorm(8, width), nn.SiLU()]
+                c = width
+            self.features = nn.Sequential(*layers)
+            self.head = nn.Linear(2 * c + 3, 3)
+
+        def forward(self, image):
+            f = self.features(torch.log(image + 1e-3))
+            stats = torch.log(image.mean(dim=(2, 3)) + 1e-3)
+            return self.head(torch.cat([f.mean(dim=(2, 3)), f.amax(dim=(2, 3)), stats], dim=1))
+
+    torch.manual_seed(0)
+    net = GapRegressor()
+    xs, ys = torch.from_numpy(x), torch.from_numpy(y.astype(np.float32))
+    held = len(xs) // 10
+    opt = torch.optim.AdamW(net.parameters(), lr=1e-3, weight_decay=1e-4)
+    for epoch in range(epochs):
+        order = torch.randperm(len(xs) - held) + held
+        for b in range(0, len(order), 64):
+            idx = order[b:b + 64]
+            loss = ((net(xs[idx]) - ys[idx]) ** 2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        with torch.no_grad():
+            val = float(((net(xs[:held]) - ys[:held]) ** 2).mean())
+        print(f"    regressor epoch {epoch + 1}: train loss {float(loss):.4f}, held-out {val:.4f} "
+              f"(constant {float(((ys[:held] - ys[held:].mean(0)) ** 2).mean()):.4f})")
+    return net.eval()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="what", required=True)
@@ -221,10 +323,19 @@ def main() -> None:
     p.add_argument("--guidance", type=float, default=1.0)
     p.add_argument("--at-tile-extent", action="store_true")
     p.add_argument("--out", required=True)
+    p = sub.add_parser("brightness")
+    p.add_argument("--models", default="", help="comma list of run or weights folders")
+    p.add_argument("--train", required=True)
+    p.add_argument("--data", required=True)
+    p.add_argument("--skip", type=int, default=0)
+    p.add_argument("--limit", type=int, default=128)
+    p.add_argument("--steps", type=int, default=20)
+    p.add_argument("--train-limit", type=int, default=8000)
+    p.add_argument("--epochs", type=int, default=12)
     args = parser.parse_args()
     torch.set_num_threads(2)
     {"albedo-gain": albedo_gain, "pbr": pbr, "texture": texture, "per-step": per_step,
-     "sheet": sheet}[args.what](args)
+     "sheet": sheet, "brightness": brightness}[args.what](args)
 
 
 if __name__ == "__main__":
