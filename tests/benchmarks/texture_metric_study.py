@@ -3,11 +3,16 @@
 1. Ceilings (`--ceilings`): on the test split, the true flat tile at a random cyclic shift (a perfect answer
    whose phase is unknown), the same blurred, and the tile's mean colour, scored against the tile itself:
    shows that unaligned pixel metrics rank the mean colour above the truth.
-2. Sampler grid (`--model RUN --grid start:guidance,...`): the compact normaliser sampled with each
+2. Blur sweep (`--blur-sweep 0,1,2,4`, with `--model RUN` for the compact outputs too): the analytic and
+   compact outputs, as the harness scores them, blurred (wrapping around) by each sigma in pixels: shows
+   whether a metric rises when an output loses detail it had.
+3. Sampler grid (`--model RUN --grid start:guidance,...`): the compact normaliser sampled with each
    setting, with the periodic and analytic baselines on the same pairs, unaligned and aligned
    (tileability.align_cyclic). Run it on pairs the reported table does not use (`--skip 128`).
 
     PYTHONPATH=. .venv/bin/python tests/benchmarks/texture_metric_study.py --data out/data/texture_test --ceilings
+    PYTHONPATH=. .venv/bin/python tests/benchmarks/texture_metric_study.py --data out/data/texture_test \\
+        --model out/runs/texture_extent --pairs 128 --blur-sweep 0,1,2,4 --grid ''
     PYTHONPATH=. .venv/bin/python tests/benchmarks/texture_metric_study.py --data out/data/texture_test \\
         --model out/runs/texture_residual --skip 128 --pairs 48 --grid 1.0:1.5,0.2:1.0
 """
@@ -34,6 +39,21 @@ def scores(out: np.ndarray, x0: np.ndarray) -> list[float]:
             metrics.seam_ratio(out)]
 
 
+def wrap_blur(image: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian blur that wraps around, so a tile stays a tile."""
+    if sigma <= 0:
+        return image
+    r = int(np.ceil(4 * sigma))
+    padded = np.pad(image, ((r, r), (r, r)) + ((0, 0),) * (image.ndim - 2), mode="wrap")
+    return np.ascontiguousarray(cv2.GaussianBlur(padded, (0, 0), sigma)[r:-r, r:-r])
+
+
+def high_band(image: np.ndarray) -> float:
+    """Standard deviation of the luminance's detail above a 2-pixel blur: how much fine texture there is."""
+    lum = np.asarray(image, np.float32)[:, :, :3] @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+    return float((lum - wrap_blur(lum, 2.0)).std()) + 1e-4
+
+
 def report(name: str, rows: list[list[float]]) -> None:
     m = np.mean(rows, axis=0)
     print(f"{name:<34} | {m[0]:.3f} {m[1]:.3f} {m[2]:.3f} | {m[3]:.3f} {m[4]:.3f} {m[5]:.3f} | {m[6]:.3f}",
@@ -47,7 +67,8 @@ def main() -> None:
     parser.add_argument("--skip", type=int, default=0, help="leave out the first N pairs")
     parser.add_argument("--ceilings", action="store_true")
     parser.add_argument("--model", help="a compact texture run folder or models folder")
-    parser.add_argument("--grid", default="1.0:1.5,0.2:1.0", help="start:guidance settings")
+    parser.add_argument("--grid", default="1.0:1.5,0.2:1.0", help="start:guidance settings ('' for none)")
+    parser.add_argument("--blur-sweep", default="", help="comma list of blur sigmas in pixels")
     args = parser.parse_args()
     pairs = [(r.x.astype(np.float32), r.target["x0"].astype(np.float32))
              for i, r in enumerate(iter_pairs(args.data, limit=args.skip + args.pairs)) if i >= args.skip]
@@ -63,7 +84,22 @@ def main() -> None:
         report("true tile, random shift", shifted)
         report("true tile, random shift, blur 8px", blurred)
         report("true tile's mean colour", mean)
-    if args.model:
+    if args.blur_sweep:
+        sigmas = [float(v) for v in args.blur_sweep.split(",")]
+        names = ["analytic"] + (["compact"] if args.model else [])
+        ps = metrics.PortillaSimoncelliDistance()
+        references = ps.statistics([x0 for _, x0 in pairs])
+        print(f"{'':<34}   PS distance, log detail ratio (output's high band over x0's; 0 = as much detail)")
+        for name in names:
+            options = {"checkpoint": args.model, "steps": 20, "guidance": 1.0} if name == "compact" else {}
+            outs = [_to_size(_flatten(name, x, "texture", options), x0.shape[0]) for x, x0 in pairs]
+            for sigma in sigmas:
+                blurred = [wrap_blur(out, sigma) for out in outs]
+                report(f"{name}, blur {sigma:g}px", [scores(b, x0) for b, (_, x0) in zip(blurred, pairs)])
+                d = np.mean([ps.distance(st, ref) for st, ref in zip(ps.statistics(blurred), references)])
+                detail = np.mean([np.log(high_band(b) / high_band(x0)) for b, (_, x0) in zip(blurred, pairs)])
+                print(f"{'':<34}   {d:.3f}  {detail:+.3f}", flush=True)
+    if args.model and args.grid:
         from inference.backends.compact import load_compact
         from inference.compact.sampling import sample
         model, _, card = load_compact("texture", args.model)
