@@ -1,6 +1,7 @@
 """The evaluation harness on a tiny held-out split: the tables come out, identical images score perfectly,
 and the metrics order things the right way."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -22,6 +23,10 @@ def test_metrics_sanity():
     stats = ps.statistics([a, a, smooth + 0.05 * rng.random((256, 256, 3)).astype(np.float32)])
     assert ps.distance(stats[1], stats[0]) == pytest.approx(0.0, abs=1e-6)
     assert ps.distance(stats[2], stats[0]) > 0.1
+    assert metrics.detail_ratio(np.roll(a, (40, 7), (0, 1)), a) == pytest.approx(0.0, abs=1e-6)   # phase-blind
+    blurred = cv2.GaussianBlur(a, (0, 0), 1.5)
+    assert metrics.detail_ratio(blurred, a) < -1.0 < 1.0 < metrics.detail_ratio(a, blurred)
+    assert metrics.detail_ratio(smooth, a) < -5
 
 
 def test_cyclic_alignment_undoes_a_shift_and_ranks_the_true_tile_first():
@@ -58,6 +63,7 @@ def test_harness_tables_on_a_tiny_test_split(tmp_path):
         assert len(scores.values["ssim"]) == 4
         assert -1 <= scores.mean("ssim") <= 1 and 0 <= scores.mean("flip") <= 1
         assert scores.mean("ps") >= 0
+    assert mean.mean("detail") < -5 < report.flatten[0].mean("detail")    # the flat colour has no detail
     analytic = report.flatten[1]
     assert analytic.mean("seam") < report.flatten[0].mean("seam")     # the analytic output tiles, the crop not
     d = report.to_dict()

@@ -15,7 +15,9 @@ the pair size and repeated over the frame, as the app tiles it on the garment. x
 about one tile wide, so this compares like with like; resizing every output to the pair size instead
 magnifies a tile of a few lattice cells (the analytic tile: a median 0.49 of the crop on the first 128 test
 pairs) about twice, which blurs it, and blur is what unaligned pixel metrics reward. The wrap-seam ratio is
-always the tile's own.
+always the tile's own. The detail ratio (metrics.detail_ratio: ln of the output's fine-texture contrast
+over x0's, 0 = as much) goes beside them, because every pixel metric here rises when an output is blurred
+(tests/benchmarks/texture_metric_study.py --blur-sweep).
 PBR: each estimator gets the flat ground truth x0 (as the paper evaluates its PBR stage) and its maps are
 compared with the true albedo, normal and roughness. `flat prior` (albedo = x0, flat normal, roughness
 0.708) is the floor there.
@@ -35,7 +37,7 @@ from ..print_registration import AFFINE_KEY, print_in_crop_frame
 from ..synth.shards import ProgressLine, iter_pairs, read_index
 from . import metrics
 
-TEXTURE_METRICS = ("ssim", "ms_ssim", "flip", "seam", "ps", "seconds")
+TEXTURE_METRICS = ("ssim", "ms_ssim", "flip", "seam", "detail", "ps", "seconds")
 ALIGNED_METRICS = ("ssim_aligned", "ms_ssim_aligned", "flip_aligned")    # textures: after the best cyclic shift
 IN_FRAME_METRICS = ("ssim_in_frame", "ms_ssim_in_frame", "flip_in_frame")   # prints: against the print in frame
 PBR_MAPS = ("albedo", "normal", "roughness")
@@ -75,12 +77,13 @@ class EvaluationReport:
         seam = self.kind == "texture"
         framed = not seam and any("ssim_in_frame" in s.values for s in self.flatten)
         head = ["method", "SSIM ↑", "MS-SSIM ↑", "FLIP ↓"] + \
-               (["aligned SSIM ↑", "aligned MS-SSIM ↑", "aligned FLIP ↓", "wrap-seam ratio (→1)"] if seam else []) + \
+               (["aligned SSIM ↑", "aligned MS-SSIM ↑", "aligned FLIP ↓", "wrap-seam ratio (→1)", "detail (→0)"]
+                if seam else []) + \
                (["in-frame SSIM ↑", "in-frame MS-SSIM ↑", "in-frame FLIP ↓"] if framed else []) + \
                ["PS distance ↓", "s / sample"]
         lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for s in self.flatten:
-            keys = ["ssim", "ms_ssim", "flip"] + ([*ALIGNED_METRICS, "seam"] if seam else []) + \
+            keys = ["ssim", "ms_ssim", "flip"] + ([*ALIGNED_METRICS, "seam", "detail"] if seam else []) + \
                    (list(IN_FRAME_METRICS) if framed else []) + ["ps", "seconds"]
             cells = [s.name] + [_cell(s, k) for k in keys]
             lines.append("| " + " | ".join(cells) + " |")
@@ -220,6 +223,7 @@ def evaluate(data: str | Path, backends=("identity", "analytic"), pbr_estimators
             scores.add("flip", metrics.flip(reference, out))
             if kind == "texture":
                 aligned = metrics.align_cyclic(out, reference)
+                scores.add("detail", metrics.detail_ratio(out, reference))
                 scores.add("ssim_aligned", metrics.ssim(aligned, reference))
                 scores.add("ms_ssim_aligned", metrics.ms_ssim(aligned, reference))
                 scores.add("flip_aligned", metrics.flip(reference, aligned))

@@ -48,12 +48,6 @@ def wrap_blur(image: np.ndarray, sigma: float) -> np.ndarray:
     return np.ascontiguousarray(cv2.GaussianBlur(padded, (0, 0), sigma)[r:-r, r:-r])
 
 
-def high_band(image: np.ndarray) -> float:
-    """Standard deviation of the luminance's detail above a 2-pixel blur: how much fine texture there is."""
-    lum = np.asarray(image, np.float32)[:, :, :3] @ np.array([0.2126, 0.7152, 0.0722], np.float32)
-    return float((lum - wrap_blur(lum, 2.0)).std()) + 1e-4
-
-
 def report(name: str, rows: list[list[float]]) -> None:
     m = np.mean(rows, axis=0)
     print(f"{name:<34} | {m[0]:.3f} {m[1]:.3f} {m[2]:.3f} | {m[3]:.3f} {m[4]:.3f} {m[5]:.3f} | {m[6]:.3f}",
@@ -97,7 +91,7 @@ def main() -> None:
                 blurred = [wrap_blur(out, sigma) for out in outs]
                 report(f"{name}, blur {sigma:g}px", [scores(b, x0) for b, (_, x0) in zip(blurred, pairs)])
                 d = np.mean([ps.distance(st, ref) for st, ref in zip(ps.statistics(blurred), references)])
-                detail = np.mean([np.log(high_band(b) / high_band(x0)) for b, (_, x0) in zip(blurred, pairs)])
+                detail = np.mean([metrics.detail_ratio(b, x0) for b, (_, x0) in zip(blurred, pairs)])
                 print(f"{'':<34}   {d:.3f}  {detail:+.3f}", flush=True)
     if args.model and args.grid:
         from inference.backends.compact import load_compact
