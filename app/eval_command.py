@@ -10,8 +10,9 @@ from pathlib import Path
 
 def add_parser(sub) -> None:
     p = sub.add_parser("eval", help="score flattening backends and PBR estimators on a test split",
-                       description="Print the paper-style tables (SSIM, MS-SSIM, FLIP, wrap-seam ratio, "
-                                   "Portilla-Simoncelli distance, time; PBR MSE/SSIM) for the given backends.")
+                       description="Print the paper-style tables (SSIM, MS-SSIM, FLIP, wrap-seam ratio, detail "
+                                   "ratio, Portilla-Simoncelli distance, time; PBR MSE/SSIM) for the given "
+                                   "backends.")
     p.add_argument("--data", required=True, help="a folder built by `fabricdiffusion synth --split test`")
     p.add_argument("--backends", default="identity,analytic",
                    help="comma list of identity, periodic, mean-colour (baselines), analytic, compact, official")

@@ -85,7 +85,10 @@ def test_texture_denoiser_is_circular_and_print_is_not():
 def test_condition_share_computed_once_gives_the_per_step_output():
     """The sampler computes the condition's part of the first convolution once (condition_share.py): the
     denoiser's output with it equals the plain [z_t, c] pass for circular and zero padding, guided rows
-    (a zero condition) included; the checkpoint keys are the plain convolution's; a wrong input is refused."""
+    (a zero condition) included, and under bf16 autocast within bf16 rounding; the checkpoint keys are the
+    plain convolution's, which is switched in place (nothing initialised again); a wrong input is
+    refused, and a share set on one thread is not seen on another."""
+    import threading
     from inference.compact.denoiser import ConditionalDenoiser, DenoiserConfig
     torch.manual_seed(0)
     for kind in ("texture", "print"):
@@ -101,9 +104,23 @@ def test_condition_share_computed_once_gives_the_per_step_output():
             plain = net(z, t, c)
             shared = net(z, t, c, share=net.condition_share(c))
             assert float((plain - shared).abs().max()) < 1e-5, kind
-            assert net.unet.conv_in._share is None   # nothing left behind for the next call
+            assert not net.unet.conv_in._shares      # nothing left behind for the next call
             with pytest.raises(ValueError, match="input channels"):
                 net.unet.conv_in(z)                  # z_t alone, outside sharing()
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                half = net(z, t, c, share=net.condition_share(c)).float()
+            assert float((half - plain).abs().max()) < 0.05 * float(plain.abs().max()), kind
+            seen = []
+            with net.unet.conv_in.sharing(net.condition_share(c)):
+                worker = threading.Thread(target=lambda: seen.append(net.unet.conv_in._shares.get(
+                    threading.get_ident())))
+                worker.start()
+                worker.join()
+            assert seen == [None]
+    from inference.compact.condition_share import SplitInputConv
+    conv = torch.nn.Conv2d(7, 4, 3, padding=1, padding_mode="circular")
+    weight = conv.weight.detach().clone()
+    assert SplitInputConv.adopt(conv, 3) is conv and torch.equal(conv.weight, weight)   # in place, no new init
 
 
 def _install(run, folder, kind):

@@ -26,7 +26,9 @@ def test_metrics_sanity():
     assert metrics.detail_ratio(np.roll(a, (40, 7), (0, 1)), a) == pytest.approx(0.0, abs=1e-6)   # phase-blind
     blurred = cv2.GaussianBlur(a, (0, 0), 1.5)
     assert metrics.detail_ratio(blurred, a) < -1.0 < 1.0 < metrics.detail_ratio(a, blurred)
-    assert metrics.detail_ratio(smooth, a) < -5
+    assert metrics.detail_ratio(smooth, a) < -3
+    assert metrics.detail_ratio(a[:, :, :1], a[:, :, 0]) == pytest.approx(0.0, abs=1e-6)       # grey, any layout
+    assert metrics.detail_ratio(smooth + 1e-3 * a, smooth) == pytest.approx(0.0, abs=1e-6)  # under the floor
 
 
 def test_cyclic_alignment_undoes_a_shift_and_ranks_the_true_tile_first():
@@ -63,7 +65,7 @@ def test_harness_tables_on_a_tiny_test_split(tmp_path):
         assert len(scores.values["ssim"]) == 4
         assert -1 <= scores.mean("ssim") <= 1 and 0 <= scores.mean("flip") <= 1
         assert scores.mean("ps") >= 0
-    assert mean.mean("detail") < -5 < report.flatten[0].mean("detail")    # the flat colour has no detail
+    assert mean.mean("detail") < -1 < report.flatten[0].mean("detail")    # the flat colour has no detail
     analytic = report.flatten[1]
     assert analytic.mean("seam") < report.flatten[0].mean("seam")     # the analytic output tiles, the crop not
     d = report.to_dict()

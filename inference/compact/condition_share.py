@@ -7,12 +7,15 @@ low-band texture model's 387 channels. Measured on session 10's AMD EPYC (2 core
 of that convolution in a 20-step guided sample (20 steps x conditional and unconditional rows) took 0.25 s of
 1.7 s; with the share computed once, the per-step convolution reads 3 channels.
 
-Training never uses the share: each step sees a new condition. The parameters, and so the checkpoints, are
-those of the plain convolution it replaces.
+Training never uses the share: each step sees a new condition. The convolution is the UNet's own, its class
+switched in place (adopt), so the parameters and checkpoints are unchanged and nothing is initialised again.
+The share is kept per thread: one cached model may be sampled from two threads at once. It is computed in
+fp32, outside any autocast, and added to the z_t part's output (bf16 under autocast, so the sum is fp32).
 """
 
 from __future__ import annotations
 
+import threading
 from contextlib import contextmanager
 
 import torch
@@ -24,36 +27,38 @@ class SplitInputConv(nn.Conv2d):
     precomputed (condition_share), and then reads only z_t."""
 
     leading: int
-    _share: torch.Tensor | None
+    _shares: dict[int, torch.Tensor]       # by thread id, while that thread is inside sharing()
 
     @classmethod
-    def replacing(cls, conv: nn.Conv2d, leading: int) -> "SplitInputConv":
-        if not 0 < leading < conv.in_channels or conv.groups != 1:
-            raise ValueError(f"cannot split a {conv.in_channels}-channel convolution after channel {leading}")
-        split = cls(conv.in_channels, conv.out_channels, conv.kernel_size, stride=conv.stride,
-                    padding=conv.padding, dilation=conv.dilation, bias=conv.bias is not None,
-                    padding_mode=conv.padding_mode, device=conv.weight.device, dtype=conv.weight.dtype)
-        split.load_state_dict(conv.state_dict())
-        split.leading, split._share = leading, None
-        return split
+    def adopt(cls, conv: nn.Conv2d, leading: int) -> "SplitInputConv":
+        """conv itself, now a SplitInputConv reading z_t from its first `leading` input channels."""
+        if type(conv) is not nn.Conv2d or not 0 < leading < conv.in_channels or conv.groups != 1:
+            raise ValueError(f"cannot split a {conv.in_channels}-channel {type(conv).__name__} after channel "
+                             f"{leading}")
+        conv.__class__ = cls
+        conv.leading, conv._shares = leading, {}
+        return conv
 
     def condition_share(self, c: torch.Tensor) -> torch.Tensor:
-        """conv_c(c): the condition channels' part of the output, without the bias."""
-        return self._conv_forward(c, self.weight[:, self.leading:], None)
+        """conv_c(c): the condition channels' part of the output, without the bias, in fp32."""
+        with torch.autocast(c.device.type, enabled=False):
+            return self._conv_forward(c.float(), self.weight[:, self.leading:].float(), None)
 
     @contextmanager
     def sharing(self, share: torch.Tensor):
-        """Within: forward takes z_t alone and adds `share` (one row per row of z_t)."""
-        self._share = share
+        """Within (on this thread): forward takes z_t alone and adds `share` (one row per row of z_t)."""
+        key = threading.get_ident()
+        self._shares[key] = share
         try:
             yield self
         finally:
-            self._share = None
+            self._shares.pop(key, None)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.shape[1] == self.in_channels:
             return super().forward(x)
-        if self._share is None or x.shape[1] != self.leading:
+        share = self._shares.get(threading.get_ident())
+        if share is None or x.shape[1] != self.leading:
             raise ValueError(f"{x.shape[1]} input channels: the whole input ({self.in_channels}) or, inside "
                              f"sharing(), z_t alone ({self.leading})")
-        return self._conv_forward(x, self.weight[:, :self.leading], self.bias) + self._share
+        return self._conv_forward(x, self.weight[:, :self.leading], self.bias) + share

@@ -157,7 +157,7 @@ class ConditionalDenoiser(nn.Module):
             raise ValueError("process 'residual_shift' ends at the residual's base: it needs a residual "
                              "('periodic' or 'analytic')")
         self.circular_convs = make_conv2d_circular(self.unet) if config.kind == "texture" else 0
-        self.unet.conv_in = SplitInputConv.replacing(self.unet.conv_in, leading=c)   # condition_share.py
+        self.unet.conv_in = SplitInputConv.adopt(self.unet.conv_in, leading=c)   # condition_share.py
 
     def forward(self, zt: torch.Tensor, t: torch.Tensor, c: torch.Tensor,
                 base_from: torch.Tensor | None = None, share: torch.Tensor | None = None) -> torch.Tensor:

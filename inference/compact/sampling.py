@@ -58,8 +58,7 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
             z = (z - z.mean(dim=(1, 2, 3), keepdim=True)) / z.std(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
     noise = torch.randn(z.shape, generator=generator).to(device)
     zt = scheduler.add_noise(z, noise, timesteps[:1].repeat(samples))
-    with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
-        share = model.condition_share(cond)                  # the same at every step (condition_share.py)
+    share = model.condition_share(cond)                      # the same at every step (condition_share.py)
 
     # 3. Denoising loop: the model's output (z0 estimate, or v / eps) from the conditional and unconditional
     #    rows, guided: out = uncond + guidance * (cond - uncond).
@@ -118,8 +117,7 @@ def _sample_residual_shift(model: ConditionalDenoiser, crop: np.ndarray, *, samp
     cond, base_from = _condition(model, crop, samples, guided, analytic)
     base = model.base(base_from[:samples])
     zt = schedule.start(base, torch.randn(base.shape, generator=generator).to(device))
-    with torch.autocast(device.type, dtype=torch.bfloat16, enabled=autocast):
-        share = model.condition_share(cond)                  # the same at every step (condition_share.py)
+    share = model.condition_share(cond)                      # the same at every step (condition_share.py)
 
     progress("flatten", 0, len(timesteps))
     for i, t in enumerate(timesteps):

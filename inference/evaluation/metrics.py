@@ -1,8 +1,8 @@
 """Image metrics the paper's tables can be computed with offline: SSIM and MS-SSIM (pytorch-msssim), FLIP
 (NVIDIA flip-evaluator), the wrap-seam ratio, a normalised Portilla–Simoncelli statistics distance
-(plenoptic), MSE, and a detail ratio (how much fine texture an output has against its reference: every
-pixel metric here rises when an output is blurred, session 10's blur sweep, so a method must not win them
-by losing detail unnoticed). LPIPS, DISTS, FID, CLIP-score and TexTile need backbone weights that cannot be had here
+(plenoptic), MSE, and a detail ratio (how much fine texture an output has against its reference: blurring
+the analytic or compact output improves SSIM, MS-SSIM and FLIP alike, session 10's blur sweep, so a method
+must not win them by losing detail unnoticed). LPIPS, DISTS, FID, CLIP-score and TexTile need backbone weights that cannot be had here
 and are not reported at all (never with a substitute backbone under their names).
 """
 
@@ -57,22 +57,25 @@ def seam_ratio(image: np.ndarray) -> float:
 
 
 DETAIL_SIGMA = 2.0     # px: the detail is what a Gaussian blur of this width removes
+DETAIL_FLOOR = 1 / 255  # contrast below 8-bit quantisation counts as none (a near-flat x0 gives no huge ratio)
 
 
 def high_band(image: np.ndarray, sigma: float = DETAIL_SIGMA) -> float:
     """Standard deviation of the luminance minus its (wrap-around) Gaussian blur: the fine texture."""
     import cv2
     a = np.asarray(image, np.float32)
-    lum = a[:, :, :3] @ np.array([0.2126, 0.7152, 0.0722], np.float32) if a.ndim == 3 else a
+    if a.ndim == 3:
+        a = a[:, :, 0] if a.shape[2] < 3 else a[:, :, :3] @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+    lum = np.ascontiguousarray(a)
     r = int(np.ceil(4 * sigma))
     blurred = cv2.GaussianBlur(np.pad(lum, r, mode="wrap"), (0, 0), sigma)[r:-r, r:-r]
     return float((lum - blurred).std())
 
 
 def detail_ratio(test: np.ndarray, reference: np.ndarray) -> float:
-    """ln(high band of test / high band of reference): 0 = as much fine texture, -0.69 = half, +0.69 twice.
-    Phase-blind, so it reads the same for an output at any shift of its tile."""
-    return float(np.log((high_band(test) + 1e-4) / (high_band(reference) + 1e-4)))
+    """ln(high band of test / high band of reference), each floored at DETAIL_FLOOR: 0 = as much fine texture,
+    -0.69 = half, +0.69 twice. Phase-blind, so it reads the same for an output at any shift of its tile."""
+    return float(np.log(max(high_band(test), DETAIL_FLOOR) / max(high_band(reference), DETAIL_FLOOR)))
 
 
 class PortillaSimoncelliDistance:

@@ -205,7 +205,7 @@ def brightness(args) -> None:
     """How much of the flat target's mean colour the outputs get right, and how much of it the crop predicts.
 
     For each pair: e = log mean(x0) - log mean(output), per channel in linear light. Printed per method: the
-    RMS of e over pairs and channels, and its luminance part. A small CNN is then trained on --train pairs to
+    RMS of e over pairs and channels, its luminance part (mean, spread) and the spread of the rest (chroma). A small CNN is then trained on --train pairs to
     predict log mean(x0) - log mean(crop) from the crop alone (64², linear), and scored on the same test
     pairs: the part of the brightness gap a network can learn from these crops."""
     from inference.synth.shards import iter_pairs
@@ -257,7 +257,8 @@ def _small_linear(x: np.ndarray) -> np.ndarray:
 
 
 def _train_gap_regressor(x: np.ndarray, y: np.ndarray, epochs: int):
-    """Four strided convolutions, global mean and max pooling, a linear head: enough to see highlights."""
+    """Four strided convolutions, global mean and max pooling and the crop's log mean colour into a linear
+    head: enough to see highlights."""
     from torch import nn
 
     class GapRegressor(nn.Module):
@@ -290,7 +291,7 @@ def _train_gap_regressor(x: np.ndarray, y: np.ndarray, epochs: int):
             opt.step()
         with torch.no_grad():
             val = float(((net(xs[:held]) - ys[:held]) ** 2).mean())
-        print(f"    regressor epoch {epoch + 1}: train loss {float(loss):.4f}, held-out {val:.4f} "
+        print(f"    regressor epoch {epoch + 1}: train loss {float(loss.detach()):.4f}, held-out {val:.4f} "
               f"(constant {float(((ys[:held] - ys[held:].mean(0)) ** 2).mean()):.4f})")
     return net.eval()
 

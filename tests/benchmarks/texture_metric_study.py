@@ -4,7 +4,7 @@
    whose phase is unknown), the same blurred, and the tile's mean colour, scored against the tile itself:
    shows that unaligned pixel metrics rank the mean colour above the truth.
 2. Blur sweep (`--blur-sweep 0,1,2,4`, with `--model RUN` for the compact outputs too): the analytic and
-   compact outputs, as the harness scores them, blurred (wrapping around) by each sigma in pixels: shows
+   compact outputs (20 steps, guidance 1), resized to the pair size as the harness does, blurred (wrapping around) by each sigma in pixels: shows
    whether a metric rises when an output loses detail it had.
 3. Sampler grid (`--model RUN --grid start:guidance,...`): the compact normaliser sampled with each
    setting, with the periodic and analytic baselines on the same pairs, unaligned and aligned
