@@ -2,8 +2,9 @@
 (NVIDIA flip-evaluator), the wrap-seam ratio, a normalised Portilla–Simoncelli statistics distance
 (plenoptic), MSE, and a detail ratio (how much fine texture an output has against its reference: blurring
 the analytic or compact output improves SSIM, MS-SSIM and FLIP alike, session 10's blur sweep, so a method
-must not win them by losing detail unnoticed). LPIPS, DISTS, FID, CLIP-score and TexTile need backbone weights that cannot be had here
-and are not reported at all (never with a substitute backbone under their names).
+must not win them by losing detail unnoticed). LPIPS, DISTS, FID, CLIP-score and TexTile need backbone
+weights that cannot be had here and are not reported at all (never with a substitute backbone under their
+names).
 """
 
 from __future__ import annotations
@@ -60,16 +61,23 @@ DETAIL_SIGMA = 2.0     # px: the detail is what a Gaussian blur of this width re
 DETAIL_FLOOR = 1 / 255  # contrast below 8-bit quantisation counts as none (a near-flat x0 gives no huge ratio)
 
 
+def wrap_blur(image: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian blur of an (H, W) or (H, W, C) float image that wraps around, so a tile stays a tile."""
+    import cv2
+    if sigma <= 0:
+        return image
+    r = int(np.ceil(4 * sigma))             # covers OpenCV's kernel radius for float images
+    padded = np.pad(image, ((r, r), (r, r)) + ((0, 0),) * (image.ndim - 2), mode="wrap")
+    return np.ascontiguousarray(cv2.GaussianBlur(padded, (0, 0), sigma)[r:-r, r:-r])
+
+
 def high_band(image: np.ndarray, sigma: float = DETAIL_SIGMA) -> float:
     """Standard deviation of the luminance minus its (wrap-around) Gaussian blur: the fine texture."""
-    import cv2
     a = np.asarray(image, np.float32)
     if a.ndim == 3:
         a = a[:, :, 0] if a.shape[2] < 3 else a[:, :, :3] @ np.array([0.2126, 0.7152, 0.0722], np.float32)
     lum = np.ascontiguousarray(a)
-    r = int(np.ceil(4 * sigma))
-    blurred = cv2.GaussianBlur(np.pad(lum, r, mode="wrap"), (0, 0), sigma)[r:-r, r:-r]
-    return float((lum - blurred).std())
+    return float((lum - wrap_blur(lum, sigma)).std())
 
 
 def detail_ratio(test: np.ndarray, reference: np.ndarray) -> float:

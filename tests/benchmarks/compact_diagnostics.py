@@ -25,6 +25,8 @@ import torch
 
 from inference.compact.precision import bf16_is_native
 
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722], np.float32)
+
 
 def targets(data: str, limit: int, skip: int = 0):
     """One record per target (pairs of a scene share it), from pairs [skip, limit)."""
@@ -205,9 +207,12 @@ def brightness(args) -> None:
     """How much of the flat target's mean colour the outputs get right, and how much of it the crop predicts.
 
     For each pair: e = log mean(x0) - log mean(output), per channel in linear light. Printed per method: the
-    RMS of e over pairs and channels, its luminance part (mean, spread) and the spread of the rest (chroma). A small CNN is then trained on --train pairs to
-    predict log mean(x0) - log mean(crop) from the crop alone (64², linear), and scored on the same test
-    pairs: the part of the brightness gap a network can learn from these crops."""
+    RMS of e over pairs and channels, its luminance part (mean, spread) and the spread of the rest (chroma).
+    A small CNN is then trained on --train pairs to predict log mean(x0) - log mean(crop) from the crop
+    alone (64², linear), and scored on the same test pairs: the part of the brightness gap a network can
+    learn from these crops. Then where the gap comes from, with the true materials known: how much of
+    ln(x0/albedo) and ln(crop/albedo) roughness, metallic, exposure jitter and albedo explain (least squares
+    R²), per material source, and the pairs with the largest gaps."""
     from inference.synth.shards import iter_pairs
     names = ["identity", "analytic"] + [m for m in args.models.split(",") if m]
     errors = {n: [] for n in names}
@@ -246,9 +251,40 @@ def brightness(args) -> None:
         r2 = 1 - ((e @ LUMINANCE) ** 2).mean() / (((gaps - gaps.mean(0)) @ LUMINANCE) ** 2).mean()
         print(f"  crop x {label}: RMS e {np.sqrt((e ** 2).mean()):.3f}, luminance e sd {(e @ LUMINANCE).std():.3f}, "
               f"R² of luminance gap {r2:.2f}")
+    _brightness_factors(args.data, args.factor_limit)
 
 
-LUMINANCE = np.array([0.2126, 0.7152, 0.0722], np.float32)
+def _brightness_factors(data: str, limit: int) -> None:
+    """Where the x0-crop brightness gap comes from, with each pair's true material maps at hand."""
+    from inference.synth.shards import iter_pairs
+    rows = []
+    for r in iter_pairs(data, limit=limit):
+        albedo = _log_mean(r.target["albedo"]) @ LUMINANCE
+        x0, crop = _log_mean(r.target["x0"]) @ LUMINANCE, _log_mean(r.x) @ LUMINANCE
+        rough, metal = float(r.target["roughness"].mean()), float(r.target["metallic"].mean())
+        rows.append({"gap": x0 - crop, "x0/albedo": x0 - albedo, "crop/albedo": crop - albedo, "albedo": albedo,
+                     "rough": rough, "metal": metal, "jitter": r.meta["exposure_jitter_stops"],
+                     "source": r.meta["material_source"]})
+    column = lambda k, rs=rows: np.array([r[k] for r in rs])
+    print(f"{len(rows)} pairs of {data}: luminance gap ln mean(x0) - ln mean(crop) sd {column('gap').std():.3f}")
+    for source in sorted({r["source"] for r in rows}):
+        rs = [r for r in rows if r["source"] == source]
+        print(f"  {source}: {len(rs)} pairs, gap sd {column('gap', rs).std():.3f}, x0/albedo sd "
+              f"{column('x0/albedo', rs).std():.3f}, crop/albedo sd {column('crop/albedo', rs).std():.3f}, "
+              f"roughness {column('rough', rs).mean():.2f} ± {column('rough', rs).std():.2f}")
+    known = np.stack([np.ones(len(rows)), column("rough"), column("rough") ** 2, column("metal"), column("jitter"),
+                      column("albedo")], axis=1)
+    for name in ("gap", "x0/albedo", "crop/albedo"):
+        y = column(name)
+        residual = y - known @ np.linalg.lstsq(known, y, rcond=None)[0]
+        r2 = 1 - residual.var() / y.var()
+        print(f"  ln {name}: R² from roughness, roughness², metallic, jitter, albedo {r2:.2f} "
+              f"(residual sd {residual.std():.3f})")
+    for i in np.argsort(-np.abs(column("gap") - column("gap").mean()))[:6]:
+        r = rows[i]
+        print(f"    gap {r['gap']:+.2f}: x0/albedo {r['x0/albedo']:+.2f}, crop/albedo {r['crop/albedo']:+.2f}, "
+              f"albedo ln {r['albedo']:.2f}, roughness {r['rough']:.2f}, {r['source']}")
+
 
 
 def _small_linear(x: np.ndarray) -> np.ndarray:
@@ -333,6 +369,7 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=20)
     p.add_argument("--train-limit", type=int, default=8000)
     p.add_argument("--epochs", type=int, default=12)
+    p.add_argument("--factor-limit", type=int, default=256, help="pairs of --data for the factor study")
     args = parser.parse_args()
     torch.set_num_threads(2)
     {"albedo-gain": albedo_gain, "pbr": pbr, "texture": texture, "per-step": per_step,

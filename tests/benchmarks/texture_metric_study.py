@@ -4,8 +4,8 @@
    whose phase is unknown), the same blurred, and the tile's mean colour, scored against the tile itself:
    shows that unaligned pixel metrics rank the mean colour above the truth.
 2. Blur sweep (`--blur-sweep 0,1,2,4`, with `--model RUN` for the compact outputs too): the analytic and
-   compact outputs (20 steps, guidance 1), resized to the pair size as the harness does, blurred (wrapping around) by each sigma in pixels: shows
-   whether a metric rises when an output loses detail it had.
+   compact outputs (20 steps, guidance 1), resized to the pair size as the harness does, blurred (wrapping
+   around) by each sigma in pixels: shows whether a metric improves when an output loses detail it had.
 3. Sampler grid (`--model RUN --grid start:guidance,...`): the compact normaliser sampled with each
    setting, with the periodic and analytic baselines on the same pairs, unaligned and aligned
    (tileability.align_cyclic). Run it on pairs the reported table does not use (`--skip 128`).
@@ -37,15 +37,6 @@ def scores(out: np.ndarray, x0: np.ndarray) -> list[float]:
     return [metrics.ssim(out, x0), metrics.ms_ssim(out, x0), metrics.flip(x0, out),
             metrics.ssim(aligned, x0), metrics.ms_ssim(aligned, x0), metrics.flip(x0, aligned),
             metrics.seam_ratio(out)]
-
-
-def wrap_blur(image: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian blur that wraps around, so a tile stays a tile."""
-    if sigma <= 0:
-        return image
-    r = int(np.ceil(4 * sigma))
-    padded = np.pad(image, ((r, r), (r, r)) + ((0, 0),) * (image.ndim - 2), mode="wrap")
-    return np.ascontiguousarray(cv2.GaussianBlur(padded, (0, 0), sigma)[r:-r, r:-r])
 
 
 def report(name: str, rows: list[list[float]]) -> None:
@@ -88,7 +79,7 @@ def main() -> None:
             options = {"checkpoint": args.model, "steps": 20, "guidance": 1.0} if name == "compact" else {}
             outs = [_to_size(_flatten(name, x, "texture", options), x0.shape[0]) for x, x0 in pairs]
             for sigma in sigmas:
-                blurred = [wrap_blur(out, sigma) for out in outs]
+                blurred = [metrics.wrap_blur(out, sigma) for out in outs]
                 report(f"{name}, blur {sigma:g}px", [scores(b, x0) for b, (_, x0) in zip(blurred, pairs)])
                 d = np.mean([ps.distance(st, ref) for st, ref in zip(ps.statistics(blurred), references)])
                 detail = np.mean([metrics.detail_ratio(b, x0) for b, (_, x0) in zip(blurred, pairs)])
