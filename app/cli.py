@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from renderer.context import RendererError
+
 from . import app_command, eval_command, extract_command, render_command, synth_command, train_command
 
 
@@ -33,8 +35,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    except (CommandError, ValueError, FileNotFoundError, OSError) as exc:
-        print(f"fabricdiffusion {args.command}: error: {exc}", file=sys.stderr)
+    except (CommandError, ValueError, FileNotFoundError, OSError, RendererError, MemoryError,
+            RecursionError) as exc:
+        message = " ".join(str(exc).split()) or type(exc).__name__      # one line
+        print(f"fabricdiffusion {args.command}: error: {message}", file=sys.stderr)
         return 2
 
 

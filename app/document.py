@@ -10,8 +10,7 @@ from typing import Optional
 
 from inference.extraction import KINDS  # 'texture', 'print'
 
-# The renderer's background modes, shown in the UI as sharp / blurred / solid.
-BACKGROUNDS = ("environment", "blurred", "color")
+from .document_schema import BACKGROUNDS, check_document
 
 
 @dataclass
@@ -144,8 +143,10 @@ class Document:
     @staticmethod
     def from_dict(d: dict) -> "Document":
         """Build from saved JSON; unknown keys are ignored and missing ones take defaults, so older and newer
-        project files both open. The input is copied, never shared."""
-        d = copy.deepcopy(d) if isinstance(d, dict) else {}
+        project files both open. The values present are checked first (document_schema: DocumentError names
+        the bad field). The input is copied, never shared."""
+        check_document(d)
+        d = copy.deepcopy(d)
 
         def make(cls, values):
             if not isinstance(values, dict):

@@ -15,12 +15,13 @@ import os
 import re
 import shutil
 import struct
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+from common.atomic_files import atomic_folder, atomic_path
 
 from renderer.garment import Garment, Panel
 from renderer.image_io import linear_to_srgb, srgb_to_linear, write_image
@@ -37,7 +38,8 @@ _REPEAT, _CLAMP_TO_EDGE = 10497, 33071
 _LINEAR, _LINEAR_MIPMAP_LINEAR = 9729, 9987
 _GLB_MAGIC, _JSON_CHUNK, _BIN_CHUNK = 0x46546C67, 0x4E4F534A, 0x004E4942
 
-_replace = os.replace   # the one call that publishes a file (a seam for the failure tests)
+_TEMPORARY = re.compile(r"\.(.+)\.(tmp|old)-\d+-[0-9a-f]+")     # common.atomic_files' leftovers
+MAX_FOLDER_FILES = 1000
 
 
 class ExportError(ValueError):
@@ -306,6 +308,13 @@ def _checked_inputs(path, garment, looks, mode, bake_size, normal_convention, wa
     for panel, look in zip(garment.panels, looks):
         if not isinstance(look, PanelLook):
             raise ExportError(f"panel '{panel.name}': expected a PanelLook, got {type(look).__name__}")
+        try:
+            look.material.check_factors()
+            look.tiling.check()
+            for decal in look.prints:
+                decal.check()
+        except ValueError as exc:
+            raise ExportError(f"panel '{panel.name}': {exc}") from exc
         if len(look.prints) > PanelLook.MAX_PRINTS:
             warnings.append(f"panel '{panel.name}' has {len(look.prints)} prints; like the viewer, the export "
                             f"keeps the first {PanelLook.MAX_PRINTS}")
@@ -663,11 +672,15 @@ def export_texture_set(folder, name: str, material: Material, preset: str = "ble
     when complete, so an existing set is never half-replaced.
     """
     folder = Path(folder)
-    if not isinstance(name, str) or not _NAME.match(name):
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
         raise ExportError(f"texture set name {name!r}: use letters, digits, spaces, '_', '-' or '.', starting "
                           "with a letter or digit (no folders), at most 100 characters")
     if preset not in PRESETS:
         raise ExportError(f"preset must be one of {', '.join(PRESETS)}, not {preset!r}")
+    try:
+        material.check_factors()
+    except ValueError as exc:
+        raise ExportError(f"texture set {name!r}: {exc}") from exc
     if fmt not in ("png", "exr"):
         raise ExportError(f"fmt must be 'png' or 'exr', not {fmt!r}")
     if bits not in (8, 16) or isinstance(bits, bool):
@@ -697,7 +710,7 @@ def export_texture_set(folder, name: str, material: Material, preset: str = "ble
             "generator": "FabricDiffusion app.export"}
     json_name = f"{name}_material.json"
     written = _atomic_set(folder, name, [(files[r], maps[r]) for r in files], bits,
-                          (json_name, json.dumps(info, indent=2) + "\n"))
+                          (json_name, json.dumps(info, indent=2, allow_nan=False) + "\n"))
     total = sum(p.stat().st_size for p in written)
     return ExportReport(folder, preset, 0, total, [], written)
 
@@ -736,59 +749,64 @@ def _texture_set_maps(material: Material, preset: str, convention: str, linear_c
 
 
 def _atomic_set(folder: Path, name: str, images: list, bits: int, text_file: tuple[str, str]) -> list[Path]:
-    """Write every file into a hidden folder inside `folder`, then move them in; on any failure, put back
-    what was there and remove what was made."""
-    created = []
-    try:
-        missing = [p for p in [folder, *folder.parents] if not p.exists()]
-        folder.mkdir(parents=True, exist_ok=True)
-        created = list(missing)
-    except OSError as exc:
-        raise ExportError(f"{folder}: cannot create the folder ({exc.strerror or exc})") from exc
-    if not folder.is_dir():
+    """The folder with this set's files new and everything else as it was, swapped in as a whole.
+
+    A staging folder beside `folder` gets the new files plus links to the folder's other files (other sets,
+    anything else of the user's), minus the files an earlier set of this name listed in its JSON; then one
+    exchange (common.atomic_files.atomic_folder) puts it in place. A failure or a kill at any moment leaves
+    the folder as it was or as it is meant to be, never old and new maps mixed."""
+    created = [p for p in [folder, *folder.parents] if not p.exists()]
+    if folder.exists() and (not folder.is_dir() or folder.is_symlink()):
         raise ExportError(f"{folder}: not a folder")
+    old_files = _set_files(folder, text_file[0])
+    kept = []
+    if folder.is_dir():
+        kept = [e for e in folder.iterdir() if e.name not in old_files and not _TEMPORARY.match(e.name)]
+        if any(e.is_dir() and not e.is_symlink() for e in kept) or len(kept) > MAX_FOLDER_FILES:
+            raise ExportError(f"{folder}: holds folders or more than {MAX_FOLDER_FILES} files; choose a folder "
+                              "for texture sets (it is rewritten as a whole, with the other files kept)")
+    ok = False
     try:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{name}.export-", dir=folder))
-    except OSError as exc:
-        _remove_created(created)
-        raise ExportError(f"{folder}: cannot write here ({exc.strerror or exc})") from exc
-    moved, backups, ok = [], [], False
-    try:
-        staged = []
-        for file_name, pixels in images:
-            write_image(tmp / file_name, pixels, bits)
-            staged.append(file_name)
-        (tmp / text_file[0]).write_text(text_file[1], encoding="utf-8")
-        staged.append(text_file[0])
-        if not all((tmp / f).is_file() for f in staged):
-            raise OSError("a staged file went missing")
-        for f in staged:
-            target = folder / f
-            if target.exists() or target.is_symlink():
-                backup = tmp / f".previous-{f}"
-                _replace(target, backup)
-                backups.append((backup, target))
-            _replace(tmp / f, target)
-            moved.append(target)
+        with atomic_folder(folder) as staging:
+            for entry in kept:
+                if entry.is_symlink():
+                    os.symlink(os.readlink(entry), staging / entry.name)
+                else:
+                    _link_or_copy(entry, staging / entry.name)
+            staged = []
+            for file_name, pixels in images:
+                write_image(staging / file_name, pixels, bits)
+                staged.append(file_name)
+            (staging / text_file[0]).write_text(text_file[1], encoding="utf-8")
+            staged.append(text_file[0])
+            if not all((staging / f).is_file() for f in staged):
+                raise OSError("a staged file went missing")
         ok = True
-        return moved
+        return [folder / f for f in staged]
     except (OSError, ValueError) as exc:
-        for target in moved:
-            try:
-                os.unlink(target)
-            except OSError:
-                pass
-        for backup, target in backups:
-            try:
-                os.replace(backup, target)
-            except OSError:
-                pass
         raise ExportError(f"{folder}: writing texture set '{name}' failed, nothing was changed "
                           f"({exc.strerror if isinstance(exc, OSError) and exc.strerror else exc})") from exc
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
         if not ok:
             _remove_created(created)
+
+
+def _set_files(folder: Path, json_name: str) -> set[str]:
+    """The files an earlier set of this name wrote: its JSON and the maps it lists."""
+    try:
+        info = json.loads((folder / json_name).read_text(encoding="utf-8"))
+        maps = info.get("maps", {}) if isinstance(info, dict) else {}
+        names = {v for v in maps.values() if isinstance(v, str) and "/" not in v and v not in ("", ".", "..")}
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        names = set()
+    return names | {json_name}
+
+
+def _link_or_copy(source, dest) -> None:
+    try:
+        os.link(source, dest, follow_symlinks=False)
+    except OSError:
+        shutil.copy2(source, dest, follow_symlinks=False)
 
 
 def _remove_created(created: list[Path]) -> None:
@@ -803,29 +821,19 @@ def _remove_created(created: list[Path]) -> None:
 
 
 def _atomic_write(path: Path, blob: bytes) -> int:
-    """Write to a temporary file beside `path`, then rename it over; on failure nothing is left behind."""
+    """Write to a temporary file beside `path`, then rename it over; on failure nothing is left behind, and
+    the temporaries of a killed earlier export are removed (common.atomic_files)."""
     parent = path.parent
     if not parent.is_dir():
         raise ExportError(f"{path}: the folder {parent} does not exist")
     if path.is_dir():
         raise ExportError(f"{path}: is a folder; give a file name ending in .glb")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
-    except OSError as exc:
+        with atomic_path(path, durable=True) as tmp:
+            with open(tmp, "wb") as f:
+                f.write(blob)
+    except PermissionError as exc:
         raise ExportError(f"{path}: cannot write in {parent} ({exc.strerror or exc})") from exc
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(blob)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, (path.stat().st_mode & 0o777) if path.exists() else 0o644)
-        _replace(tmp, path)
-    except BaseException as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        if isinstance(exc, OSError):
-            raise ExportError(f"{path}: write failed, the file was not changed ({exc.strerror or exc})") from exc
-        raise
+    except OSError as exc:
+        raise ExportError(f"{path}: write failed, the file was not changed ({exc.strerror or exc})") from exc
     return len(blob)

@@ -5,32 +5,35 @@ from __future__ import annotations
 import argparse
 import sys
 
+from .cli_args import number, path, whole
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("extract", help="turn a photo region into a flat, tileable texture set or an RGBA print",
                        description="Flatten a box or a 4-point quad of a photo into a tileable texture and PBR "
                                    "maps (or, with --kind print, a print with a transparent background).")
-    p.add_argument("photo", help="JPEG/PNG/TIFF/EXR photo")
+    p.add_argument("photo", type=path, help="JPEG/PNG/TIFF/EXR photo")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--box", help="x,y,w,h in photo pixels")
     where.add_argument("--quad", help="x1,y1,...,x4,y4: four corners in photo pixels, any order")
     p.add_argument("--backend", choices=("analytic", "compact", "official"), default="analytic")
-    p.add_argument("--checkpoint", help="weights folder (official: the diffusers pipelines; compact: a run)")
+    p.add_argument("--checkpoint", type=path, help="weights folder (official: the diffusers pipelines; compact: a run)")
     p.add_argument("--kind", choices=("texture", "print"), default="texture")
-    p.add_argument("--samples", type=int, default=3)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=20)
-    p.add_argument("--guidance", type=float, default=1.5, help="image guidance scale")
+    p.add_argument("--samples", type=whole(1, 16), default=3)
+    p.add_argument("--seed", type=whole(0, 2 ** 63 - 1), default=0)
+    p.add_argument("--steps", type=whole(1, 1000), default=20)
+    p.add_argument("--guidance", type=number(0, 100), default=1.5, help="image guidance scale")
     p.add_argument("--alpha-rule", choices=("released", "paper"), default="released")
-    p.add_argument("--alpha-threshold", type=float, default=0.1)
-    p.add_argument("--normal-strength", type=float, default=1.0)
+    p.add_argument("--alpha-threshold", type=number(0, 1), default=0.1)
+    p.add_argument("--normal-strength", type=number(0, 100), default=1.0)
     p.add_argument("--pbr-estimator", choices=("auto", "analytic", "compact"), default="auto",
                    help="auto: the compact estimator when its weights are installed, else analytic")
-    p.add_argument("--garment-width-cm", type=float,
+    p.add_argument("--garment-width-cm", type=number(1, 1000),
                    help="the garment's width at the captured rows, for the tile size (default: an adult top)")
     p.add_argument("--no-scale", action="store_true", help="skip the tile-size estimate (no segmentation)")
     p.add_argument("--bits", type=int, choices=(8, 16), default=8)
-    p.add_argument("-o", "--out", required=True, help="output folder")
+    p.add_argument("-o", "--out", type=path, required=True,
+                   help="output folder (replaced as a whole: files of an earlier run there do not stay)")
     p.set_defaults(run=run)
 
 
@@ -40,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     from inference.pipeline import extract
     from inference.region import parse_box, parse_quad
 
-    region = parse_box(args.box) if args.box else parse_quad(args.quad)
+    region = parse_box(args.box) if args.box is not None else parse_quad(args.quad)
     options = ExtractOptions(backend=args.backend, kind=args.kind, samples=args.samples, seed=args.seed,
                              steps=args.steps, guidance=args.guidance, checkpoint=args.checkpoint,
                              alpha_rule=args.alpha_rule, alpha_threshold=args.alpha_threshold,
@@ -58,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
     if sys.stderr.isatty():
         sys.stderr.write("\n")
     scale = result.tile_scale
-    size = f"; tile {scale.width_cm:.1f} x {scale.height_cm:.1f} cm (±{scale.sigma_cm:.1f})" if scale else ""
+    size = f"; tile {scale.width_cm:.3g} x {scale.height_cm:.3g} cm (±{scale.sigma_cm:.2g})" if scale else ""
+    if result.info.get("tile_scale_skipped"):
+        size = f"; no tile size: {result.info['tile_scale_skipped']}"
     print(f"{len(files)} files in {args.out} ({options.backend}, confidence {result.confidence:.2f}{size})")
     return 0

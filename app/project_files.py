@@ -53,6 +53,9 @@ FORMAT = "fabricdiffusion-project"
 FORMAT_VERSION = 1
 PROJECT_JSON = "project.json"
 RUNS_DIR = "runs"
+MAX_PROJECT_JSON_BYTES = 64_000_000   # the document and run index; pixels live in their own files
+MAX_RUNS = 4096
+MAX_RUN_FILES = 64                     # candidates, PBR sets or prints of one run
 DURABLE = True          # fsync what a save wrote before swapping it in (a power cut then keeps a whole project)
 
 
@@ -78,7 +81,8 @@ def save_project(folder: str | os.PathLike, doc: Document, store: ResultStore, r
     available = store.runs()
     results = {r: available[r] for r in sorted(wanted) if r in available}
     base = _absolute(photo_base) if photo_base is not None else _last_project.get()
-    doc_dict["photo"] = _resolve_photo(doc_dict.get("photo", ""), base, folder)
+    doc_dict["photo"] = _resolve_reference(doc_dict.get("photo", ""), base, folder)
+    doc_dict["garment"] = _resolve_reference(doc_dict.get("garment", ""), base, folder)
     _save(folder, doc_dict, results)
     _last_project.set(folder)
     return folder
@@ -112,7 +116,7 @@ def _write_project(staging: Path, old: Path, doc_dict: dict,
     """Everything into `staging`, project.json last: its presence marks the folder complete."""
     old_meta = _read_json_quietly(old / PROJECT_JSON)
     photo_name, photo_source = _write_photo(staging, old, old_meta, doc_dict.get("photo", ""))
-    doc_dict = dict(doc_dict, photo=photo_name)
+    doc_dict = dict(doc_dict, photo=photo_name, garment=_write_garment(staging, doc_dict.get("garment", "")))
     index, written = {}, []
     for run, result in results.items():
         rel_dir = f"{RUNS_DIR}/{run}"
@@ -199,18 +203,51 @@ def _write_photo(staging: Path, old: Path, old_meta: Optional[dict], photo: str)
                        "open the photo again or choose another")
 
 
-def _resolve_photo(photo: str, base: Optional[Path], folder: Path) -> str:
-    """An absolute path for doc.photo (or '' for none): relative names belong to the project the document
-    came from, which is `base` when known, else the folder being saved to."""
-    if not photo:
+def _write_garment(staging: Path, garment: str) -> str:
+    """Copy the garment mesh in as garment.<ext> (a project holds its own files); '' is the bundled default."""
+    if not garment:
         return ""
-    p = Path(photo).expanduser()
+    source = Path(garment)
+    if not source.is_file():
+        raise ProjectError(f"the garment {source} is missing, so the project cannot include it; "
+                           "open the garment again or choose another")
+    name = "garment" + source.suffix.lower()
+    if not _link(source, staging / name):
+        shutil.copyfile(source, staging / name)
+    _fsync(staging / name)
+    return name
+
+
+def _resolve_reference(name: str, base: Optional[Path], folder: Path) -> str:
+    """An absolute path for doc.photo or doc.garment (or '' for none). An absolute path is a file the user
+    opened; a relative name belongs to the project the document came from (`base` when known, else the
+    folder being saved to) and must be a file inside it, reached through no symbolic link."""
+    if not name:
+        return ""
+    p = Path(name).expanduser()
     if p.is_absolute():
         return str(p)
-    for root in (base, folder, Path.cwd()):
-        if root is not None and (root / p).is_file():
-            return str(_absolute(root / p))
-    return str(_absolute((base or folder) / p))
+    return str(_absolute(contained_file(base or folder, name, f"'{name[:80]}'")))
+
+
+def contained_file(folder: Path, name, what: str, error=None) -> Path:
+    """folder/name, where name is a relative path that stays inside `folder` and passes through no symbolic
+    link; otherwise `error` (ProjectError by default) before anything is read. A project refers only to
+    files inside its own folder, so opening and re-saving a crafted one can neither read nor copy others."""
+    error = error or ProjectError
+    if not isinstance(name, str) or not name or len(name) > 255 or "\0" in name or "\\" in name:
+        raise error(f"{folder}: {what} is not a file name ({str(name)[:60]!r})")
+    parts = Path(name).parts
+    if os.path.isabs(name) or name.startswith("~") or any(part in ("..", ".") for part in parts):
+        raise error(f"{folder}: {what} '{name[:80]}' is outside the project folder; a project refers only "
+                    "to files inside its own folder")
+    path = folder
+    for part in parts:
+        path = path / part
+        if path.is_symlink():
+            raise error(f"{folder}: {what} '{name[:80]}' is a symbolic link; a project holds its own files, "
+                        "never links to others")
+    return path
 
 
 def _swap_in(staging: Path, folder: Path) -> None:
@@ -294,14 +331,23 @@ def _open(folder: Path) -> tuple[Document, ResultStore, dict]:
             doc = Document.from_dict(copy.deepcopy(meta["document"]))
         except (TypeError, ValueError, AttributeError, KeyError) as exc:
             raise ProjectError(f"{folder}: the document in {PROJECT_JSON} is damaged ({exc})") from exc
+        for c in doc.captures:
+            c.settings.checkpoint = ""    # weights never come from a project file: the user picks the folder
+        if doc.garment:
+            contained_file(folder, doc.garment, "the project's garment")
+        if any(sep in doc.view.environment for sep in ("/", "\\")) or doc.view.environment.startswith("."):
+            raise ProjectError(f"{folder}: view.environment must name a bundled environment, not a path "
+                               f"({doc.view.environment[:80]!r})")
         if doc.photo:
-            photo = Path(doc.photo) if os.path.isabs(doc.photo) else folder / doc.photo
+            photo = contained_file(folder, doc.photo, "the project's photo")
             if not photo.is_file():
                 raise ProjectError(f"{folder}: the project's photo '{doc.photo}' is missing; "
                                    "copy the photo back into the folder under that name")
         store = ResultStore()
         failures, loaded = {}, []
         index = meta.get("runs") if isinstance(meta.get("runs"), dict) else {}
+        if len(index) > MAX_RUNS:
+            raise ProjectError(f"{folder}: {PROJECT_JSON} lists {len(index)} runs (at most {MAX_RUNS})")
         for key, entry in index.items():
             try:
                 run = int(key)
@@ -328,8 +374,16 @@ def _read_meta(folder: Path) -> dict:
     if not path.is_file():
         raise ProjectError(f"{folder}: not a FabricDiffusion project ({PROJECT_JSON} is missing)")
     try:
+        size = path.stat().st_size
+        if size > MAX_PROJECT_JSON_BYTES:
+            raise ProjectError(f"{folder}: {PROJECT_JSON} is {size / 1e6:.0f} MB, more than a project holds "
+                               f"(at most {MAX_PROJECT_JSON_BYTES // 1_000_000} MB); it is not opened")
         meta = json.loads(path.read_text(encoding="utf-8"))
+    except RecursionError as exc:
+        raise ProjectError(f"{folder}: {PROJECT_JSON} is damaged (nested too deeply to read)") from exc
     except (OSError, UnicodeDecodeError, ValueError) as exc:
+        if isinstance(exc, ProjectError):
+            raise
         raise ProjectError(f"{folder}: {PROJECT_JSON} is damaged and cannot be read ({exc})") from exc
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ProjectError(f"{folder}: {PROJECT_JSON} is not a FabricDiffusion project file")
@@ -357,13 +411,19 @@ def _load_run(folder: Path, run: int, entry) -> tuple[RunResult, list[tuple[np.n
         pbr_keys = {k: bool(v.get("height")) for k, v in pbr_entries.items()}
         print_keys = [int(k) for k in entry.get("prints") or []]
         has_crop = bool(entry.get("crop"))
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        if not 0 <= n <= MAX_RUN_FILES or len(pbr_keys) > MAX_RUN_FILES or len(print_keys) > MAX_RUN_FILES:
+            raise ValueError(f"more than {MAX_RUN_FILES} images of one kind")
+        if any(k < 0 for k in [*pbr_keys, *print_keys]):
+            raise ValueError("a negative image index")
+    except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
         raise _RunUnreadable(f"the project's record of run {run} is damaged ({exc}); run it again") from exc
     names = [f"candidate_{k}.png" for k in range(n)]
     for k, height in sorted(pbr_keys.items()):
         names += [f"pbr_{k}_{m}.png" for m in ("albedo", "normal", "roughness", "metallic")]
         names += [f"pbr_{k}_height.png"] if height else []
     names += [f"print_{k}.png" for k in sorted(print_keys)] + (["crop.png"] if has_crop else []) + ["info.json"]
+    for name in names:
+        contained_file(folder, f"{rel_dir}/{name}", "a result file", error=_RunUnreadable)
     missing = [name for name in names if not (folder / rel_dir / name).is_file()]
     if missing:
         shown = ", ".join(missing[:3]) + (f" and {len(missing) - 3} more" if len(missing) > 3 else "")
@@ -560,7 +620,7 @@ class Autosaver:
             return False
         self._last_attempt, self._last_signature = now, signature
         doc_dict = copy.deepcopy(signature[0])
-        doc_dict["photo"] = _resolve_photo(doc_dict.get("photo", ""), _last_project.get(), self.project_folder)
+        doc_dict["photo"] = _resolve_reference(doc_dict.get("photo", ""), _last_project.get(), self.project_folder)
         available = store.runs()
         results = {r: _frozen_copy(available[r]) for r in sorted(_runs_of(doc_dict)) if r in available}
         if self.save_in_background:

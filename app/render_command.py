@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .cli_args import number, path, whole
+
 
 def _pair(text: str) -> tuple[float, float]:
     parts = [p for p in text.replace("x", ",").split(",") if p]
@@ -17,7 +19,7 @@ def _pair(text: str) -> tuple[float, float]:
         raise argparse.ArgumentTypeError(f"expected W,H or one number, got '{text}'")
     if len(values) == 1:
         values = values * 2
-    if len(values) != 2 or min(values) <= 0:
+    if len(values) != 2 or not all(np.isfinite(values)) or min(values) <= 0 or max(values) > 1e5:
         raise argparse.ArgumentTypeError(f"expected two positive numbers W,H, got '{text}'")
     return values[0], values[1]
 
@@ -26,6 +28,8 @@ def _size(text: str) -> tuple[int, int]:
     w, h = _pair(text)
     if w > 8192 or h > 8192:
         raise argparse.ArgumentTypeError("render size is limited to 8192x8192")
+    if w != int(w) or h != int(h) or w < 16 or h < 16:
+        raise argparse.ArgumentTypeError(f"expected a size of whole pixels, at least 16x16, got '{text}'")
     return int(w), int(h)
 
 
@@ -34,22 +38,22 @@ def add_parser(sub) -> None:
                        description="Render a garment wearing a texture set under one or more environments. "
                                    "With no options: the bundled T-shirt in Fabric048 under every bundled "
                                    "environment, written to out/renders/.")
-    p.add_argument("--garment", help="OBJ/GLB/glTF/PLY garment (default: the bundled T-shirt)")
+    p.add_argument("--garment", type=path, help="OBJ/GLB/glTF/PLY garment (default: the bundled T-shirt)")
     p.add_argument("--units", help="garment units: m, dm, cm, mm, in (default: detected)")
-    p.add_argument("--maps", help="texture-set folder: albedo/basecolor, normal, roughness, metallic (default: Fabric048)")
+    p.add_argument("--maps", type=path, help="texture-set folder: albedo/basecolor, normal, roughness, metallic (default: Fabric048)")
     p.add_argument("--env", action="append",
                    help="environment .hdr/.exr or bundled name; repeat for several; 'all' for every bundled one "
                         "(default: all)")
     p.add_argument("--tile-cm", type=_pair, help="tile width,height in cm on the garment (default 8,8)")
-    p.add_argument("--angle", type=float, default=0.0, help="tile rotation in degrees, on top of the grain line")
-    p.add_argument("--turntable", type=int, default=1, help="number of views around the garment (default 1)")
+    p.add_argument("--angle", type=number(-3600, 3600), default=0.0, help="tile rotation in degrees, on top of the grain line")
+    p.add_argument("--turntable", type=whole(1, 720), default=1, help="number of views around the garment (default 1)")
     p.add_argument("--size", type=_size, default=(1024, 1024), help="image size WxH (default 1024x1024)")
-    p.add_argument("--env-rotation", type=float, default=0.0, help="environment rotation in degrees")
-    p.add_argument("--exposure", type=float, default=0.0, help="exposure in stops")
+    p.add_argument("--env-rotation", type=number(-3600, 3600), default=0.0, help="environment rotation in degrees")
+    p.add_argument("--exposure", type=number(-20, 20), default=0.0, help="exposure in stops")
     p.add_argument("--tonemap", choices=["neutral", "aces", "none"], default="neutral")
     p.add_argument("--background", choices=["environment", "blurred", "color"], default="blurred")
     p.add_argument("--normal-dx", action="store_true", help="the normal map uses the DirectX convention")
-    p.add_argument("--out", default="out/renders", help="a folder, or a .png/.exr file for a single image")
+    p.add_argument("--out", type=path, default="out/renders", help="a folder, or a .png/.exr file for a single image")
     p.set_defaults(run=run)
 
 

@@ -17,7 +17,7 @@ def add_parser(sub) -> None:
                    help="which garments, materials and lights to use (inference/synth/splits.json)")
     p.add_argument("--workers", type=int, default=2, help="parallel worker processes, one GL context each")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--data-root", help="shared data folder (default: ../shared/data beside the checkout)")
+    p.add_argument("--data-root", help="data root with the layout splits.json names (default: the bundled assets/synth_data)")
     p.add_argument("--pairs-per-shard", type=int, default=64)
     p.add_argument("--crops-per-scene", type=int, default=4,
                    help="pairs drawn from one garment/fabric/light set-up (texture pairs)")

@@ -48,7 +48,7 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from inference.compact.training import TrainConfig, ship, train
     if args.ship:
-        from inference.backends.compact import NAMES
+        from inference.compact.weights import NAMES
         sampling = {"start": args.sampling_start} if args.sampling_start is not None else None
         metrics = None
         if args.metrics:

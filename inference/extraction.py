@@ -85,6 +85,12 @@ class ExtractOptions:
             raise ExtractionError(f"guidance must be a finite number >= 0, not {self.guidance}")
         if not 0.0 < float(self.alpha_threshold) < 1.0:
             raise ExtractionError(f"alpha threshold must be in (0, 1), not {self.alpha_threshold}")
+        if not np.isfinite(self.normal_strength) or not 0.0 <= self.normal_strength <= 100.0:
+            raise ExtractionError(f"normal strength must be a finite number in [0, 100], not {self.normal_strength}")
+        if not 16 <= int(self.max_crop_px) <= 8192:
+            raise ExtractionError(f"max_crop_px must be between 16 and 8192, not {self.max_crop_px}")
+        if int(self.seed) < 0:
+            raise ExtractionError(f"seed must be a whole number >= 0, not {self.seed}")
 
 
 @dataclass

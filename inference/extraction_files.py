@@ -1,20 +1,19 @@
 """Writes an Extraction as a texture-set folder: texture.png (+ texture_k.png for the other samples),
 albedo/normal/roughness/metallic.png, print.png (RGBA) for prints, meta.json.
 
-All files are first written into a hidden temporary folder beside the output and moved in only when every
-one of them exists, so a failure or a cancel never leaves a half-written set (and never damages an older
-set already in the folder).
+All files are first written into a hidden staging folder beside the output, which then replaces the output
+folder as a whole, so a failure, a cancel or a kill never leaves a half-written set, never damages the set
+already there, and never leaves an earlier run's extra candidates beside a meta.json that does not list them.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from common.atomic_files import atomic_folder
 
 from .extraction import Extraction, ExtractOptions
 from .jsonable import jsonable
@@ -43,12 +42,17 @@ def extraction_meta(result: Extraction, options: ExtractOptions, source: str | N
 
 
 def write_extraction(out: str | Path, result: Extraction, meta: dict, bits: int = 8) -> list[Path]:
+    """The set as the folder `out`, replaced as a whole (common.atomic_files.atomic_folder): no file of an
+    earlier run stays beside the new ones. A folder that holds anything but an earlier extraction is refused."""
     from renderer.image_io import write_image
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
-        names = []
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: is a file; give a folder for the texture set")
+    if out.is_dir() and any(out.iterdir()) and not (out / "meta.json").is_file():
+        raise ValueError(f"{out}: the folder holds other files and no earlier extraction (meta.json); "
+                         "choose an empty or new folder")
+    names = []
+    with atomic_folder(out) as staging:
 
         def put(name, pixels, b=bits):
             write_image(staging / name, pixels, bits=b)
@@ -67,12 +71,6 @@ def write_extraction(out: str | Path, result: Extraction, meta: dict, bits: int 
                 put("height.png", result.pbr.height, 16)
         if result.print_rgba is not None:
             put("print.png", result.print_rgba)
-        (staging / "meta.json").write_text(json.dumps(meta, indent=1))
+        (staging / "meta.json").write_text(json.dumps(meta, indent=1, allow_nan=False))
         names.append("meta.json")
-        out.mkdir(parents=True, exist_ok=True)
-        for name in names:
-            os.replace(staging / name, out / name)
-        return [out / n for n in names]
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-
+    return [out / n for n in names]

@@ -22,7 +22,7 @@ from .extraction import (CancelToken, ExtractionError, Extraction, ExtractOption
                          no_progress)
 from .region import Region, rectify
 
-MAX_PHOTO_PIXELS = 120_000_000      # 20000 x 6000; a 20000 x 20000 photo is refused with a message
+MAX_PHOTO_PIXELS = 50_000_000       # renderer.image_io.MAX_PIXELS: the pixel budget of one image
 
 _backends: dict[tuple, object] = {}
 _backends_lock = threading.Lock()
@@ -101,6 +101,10 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
     # 2. The region, rectified upright.
     t = time.perf_counter()
     crop = rectify(image, region, max_side=options.max_crop_px)
+    if min(crop.shape[:2]) < MIN_CROP_SIDE:
+        raise ExtractionError(f"the region is too thin to make a texture from: {crop.shape[1]}x{crop.shape[0]} px "
+                              f"once rectified and fitted in {options.max_crop_px} px (at least {MIN_CROP_SIDE} px "
+                              "on its short side); drag a wider box")
     timings["rectify"] = time.perf_counter() - t
     cancel.raise_if_cancelled()
 
@@ -136,7 +140,13 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
     if estimate_scale:
         t = time.perf_counter()
         progress("scale", 0, 1)
-        result.tile_scale = suggest_tile_scale(image, region, details, garment_mask, garment_width_cm)
+        skipped = _why_no_tile_scale(image)
+        if skipped is None:
+            result.tile_scale = suggest_tile_scale(image, region, details, garment_mask, garment_width_cm)
+            skipped = _implausible(result.tile_scale)
+        if skipped is not None:
+            result.tile_scale = None
+            result.info["tile_scale_skipped"] = skipped
         timings["scale"] = time.perf_counter() - t
     result.timings = timings
     progress("done", 1, 1)
@@ -166,6 +176,26 @@ def estimate_pbr(texture: np.ndarray, options: ExtractOptions):
                                   "train one with `fabricdiffusion train pbr`")
     from .pbr_analytic import estimate_pbr as analytic_pbr
     return analytic_pbr(texture, normal_strength=options.normal_strength)
+
+
+MIN_CROP_SIDE = 8                  # px of the rectified crop: below this there is no texture to see
+MIN_SCALE_PHOTO_SIDE = 32          # px: below this there is no silhouette to segment
+TILE_CM_RANGE = (0.1, 500.0)       # a tile size outside it says the estimate failed, not the cloth
+
+
+def _why_no_tile_scale(image: np.ndarray):
+    if min(image.shape[:2]) < MIN_SCALE_PHOTO_SIDE:
+        return (f"the photo is {image.shape[1]}x{image.shape[0]} px, too small to find the garment's silhouette; "
+                "set the tile size by hand")
+    return None
+
+
+def _implausible(scale: TileScale):
+    lo, hi = TILE_CM_RANGE
+    if not (lo <= scale.width_cm <= hi and lo <= scale.height_cm <= hi):
+        return (f"the silhouette gives a {scale.width_cm:.3g} x {scale.height_cm:.3g} cm tile, outside "
+                f"{lo:g}-{hi:g} cm; set the tile size by hand")
+    return None
 
 
 def suggest_tile_scale(image: np.ndarray, region: Region, details: dict, garment_mask=None,

@@ -15,7 +15,11 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
-MAX_PIXELS = 400_000_000  # 20000x20000: beyond this we refuse rather than allocate gigabytes silently
+# The pixel budget of one image (about 8700x5800, a 50 MP camera's frame): above it a file is refused before
+# its pixels are decoded, because a tiny compressed file can decode to gigabytes (8000x8000 of one colour
+# is a 62 KB PNG and about 1 GB as float RGBA, several GB with the copies processing makes).
+MAX_PIXELS = 50_000_000
+MAX_CHANNELS = 16
 
 
 class ImageReadError(ValueError):
@@ -63,7 +67,10 @@ def read_image(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> np.ndar
             raise ImageReadError(f"{path}: image has no pixels ({spec.width}x{spec.height})")
         if spec.width * spec.height > max_pixels:
             raise ImageReadError(
-                f"{path}: {spec.width}x{spec.height} is larger than the {max_pixels / 1e6:.0f} MP this tool reads")
+                f"{path}: {spec.width}x{spec.height} is larger than the {max_pixels / 1e6:.0f} MP this tool reads; "
+                "downsize it first")
+        if spec.nchannels > MAX_CHANNELS:
+            raise ImageReadError(f"{path}: {spec.nchannels} channels (this tool reads at most {MAX_CHANNELS})")
         orientation = int(spec.get_int_attribute("Orientation", 1))
         pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
         if pixels is None:

@@ -37,6 +37,13 @@ def _as_float(image: np.ndarray, channels: int | None) -> np.ndarray:
     return np.ascontiguousarray(np.clip(a, 0.0, 1.0))
 
 
+def _finite(obj, *names: str) -> None:
+    for name in names:
+        value = np.asarray(getattr(obj, name), dtype=np.float64)
+        if not np.isfinite(value).all():
+            raise ValueError(f"{type(obj).__name__}.{name} must be finite, got {getattr(obj, name)}")
+
+
 @dataclass
 class Material:
     """A PBR texture set. Maps may differ in size; missing ones get their neutral value."""
@@ -53,6 +60,7 @@ class Material:
     uid: int = field(default_factory=lambda: next(_ids))  # identifies the maps for GPU caching
 
     def __post_init__(self):
+        self.check_factors()
         if self.normal_convention not in ("opengl", "directx"):
             raise ValueError(f"normal_convention must be 'opengl' or 'directx', not '{self.normal_convention}'")
         self.albedo = _as_float(self.albedo, 3)
@@ -61,6 +69,10 @@ class Material:
                           else np.full((1, 1), self.default_roughness, np.float32))
         self.metallic = (_as_float(self.metallic, 1)[:, :, 0] if self.metallic is not None
                          else np.zeros((1, 1), np.float32))
+
+    def check_factors(self) -> None:
+        """ValueError unless the scalar factors are finite (they may be edited after construction)."""
+        _finite(self, "normal_scale", "roughness_factor", "metallic_factor", "default_roughness")
 
     @staticmethod
     def solid(name: str, rgb=(0.8, 0.8, 0.8), roughness: float = 0.7, metallic: float = 0.0) -> "Material":
@@ -77,10 +89,15 @@ class TilingTransform:
     offset_cm: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self):
+        self.check()
+
+    def check(self) -> None:
+        """ValueError unless the sizes are positive and every value finite."""
         for name in ("tile_width_cm", "tile_height_cm"):
             value = float(getattr(self, name))
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"{name} must be a positive number of centimetres, got {value}")
+        _finite(self, "rotation_deg", "offset_cm")
 
 
 @dataclass
@@ -97,8 +114,13 @@ class PrintDecal:
 
     def __post_init__(self):
         self.rgba = _as_float(self.rgba, 4)
-        if min(self.size_cm) <= 0 or not np.isfinite(self.size_cm).all():
+        self.check()
+
+    def check(self) -> None:
+        """ValueError unless the size is positive and every value finite."""
+        if not np.isfinite(self.size_cm).all() or min(self.size_cm) <= 0:
             raise ValueError(f"print size must be positive centimetres, got {self.size_cm}")
+        _finite(self, "center_cm", "rotation_deg", "opacity", "roughness", "metallic")
 
     @staticmethod
     def height_for_width(rgba: np.ndarray, width_cm: float) -> float:

@@ -7,7 +7,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-SHARED = ROOT.parent / "shared" / "data"
+ASSETS = ROOT / "assets"
+SYNTH_DATA = ASSETS / "synth_data"          # the bundled data root of `fabricdiffusion synth`
+TEST_DATA = ROOT / "tests" / "data"          # CC0 files only the tests read (tests/data/README.md)
+PHOTOS = ASSETS / "photos"
 
 
 @pytest.fixture(scope="session")
@@ -45,7 +48,7 @@ def display():
         yield os.environ["DISPLAY"]
         return
     if shutil.which("Xvfb") is None:
-        pytest.skip("no DISPLAY and no Xvfb (apt-get install xvfb)")
+        pytest.skip("machine: no DISPLAY and no Xvfb (apt-get install xvfb)")
     read_fd, write_fd = os.pipe()
     proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", "1600x1000x24", "-nolisten", "tcp"],
                             pass_fds=(write_fd,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -54,9 +57,37 @@ def display():
         number = f.readline().strip()
     if not number:
         proc.kill()
-        pytest.skip("Xvfb did not start")
+        pytest.skip("machine: Xvfb did not start")
     os.environ["DISPLAY"] = f":{number}"
     yield os.environ["DISPLAY"]
     del os.environ["DISPLAY"]
     proc.terminate()
     proc.wait(timeout=10)
+
+
+# ---- skips: only for what the machine cannot do ----------------------------------------------------------
+# A test may skip only when the machine lacks something (a display, fonts, root's write permissions), and
+# then its reason starts with "machine:". Any other skip fails the run, so a green run never hides tests
+# that did not run (missing data, a missing package).
+ALLOWED_SKIP_PREFIX = "machine:"
+_unexpected_skips: list[str] = []
+
+
+def pytest_runtest_logreport(report):
+    if report.skipped and not hasattr(report, "wasxfail"):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        reason = reason.removeprefix("Skipped: ")
+        if not reason.startswith(ALLOWED_SKIP_PREFIX):
+            _unexpected_skips.append(f"{report.nodeid}: {reason}")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _unexpected_skips and exitstatus == 0:
+        session.exitstatus = 1
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _unexpected_skips:
+        terminalreporter.section("unexpected skips (a skip is allowed only for what the machine cannot do)")
+        for line in _unexpected_skips:
+            terminalreporter.line(line)

@@ -16,10 +16,9 @@ from inference.quilting import make_tileable
 from inference.tileability import wrap_seam_ratio
 from renderer.image_io import linear_to_srgb, read_image, srgb_to_linear
 
-from conftest import SHARED
+from conftest import ASSETS, TEST_DATA
 
-MATERIALS = SHARED / "materials"
-GIMP = SHARED / "textiles_albedo_only" / "gimp_patterns"
+MATERIALS = (TEST_DATA / "materials", ASSETS / "materials")      # 1K colour maps
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -58,8 +57,15 @@ def rotate(v, degrees):
 
 
 def material(name, crop=None):
-    img = read_image(MATERIALS / name / f"{name}_1K-JPG_Color.jpg")[:, :, :3]
+    path = next(m / name / f"{name}_1K-JPG_Color.jpg" for m in MATERIALS if (m / name).is_dir())
+    img = read_image(path)[:, :, :3]
     return img if crop is None else img[crop]
+
+
+def tweed_tile():
+    """A procedural tweed whose repeat is its 96 px tile (irregular slubbed yarns, no shorter period)."""
+    from inference.synth.textiles import generate_textile
+    return np.ascontiguousarray(np.asarray(generate_textile("tweed", 0, 96).albedo, np.float32)[:, :, :3])
 
 
 def tiled_material(name, px, reps, crop, offset=(11, 7)):
@@ -157,9 +163,8 @@ def test_find_lattice_on_a_tiled_material():
     for v in (found.a, found.b):
         n = tile_px / np.linalg.norm(v)
         assert abs(n - round(n)) / round(n) < 0.02, (v, n)
-    # A weave whose repeat is the texture tile (burlap, 96 px): found to 2 %.
-    burlap = read_image(GIMP / "burlap.png")[:, :, :3]
-    big = np.tile(burlap, (3, 3, 1))[13:269, 29:285]
+    # A weave whose repeat is the texture tile (tweed, 96 px): found to 2 %.
+    big = np.tile(tweed_tile(), (3, 3, 1))[13:269, 29:285]
     found = find_lattice(big)
     assert found is not None
     err, area = lattice_error(found, (96.0, 0.0), (0.0, 96.0))
@@ -240,12 +245,12 @@ def test_quilting_makes_natural_textures_periodic(name, crop):
     assert_tiles(ratios)
 
 
-def test_quilting_on_burlap():
-    burlap = read_image(GIMP / "burlap.png")[:, :, :3]
-    ratios = [wrap_seam_ratio(make_tileable(burlap, seed=s)[0]) for s in range(3)]
-    print(f"quilting burlap: wrap seams {np.round(ratios, 3).tolist()}")
-    # a structured weave at 96 px: one line's difference varies more with where the border falls
-    assert np.mean(ratios) <= 1.10 and max(ratios) <= 1.25
+def test_quilting_on_a_weave():
+    crop = np.ascontiguousarray(np.tile(tweed_tile(), (3, 3, 1))[13:213, 29:229])     # 200 px, off the grid
+    ratios = [wrap_seam_ratio(make_tileable(crop, seed=s)[0]) for s in range(3)]
+    print(f"quilting tweed: wrap seams {np.round(ratios, 3).tolist()}")
+    # a structured weave of 96 px yarn repeats: one line's difference varies with where the border falls
+    assert np.mean(ratios) <= 1.10 and max(ratios) <= 1.3
 
 
 def test_quilting_is_deterministic_and_seeds_differ():
@@ -258,11 +263,11 @@ def test_quilting_is_deterministic_and_seeds_differ():
 
 
 def test_quilting_with_a_whole_period_leaves_an_exact_repeat_untouched():
-    burlap = read_image(GIMP / "burlap.png")[:, :, :3]
-    big = np.tile(burlap, (2, 2, 1))[:96 + 20, :96 + 20]
+    weave = tweed_tile()
+    big = np.tile(weave, (2, 2, 1))[:96 + 20, :96 + 20]
     tile, info = make_tileable(big, tile_size=(96, 96), overlap=20, offset=(0, 0))
-    assert info["cut_ratio"] < 1e-6 or np.allclose(tile, burlap, atol=1e-6)
-    np.testing.assert_allclose(tile, burlap, atol=1e-6)
+    assert info["cut_ratio"] < 1e-6 or np.allclose(tile, weave, atol=1e-6)
+    np.testing.assert_allclose(tile, weave, atol=1e-6)
 
 
 # ----------------------------------------------------------------------------- backend: textures

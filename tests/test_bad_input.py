@@ -12,7 +12,7 @@ from renderer.image_io import ImageReadError, read_image, write_image
 from renderer.material import Material, PanelLook
 from renderer.render_settings import RenderSettings
 
-from conftest import SHARED
+from conftest import TEST_DATA
 
 
 def _write_obj(path, vertices, faces, uvs=None):
@@ -84,7 +84,7 @@ def test_unreadable_and_truncated_exr(tmp_path):
     garbage.write_bytes(b"this is not an image" * 100)
     with pytest.raises(EnvironmentFileError, match="garbage.exr"):
         load_environment(garbage)
-    good = SHARED / "hdri/pmndrs_cc0/apartment.exr"
+    good = TEST_DATA / "hdri/apartment.exr"
     data = good.read_bytes()
     truncated = tmp_path / "truncated.exr"
     truncated.write_bytes(data[: len(data) // 3])

@@ -11,9 +11,8 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import ROOT, SHARED
+from conftest import ROOT, SYNTH_DATA
 
-pytestmark = pytest.mark.skipif(not SHARED.is_dir(), reason="needs ../shared/data")
 TINY = {"block_out_channels": [32, 32, 32]}
 TINY_PBR = {"widths": [16, 16, 16]}
 
@@ -22,7 +21,7 @@ TINY_PBR = {"widths": [16, 16, 16]}
 def pairs(tmp_path_factory):
     from inference.synth.builder import build
     folder = tmp_path_factory.mktemp("pairs")
-    build(folder, pairs=8, kind="texture", split="test", workers=1, seed=0, data_root=SHARED, pairs_per_shard=4,
+    build(folder, pairs=8, kind="texture", split="test", workers=1, seed=0, data_root=SYNTH_DATA, pairs_per_shard=4,
           show_progress=False, contact_sheet=False)
     return folder
 
@@ -39,9 +38,10 @@ def test_resume_is_exact(pairs, tmp_path, kind):
     _train(pairs, tmp_path / "straight", 4, kind)
     _train(pairs, tmp_path / "resumed", 4, kind, stop_at=2)           # as if killed after step 2
     _train(pairs, tmp_path / "resumed", 4, kind, resume=True)
-    a = torch.load(tmp_path / "straight" / "checkpoint.pt", weights_only=False)
-    b = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=False)
-    assert a["step"] == b["step"] == 4
+    from inference.compact.checkpoint import load_checkpoint
+    a = load_checkpoint(tmp_path / "straight" / "checkpoint.safetensors")
+    b = load_checkpoint(tmp_path / "resumed" / "checkpoint.safetensors")
+    assert a["meta"]["step"] == b["meta"]["step"] == 4
     for key in a["model"]:
         torch.testing.assert_close(a["model"][key], b["model"][key], rtol=0, atol=0)
         torch.testing.assert_close(a["ema"][key], b["ema"][key], rtol=0, atol=0)
@@ -60,8 +60,9 @@ def test_two_process_ddp_on_cpu(pairs, tmp_path):
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300,
                        env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert r.returncode == 0, r.stderr[-3000:]
-    state = torch.load(tmp_path / "ddp" / "checkpoint.pt", weights_only=False)
-    assert state["step"] == 2
+    from inference.compact.checkpoint import load_checkpoint
+    state = load_checkpoint(tmp_path / "ddp" / "checkpoint.safetensors")
+    assert state["meta"]["step"] == 2
     card = json.loads((tmp_path / "ddp" / "model_card.json").read_text())
     assert card["processes"] == 2
 
@@ -125,7 +126,7 @@ def test_condition_share_computed_once_gives_the_per_step_output():
 
 def _install(run, folder, kind):
     """As the product ships them: fp16 safetensors + model card with the sha256 (train --ship)."""
-    from inference.backends.compact import NAMES
+    from inference.compact.weights import NAMES
     from inference.compact.training import ship
     path = ship(run, folder, NAMES[kind])
     card = json.loads((folder / f"{NAMES[kind]}.json").read_text())
@@ -444,7 +445,7 @@ def test_print_targets_warped_into_the_crops_frame_overlap_the_print_in_the_crop
     from inference.print_registration import print_in_crop_frame
     from inference.synth.builder import build
     from inference.synth.shards import iter_pairs
-    build(tmp_path, pairs=4, kind="print", split="test", workers=1, seed=0, data_root=SHARED, pairs_per_shard=4,
+    build(tmp_path, pairs=4, kind="print", split="test", workers=1, seed=0, data_root=SYNTH_DATA, pairs_per_shard=4,
           show_progress=False, contact_sheet=False)
     units = [{"x": r.x, **r.target, "meta": r.meta, "key": r.key} for r in iter_pairs(tmp_path)]
     iou = lambda a, b: (a & b).sum() / max(1, (a | b).sum())

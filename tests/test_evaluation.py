@@ -5,9 +5,8 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import SHARED
+from conftest import SYNTH_DATA
 
-pytestmark = pytest.mark.skipif(not SHARED.is_dir(), reason="needs ../shared/data")
 
 
 def test_metrics_sanity():
@@ -49,7 +48,7 @@ def test_cyclic_alignment_undoes_a_shift_and_ranks_the_true_tile_first():
 def test_harness_tables_on_a_tiny_test_split(tmp_path):
     from inference.evaluation.harness import evaluate
     from inference.synth.builder import build
-    build(tmp_path, pairs=4, kind="texture", split="test", workers=1, seed=0, data_root=SHARED,
+    build(tmp_path, pairs=4, kind="texture", split="test", workers=1, seed=0, data_root=SYNTH_DATA,
           pairs_per_shard=4, show_progress=False, contact_sheet=False)
     report = evaluate(tmp_path, ("identity", "analytic", "periodic", "mean-colour"), ("flat prior", "analytic"),
                       show_progress=False)
@@ -93,7 +92,7 @@ def test_textures_can_be_scored_at_their_tiles_extent(tmp_path):
     assert np.allclose(at_extent_image(tile, (1.0, 1.0), 64), tile, atol=1e-5)
     wide = at_extent_image(tile, (1.5, 0.7), 64)          # a tile wider than the crop: its first 2/3 shows
     assert wide.shape == (64, 64, 3)
-    build(tmp_path, pairs=3, kind="texture", split="test", workers=1, seed=0, data_root=SHARED,
+    build(tmp_path, pairs=3, kind="texture", split="test", workers=1, seed=0, data_root=SYNTH_DATA,
           pairs_per_shard=3, show_progress=False, contact_sheet=False)
     plain = evaluate(tmp_path, ("identity", "analytic"), (), with_ps=False, show_progress=False)
     extent = evaluate(tmp_path, ("identity", "analytic"), (), with_ps=False, show_progress=False, at_extent=True)
@@ -110,7 +109,7 @@ def test_print_tables_score_in_the_crops_frame_too(tmp_path):
     target."""
     from inference.evaluation.harness import evaluate
     from inference.synth.builder import build
-    build(tmp_path, pairs=3, kind="print", split="test", workers=1, seed=0, data_root=SHARED,
+    build(tmp_path, pairs=3, kind="print", split="test", workers=1, seed=0, data_root=SYNTH_DATA,
           pairs_per_shard=3, show_progress=False, contact_sheet=False)
     report = evaluate(tmp_path, ("identity", "analytic"), (), with_ps=False, show_progress=False)
     assert "in-frame SSIM" in report.markdown() and "aligned SSIM" not in report.markdown()

@@ -11,6 +11,7 @@ import pytest
 
 from app import export as ex
 from app.export import ExportError, export_glb, export_texture_set
+from common import atomic_files
 from renderer.garment import build_garment
 from renderer.image_io import read_image, srgb_to_linear
 from renderer.material import Material, PanelLook, PrintDecal, TilingTransform
@@ -360,14 +361,14 @@ def test_glb_write_failures_leave_nothing(tmp_path, monkeypatch):
     def fail(src, dst):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(ex, "_replace", fail)
+    monkeypatch.setattr(atomic_files, "publish", fail)
     with pytest.raises(ExportError, match="No space left"):
         export_glb(target, garment, looks)
     assert target.read_bytes() == b"previous export"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dir.glb", "keep.glb"]
 
 
-@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root writes into read-only folders")
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="machine: root writes into read-only folders")
 def test_glb_read_only_folder(tmp_path):
     folder = tmp_path / "ro"
     folder.mkdir()
@@ -521,15 +522,10 @@ def test_texture_set_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch):
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
     monkeypatch.setattr(ex, "write_image", real_write)
 
-    real_replace, moves = ex._replace, []
+    def failing_exchange(a, b):          # the one step that swaps the new folder in
+        raise OSError(5, "Input/output error")
 
-    def failing_replace(src, dst):
-        moves.append(dst)
-        if len(moves) == 4:              # previous BaseColor aside, new one in, previous Normal aside: then fail
-            raise OSError(5, "Input/output error")
-        return real_replace(src, dst)
-
-    monkeypatch.setattr(ex, "_replace", failing_replace)
+    monkeypatch.setattr(atomic_files, "_exchange", failing_exchange)
     with pytest.raises(ExportError, match="Input/output error"):
         export_texture_set(folder, "F", brighter)
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == before

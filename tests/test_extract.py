@@ -8,10 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import ROOT, SHARED
+from conftest import PHOTOS, ROOT
 
-PHOTOS = SHARED / "photos"
-pytestmark = pytest.mark.skipif(not PHOTOS.is_dir(), reason="needs ../shared/data/photos")
 
 
 def _cli(*args, cwd=ROOT):

@@ -7,7 +7,7 @@ import numpy as np
 from renderer.environment import equirect_directions, eval_sh9_irradiance, load_environment
 from renderer.primitives import make_plane, make_uv_sphere
 
-from conftest import SHARED
+from conftest import ASSETS
 
 
 def _brute_force(radiance, normals):
@@ -19,7 +19,7 @@ def _brute_force(radiance, normals):
 
 
 def test_irradiance_map_tracks_brute_force_better_than_sh9(renderer):
-    env = load_environment(SHARED / "hdri/drei_cc0/studio_small_03_1k.hdr")
+    env = load_environment(ASSETS / "hdri/studio_small_03_1k.hdr")
     renderer.set_environment(env)
     tex = renderer.ibl.irradiance
     w, h = tex.size

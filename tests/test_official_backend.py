@@ -7,9 +7,9 @@ import shutil
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
-diffusers = pytest.importorskip("diffusers")
-transformers = pytest.importorskip("transformers")
+import diffusers  # noqa: E402
+import torch  # noqa: E402
+import transformers  # noqa: E402
 
 from inference.backends.official import OfficialBackend, find_pipeline_folder  # noqa: E402
 from inference.circular_padding import count_conv2d, make_conv2d_circular, manual_zero_pads  # noqa: E402

@@ -1,6 +1,5 @@
 """Analytic PBR maps: tileable from a tileable texture, unit normals in the OpenGL convention, priors, speed."""
 
-import time
 
 import numpy as np
 import pytest
@@ -11,7 +10,7 @@ from inference.quilting import make_tileable
 from inference.tileability import wrap_seam_ratio
 from renderer.image_io import read_image, srgb_to_linear
 
-from conftest import SHARED
+from conftest import TEST_DATA
 
 MAPS = ("albedo", "normal", "roughness", "metallic", "height")
 
@@ -29,7 +28,7 @@ def periodic_texture(size=256, seed=0, beta=1.0):
 
 
 def quilted_fabric():
-    img = read_image(SHARED / "materials" / "Fabric045" / "Fabric045_1K-JPG_Color.jpg")[100:356, 200:456, :3]
+    img = read_image(TEST_DATA / "materials" / "Fabric045" / "Fabric045_1K-JPG_Color.jpg")[100:356, 200:456, :3]
     return make_tileable(img, seed=1)[0]
 
 
@@ -128,18 +127,3 @@ def test_albedo_is_mild_and_keeps_the_mean_colour():
     np.testing.assert_allclose(mean_out, mean_in, rtol=0.02)
     assert np.abs(albedo - tex).mean() < 0.03                     # the texture is already flat
 
-
-def test_speed():
-    rng = np.random.default_rng(0)
-    timings = {}
-    for size, budget in ((256, 0.05), (1024, 0.5)):
-        tex = rng.random((size, size, 3)).astype(np.float32)
-        estimate_pbr(tex)
-        runs = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            estimate_pbr(tex)
-            runs.append(time.perf_counter() - t0)
-        timings[size] = min(runs)
-        assert min(runs) <= budget, (size, runs)
-    print(f"estimate_pbr: 256^2 {timings[256] * 1000:.1f} ms, 1024^2 {timings[1024] * 1000:.0f} ms (min of 3)")

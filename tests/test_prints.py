@@ -106,7 +106,7 @@ def test_transparent_colour_is_bled_not_black():
             r = art.rgba
             assert np.allclose(r[..., :3][r[..., 3] == 0], 1.0, atol=1e-4)
             return
-    pytest.skip("no white print among the seeds")
+    raise AssertionError("no white print among the seeds: pick seeds that give one")
 
 
 def _black_print():
@@ -163,7 +163,7 @@ def test_visibility_thresholds():
 ])
 def test_opencv_text_backends_render(font):
     if font["backend"] == "cv2" and P._cv2_face() is None:
-        pytest.skip("OpenCV without FontFace")
+        pytest.skip("machine: OpenCV built without FontFace")
     patch, baseline = P._render_line("Hamburg", font, 60)
     assert patch.dtype == np.uint8 and patch.max() == 255
     assert 40 <= baseline <= patch.shape[0]
@@ -172,7 +172,7 @@ def test_opencv_text_backends_render(font):
 
 def test_truetype_fonts_render_when_present():
     if not P.TTF_FONTS:
-        pytest.skip("no TrueType fonts installed")
+        pytest.skip("machine: no TrueType fonts installed")
     for path in P.TTF_FONTS[:4]:
         font = {"backend": "ttf", "name": "x", "path": path, "stroke": 0.0, "slant": 0.0}
         patch, baseline = P._render_line("Hamburg", font, 60)

@@ -56,7 +56,9 @@ def project(tmp_path):
     rng = np.random.default_rng(7)
     photo = tmp_path / "photos" / "Shirt.PNG"
     write_image(photo, _rng_image(rng, 12, 16, 3))
-    doc = Document(photo=str(photo), garment="tshirt.obj", next_run=3)
+    mesh = tmp_path / "photos" / "tshirt.obj"
+    mesh.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n")
+    doc = Document(photo=str(photo), garment=str(mesh), next_run=3)
     fabric = doc.new_capture("texture", [[1, 1], [7, 1], [7, 6], [1, 6]], quad=False)
     fabric.run, fabric.status, fabric.chosen, fabric.scale_cm = 1, "done", 1, [8.0, 8.0, 0.5]
     logo = doc.new_capture("print", [[8, 2], [14, 2], [14, 9], [8, 9]], quad=True)
@@ -73,6 +75,7 @@ def project(tmp_path):
 def _expected_dict(doc: Document, photo_name: str) -> dict:
     d = json.loads(json.dumps(doc.to_dict()))
     d["photo"] = photo_name
+    d["garment"] = "garment.obj" if d["garment"] else ""
     return d
 
 
@@ -494,3 +497,45 @@ def test_recent_files_order_dedup_limit_and_missing_folders(tmp_path):
     assert recent.items() == []
     recent.add(folders[4])
     assert recent.items() == [folders[4]]
+
+
+# ---- damaged documents: one message naming the field, never a crash or a hang ---------------------------
+
+@pytest.mark.parametrize("edit,field", [
+    (lambda d: d["captures"][0].update(run="1"), "captures[0].run"),
+    (lambda d: d["captures"][0].update(corners="0,0,1,1"), "captures[0].corners"),
+    (lambda d: d.update(strokes={"strokes": "x"}), "strokes.strokes"),
+    (lambda d: d["captures"][0].update(kind="velvet"), "captures[0].kind"),
+    (lambda d: d["captures"][0].update(status=3), "captures[0].status"),
+    (lambda d: d["panels"]["front"]["tiling"].update(width_cm=float("nan")), "panels['front'].tiling.width_cm"),
+    (lambda d: d["panels"]["front"]["tiling"].update(angle_deg=float("inf")), "panels['front'].tiling.angle_deg"),
+    (lambda d: d["captures"][0]["settings"].update(samples=10_000_000), "captures[0].settings.samples"),
+    (lambda d: d["captures"][0].update(corners=[[0, 0]] * 4 + [[1, 1]]), "captures[0].corners"),
+    (lambda d: d.update(captures=[{}] * 5000), "captures"),
+])
+def test_damaged_document_fields_are_named(project, tmp_path, edit, field):
+    doc, store, _ = project
+    folder = save_project(tmp_path / "p", doc, store)
+    meta = json.loads((folder / "project.json").read_text())
+    edit(meta["document"])
+    (folder / "project.json").write_text(json.dumps(meta))
+    with pytest.raises(ProjectError) as info:
+        open_project(folder)
+    assert field in str(info.value) and "\n" not in str(info.value)
+
+
+def test_deeply_nested_and_huge_run_indexes_are_refused_quickly(project, tmp_path):
+    import time
+    doc, store, _ = project
+    folder = save_project(tmp_path / "p", doc, store)
+    meta_text = (folder / "project.json").read_text()
+    (folder / "project.json").write_text(meta_text[:-1] + ', "x": ' + "[" * 100_000 + "]" * 100_000 + "}")
+    with pytest.raises(ProjectError, match="damaged"):
+        open_project(folder)
+    meta = json.loads(meta_text)
+    meta["runs"]["1"]["candidates"] = 10_000_000
+    (folder / "project.json").write_text(json.dumps(meta))
+    t = time.perf_counter()
+    opened, _ = open_project(folder)
+    assert time.perf_counter() - t < 5
+    assert opened.captures[0].status == "failed" and "damaged" in opened.captures[0].message

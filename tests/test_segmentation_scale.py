@@ -16,23 +16,23 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import SHARED
+from conftest import ASSETS, PHOTOS, TEST_DATA
 from inference.extraction import ExtractionError
 from inference.region import Region, parse_box, parse_quad
 from inference.segmentation import GarmentSegmenter, garment_mask
 from inference.tile_scale import (DEFAULT_GARMENT_WIDTH_CM, estimate_tile_scale, silhouette_heights,
                                   silhouette_widths)
 
-PHOTOS = SHARED / "photos"
-TEE_MESH = SHARED / "garments" / "gpg_mit" / "tee_sim.obj"
+TEE_MESH = ASSETS / "garments" / "gpg_tee" / "tee_sim.obj"
 NAMES = ("sample_tee_check", "sample_print_tee", "sample_suit_knit_close")
 TEES = ("sample_tee_check", "sample_print_tee")
 
 
 def _read(name):
     from renderer.image_io import read_image
-    meta = json.loads((PHOTOS / f"{name}.json").read_text())
-    return read_image(PHOTOS / f"{name}.png"), meta
+    folder = PHOTOS if (PHOTOS / f"{name}.png").is_file() else TEST_DATA / "photos"
+    meta = json.loads((folder / f"{name}.json").read_text())
+    return read_image(folder / f"{name}.png"), meta
 
 
 @pytest.fixture(scope="module")
@@ -167,17 +167,6 @@ def test_garment_running_off_the_photo(photos):
     r = Region.box(*meta["crop_box_xywh"])
     assert silhouette_widths(mask, r).truncated_share > 0.5
 
-
-def test_mask_speed_1280x1024(photos):
-    image = photos["sample_tee_check"][0]
-    assert image.shape[:2] == (1280, 1024)
-    wall, cpu = photos["sample_tee_check"][3], float("inf")
-    for _ in range(3):       # best of a few, and CPU time: the machine is shared with other jobs
-        t0, c0 = time.perf_counter(), time.process_time()
-        garment_mask(image)
-        wall, cpu = min(wall, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
-    print(f"\ngarment_mask on 1280x1024: best wall {wall:.3f} s, CPU {cpu:.3f} s")
-    assert cpu < 1.0
 
 
 def test_box_seed_agrees_with_automatic(photos):

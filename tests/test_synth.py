@@ -10,23 +10,22 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ROOT, SHARED
+from conftest import ROOT, SYNTH_DATA
 
-pytestmark = pytest.mark.skipif(not SHARED.is_dir(), reason="needs ../shared/data")
 
 
 @pytest.fixture(scope="module")
 def pair_renderer(gl_ctx):
     from inference.synth.pair_renderer import PairConfig, PairRenderer
     from inference.synth.splits import load_split
-    r = PairRenderer(gl_ctx, load_split("train", SHARED), PairConfig(crop_background=(1.0, 0.0, 1.0)))
+    r = PairRenderer(gl_ctx, load_split("train", SYNTH_DATA), PairConfig(crop_background=(1.0, 0.0, 1.0)))
     yield r
     r.release()
 
 
 def test_splits_share_nothing():
     from inference.synth.splits import SplitError, check_disjoint, load_split, SPLITS_FILE
-    train, test = load_split("train", SHARED), load_split("test", SHARED)
+    train, test = load_split("train", SYNTH_DATA), load_split("test", SYNTH_DATA)
     assert not {g.path for g in train.garments} & {g.path for g in test.garments}
     assert not set(train.pbr_materials) & set(test.pbr_materials)
     assert not set(train.albedo_only) & set(test.albedo_only)
@@ -125,7 +124,7 @@ def test_builder_is_deterministic_resumes_after_kill(tmp_path):
     with a different number of workers), and leaves no temporary files."""
     from inference.synth.builder import build
     from inference.synth.shards import iter_pairs, read_index
-    common = dict(pairs=9, kind="texture", split="train", seed=4, data_root=SHARED, pairs_per_shard=3,
+    common = dict(pairs=9, kind="texture", split="train", seed=4, data_root=SYNTH_DATA, pairs_per_shard=3,
                   show_progress=False)
     clean = tmp_path / "clean"
     build(clean, workers=2, **common)
@@ -137,7 +136,7 @@ def test_builder_is_deterministic_resumes_after_kill(tmp_path):
 
     killed = tmp_path / "killed"
     cmd = [sys.executable, "-m", "app.cli", "synth", "--out", str(killed), "--pairs", "9", "--seed", "4",
-           "--workers", "1", "--pairs-per-shard", "3", "--data-root", str(SHARED)]
+           "--workers", "1", "--pairs-per-shard", "3", "--data-root", str(SYNTH_DATA)]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline:
@@ -157,7 +156,7 @@ def test_builder_is_deterministic_resumes_after_kill(tmp_path):
 
 def test_builder_refuses_a_folder_built_differently(tmp_path):
     from inference.synth.builder import SynthError, build
-    build(tmp_path, pairs=1, seed=1, data_root=SHARED, workers=1, pairs_per_shard=1, show_progress=False,
+    build(tmp_path, pairs=1, seed=1, data_root=SYNTH_DATA, workers=1, pairs_per_shard=1, show_progress=False,
           contact_sheet=False)
     with pytest.raises(SynthError, match="seed"):
-        build(tmp_path, pairs=1, seed=2, data_root=SHARED, workers=1, pairs_per_shard=1, show_progress=False)
+        build(tmp_path, pairs=1, seed=2, data_root=SYNTH_DATA, workers=1, pairs_per_shard=1, show_progress=False)

@@ -9,7 +9,7 @@ from renderer.material import Material, PanelLook, TilingTransform
 from renderer.primitives import make_plane
 from renderer.render_settings import RenderSettings
 
-from conftest import SHARED, checker
+from conftest import ASSETS, checker
 
 
 def _period_px(row: np.ndarray) -> float:
@@ -71,13 +71,13 @@ def test_tiling_change_is_a_uniform_update_only(renderer):
 
 
 def test_garment_units_and_panels():
-    tee = load_garment(SHARED / "garments/gpg_mit/tee_sim.obj")
+    tee = load_garment(ASSETS / "garments/gpg_tee/tee_sim.obj")
     width = tee.bounds[1][0] - tee.bounds[0][0]
     assert 0.55 < width < 0.65                           # 1 unit = 1/300 m from the pattern spec
     assert sorted(p.name for p in tee.panels) == sorted(["front", "back", "lfsleeve", "rfsleeve", "lbsleeve", "rbsleeve"])
     front = tee.panels[tee.panel_index("front")]
     assert 40 < front.size_cm[0] < 90 and 50 < front.size_cm[1] < 90
-    suit = load_garment(SHARED / "garments/makehuman_cc0/male_casualsuit01/male_casualsuit01.obj")
+    suit = load_garment(ASSETS / "garments/makehuman_male_casualsuit01/male_casualsuit01.obj")
     height = suit.bounds[1][1] - suit.bounds[0][1]
     assert 1.3 < height < 1.6                            # decimetres detected
     for p in tee.panels + suit.panels:

@@ -24,7 +24,7 @@ def test_garment_renders_in_a_glfw_window():
         result = _run_probe(env)
     else:
         if shutil.which("xvfb-run") is None:
-            pytest.skip("no DISPLAY and no xvfb-run (install xvfb)")
+            pytest.skip("machine: no DISPLAY and no xvfb-run (install xvfb)")
         out = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1280x800x24", sys.executable, str(PROBE)],
                              env=env, capture_output=True, text=True, timeout=180)
         assert out.returncode == 0, out.stdout + out.stderr

@@ -5,76 +5,47 @@ pbr_estimator); a run folder from `fabricdiffusion train` (model.safetensors + m
 
 from __future__ import annotations
 
-import json
 import threading
 from pathlib import Path
 
 import numpy as np
 
+from ..compact.weights import NAMES  # noqa: F401  (re-exported: the models folder's file names)
 from ..extraction import CancelToken, ExtractionError, ExtractOptions, PBRMaps, ProgressFn
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / "assets" / "models"
-NAMES = {"texture": "texture_normaliser", "print": "print_model", "pbr": "pbr_estimator"}
 
 _cache: dict[tuple, object] = {}
 _lock = threading.Lock()
 
 
-def _card_and_weights(folder: Path, kind: str) -> tuple[dict, Path]:
-    """The card and weights of one model: <name>.json + <name>.safetensors in a models folder, or a run
-    folder's model_card.json + model.safetensors (its card's kind must match)."""
-    named = folder / f"{NAMES[kind]}.json"
-    if named.is_file():
-        card_path = named
-    elif (folder / "model_card.json").is_file():
-        card_path = folder / "model_card.json"
-    else:
-        raise ExtractionError(f"no compact {kind} model in {folder} (expected {NAMES[kind]}.json and "
-                              f"{NAMES[kind]}.safetensors, or a training run's model_card.json); "
-                              f"train one with `fabricdiffusion train {kind} --data ... --out ...`")
-    try:
-        card = json.loads(card_path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ExtractionError(f"{card_path}: unreadable model card ({exc})") from exc
-    if card.get("kind") != kind:
-        raise ExtractionError(f"{card_path} describes a '{card.get('kind')}' model, not '{kind}'")
-    weights = card_path.parent / card.get("weights", f"{NAMES[kind]}.safetensors")
-    if not weights.is_file():
-        raise ExtractionError(f"{card_path} names weights {weights.name}, which are missing")
-    return card, weights
-
-
 def is_installed(kind: str, folder=None) -> bool:
     """Whether a model of this kind is in the folder (a named card, or a run folder of that kind); says
     nothing about its weights being intact, which load_compact checks."""
+    from ..compact.weights import NAMES, RUN_CARD, WeightsError, read_card
     folder = Path(folder) if folder else MODELS_DIR
     if (folder / f"{NAMES[kind]}.json").is_file():
         return True
+    if not (folder / RUN_CARD).is_file():
+        return False
     try:
-        return json.loads((folder / "model_card.json").read_text()).get("kind") == kind
-    except (OSError, json.JSONDecodeError, AttributeError):
+        return read_card(folder / RUN_CARD).get("kind") == kind
+    except WeightsError:
         return False
 
 
 def load_compact(kind: str, folder=None, device: str = "cpu"):
     """(model, config, card) with the checksum verified; cached per (folder, kind, device)."""
-    from safetensors.torch import load_file
-    from ..compact.training import load_model, sha256
+    from ..compact.weights import WeightsError, load_verified
     folder = Path(folder) if folder else MODELS_DIR
     key = (str(folder), kind, device)
     with _lock:
         if key in _cache:
             return _cache[key]
-        card, weights = _card_and_weights(folder, kind)
-        digest = sha256(weights)
-        if digest != card.get("sha256"):
-            raise ExtractionError(f"{weights}: checksum {digest[:12]}… does not match its model card "
-                                  f"({str(card.get('sha256'))[:12]}…); the file is damaged or was replaced")
         try:
-            model, config = load_model(kind, card["model"], load_file(str(weights)), device)
-        except Exception as exc:          # wrong shapes, missing keys
-            raise ExtractionError(f"{weights}: does not fit its model card ({type(exc).__name__}: {exc})") from exc
-        _cache[key] = (model, config, card)
+            _cache[key] = load_verified(folder, kind, device)
+        except WeightsError as exc:
+            raise ExtractionError(str(exc)) from exc
         return _cache[key]
 
 

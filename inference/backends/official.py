@@ -89,9 +89,9 @@ def _weights_present(folder: Path, stems: tuple[str, ...]) -> tuple[bool, bool]:
             if not name.startswith(stem + "."):
                 continue
             rest = name[len(stem) + 1:]
-            if rest in ("safetensors", "bin", "safetensors.index.json", "bin.index.json"):
+            if rest in ("safetensors", "safetensors.index.json"):
                 plain = True
-            elif rest.startswith("fp16.") or ".fp16." in name:
+            elif rest in ("fp16.safetensors", "fp16.safetensors.index.json"):
                 variant = True
     return plain, variant and not plain
 
@@ -119,7 +119,8 @@ def check_pipeline_folder(folder: Path) -> Optional[str]:
             problems.append(f"{comp}/{config}")
         plain, only_variant = _weights_present(sub, stems)
         if not plain and not only_variant:
-            problems.append(f"{comp}/ weights ({stems[0]}.safetensors or .bin)")
+            problems.append(f"{comp}/ weights ({stems[0]}.safetensors; .bin pickles are never loaded: "
+                            f"convert them to safetensors)")
         variants.append(only_variant)
     if not (folder / "scheduler" / "scheduler_config.json").is_file():
         problems.append("scheduler/scheduler_config.json" if (folder / "scheduler").is_dir() else "scheduler/")
@@ -292,7 +293,7 @@ class OfficialBackend:
         dtype = torch.float16 if device.startswith("cuda") else torch.float32
         try:
             pipe = StableDiffusionInstructPix2PixPipeline.from_pretrained(
-                str(folder), dtype=dtype, variant=variant, local_files_only=True,
+                str(folder), dtype=dtype, variant=variant, local_files_only=True, use_safetensors=True,
                 safety_checker=None, feature_extractor=None, requires_safety_checker=False)
         except Exception as e:        # diffusers / transformers / safetensors raise many kinds
             raise ExtractionError(f"could not load the {kind} model from '{folder}': {type(e).__name__}: {e}. "

@@ -2,18 +2,17 @@
 
 One loop for the three models. Seeds everything from (seed, step, rank), so the data order, the noise and
 the condition dropout of step s are the same whether a run went straight through or was resumed at s;
-checkpoints are written atomically (temporary file, then rename). Runs on CPU or a GPU unchanged (bf16
+checkpoints are written atomically (temporary file, then rename) and never pickled (checkpoint.py). Runs on CPU or a GPU unchanged (bf16
 autocast where the hardware has it natively, fp32 elsewhere: precision.py), and scales out with torchrun
 (DistributedDataParallel; gloo on CPU, NCCL on GPU): each process takes its share of every global batch.
 
 The run folder holds config.json, log.jsonl (loss, learning rate, images/s), samples/step_NNNNNN.png,
-checkpoint.pt (model, EMA, optimiser, step) and, at every checkpoint, model.safetensors (EMA weights) with
+checkpoint.safetensors (model, EMA, optimiser, step) and, at every checkpoint, model.safetensors (EMA weights) with
 model_card.json (data, steps, wall time, hardware, sha256).
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -26,12 +25,17 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from common.atomic_files import atomic_path, write_text_atomic
+
 from ..tileability import align_cyclic
 from .data_stream import PairStream
 from .denoiser import ConditionalDenoiser, DenoiserConfig, encode, make_scheduler, parameter_count
 from .pbr_net import PBRConfig, PBREstimator
 from .precision import bf16_is_native
 from .residual_shift import ResidualShiftSchedule
+from .checkpoint import CHECKPOINT_NAME, LEGACY_CHECKPOINT_NAME, load_checkpoint, save_checkpoint
+from .weights import (RUN_CARD, RUN_WEIGHTS, export_weights, load_model, load_state_dict, read_card, sha256,
+                      weights_path)
 
 KINDS = ("texture", "print", "pbr")
 NEW_HEADS = ("gain.",)               # modules a fine-tune (--init-from) may add or replace, zero-initialised
@@ -196,54 +200,23 @@ def pbr_loss(model, batch, autocast: bool):
 
 # ---- checkpoints ---------------------------------------------------------------------------------------
 
-def _atomic_save(obj, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def export_weights(ema_state: dict, run: Path, card: dict) -> Path:
-    """EMA weights as safetensors plus a model card that records their sha256 (the loader checks it)."""
-    from safetensors.torch import save_file
-    path = run / "model.safetensors"
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    save_file({k: v.detach().float().contiguous() for k, v in ema_state.items()}, str(tmp))
-    os.replace(tmp, path)
-    card = {**card, "weights": path.name, "sha256": sha256(path), "bytes": path.stat().st_size}
-    _atomic_text(run / "model_card.json", json.dumps(card, indent=1))
-    return path
-
-
 def ship(run: str | Path, models_dir: str | Path, name: str, metrics: dict | None = None,
          sampling: dict | None = None) -> Path:
     """Copy a run's EMA weights into the product's models folder as fp16 safetensors (half the bytes; the
     loader computes in fp32) with its model card, the new file's sha256, any evaluation metrics and the
     sampler settings the backend should use (e.g. {"start": 0.5}, see sampling.py)."""
-    from safetensors.torch import load_file, save_file
+    from safetensors.torch import save_file
     run, models_dir = Path(run), Path(models_dir)
-    card = json.loads((run / "model_card.json").read_text())
-    weights = load_file(str(run / card["weights"]))
-    if sha256(run / card["weights"]) != card["sha256"]:
+    card_path = run / RUN_CARD
+    card = read_card(card_path)
+    source = weights_path(card_path, card, RUN_WEIGHTS)
+    if sha256(source) != card.get("sha256"):
         raise ValueError(f"{run}: weights do not match their model card")
+    weights = load_state_dict(source)
     models_dir.mkdir(parents=True, exist_ok=True)
     path = models_dir / f"{name}.safetensors"
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    save_file({k: v.half() if v.is_floating_point() else v for k, v in weights.items()}, str(tmp))
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        save_file({k: v.half() if v.is_floating_point() else v for k, v in weights.items()}, str(tmp))
     card = {**card, "weights": path.name, "sha256": sha256(path), "bytes": path.stat().st_size,
             "stored_dtype": "float16", "run": str(run)}
     from ..synth.shards import read_index
@@ -261,7 +234,7 @@ def ship(run: str | Path, models_dir: str | Path, name: str, metrics: dict | Non
         card["metrics"] = metrics
     if sampling:
         card["sampling"] = sampling
-    _atomic_text(models_dir / f"{name}.json", json.dumps(card, indent=1))
+    write_text_atomic(models_dir / f"{name}.json", json.dumps(card, indent=1))
     return path
 
 
@@ -316,7 +289,11 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
     run = Path(out)
     run.mkdir(parents=True, exist_ok=True)
     (run / "samples").mkdir(exist_ok=True)
-    checkpoint_path = run / "checkpoint.pt"
+    checkpoint_path = run / CHECKPOINT_NAME
+    if (run / LEGACY_CHECKPOINT_NAME).exists():
+        raise ValueError(f"{run} holds {LEGACY_CHECKPOINT_NAME}, a pickle checkpoint, which is never loaded (a "
+                         f"pickle can run code); start a new run, with --init-from {run / RUN_WEIGHTS} to keep "
+                         f"its weights")
     if checkpoint_path.exists() and not resume:
         raise ValueError(f"{run} already holds a run; pass --resume to continue it, or use another folder")
 
@@ -324,10 +301,11 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
     model, mc = build_model(cfg)
     model.to(device)
     if cfg.init_from and not (resume and checkpoint_path.exists()):
-        from safetensors.torch import load_file
         source = Path(cfg.init_from)
-        source = source / "model.safetensors" if source.is_dir() else source
-        missing, unexpected = model.load_state_dict({k: v.float() for k, v in load_file(str(source)).items()},
+        source = source / RUN_WEIGHTS if source.is_dir() else source
+        if source.suffix != ".safetensors":
+            raise ValueError(f"--init-from {source}: weights are read from .safetensors files only")
+        missing, unexpected = model.load_state_dict({k: v.float() for k, v in load_state_dict(source).items()},
                                                     strict=False)
         # A fine-tune may add or replace zero-initialised heads (PBRConfig.albedo_gain); all else must match.
         missing = [k for k in missing if not k.startswith(NEW_HEADS)]
@@ -339,7 +317,8 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
     optimizer = torch.optim.AdamW(parameter_groups(model), lr=cfg.lr, weight_decay=cfg.weight_decay)
     start_step, elapsed_before = 0, 0.0
     if resume and checkpoint_path.exists():
-        state = torch.load(checkpoint_path, map_location=device, weights_only=False)
+        state = load_checkpoint(checkpoint_path, device)
+        state = {**state, **state["meta"]}
         may_change = ("steps", "max_minutes", "log_every", "checkpoint_every", "sample_every", "sample_guidance",
                       "threads", "base_cache_on_disk")
         saved = {k: v for k, v in state["config"].items() if k not in may_change}
@@ -353,7 +332,7 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
         optimizer.load_state_dict(state["optimizer"])
         start_step, elapsed_before = int(state["step"]), float(state["elapsed_s"])
     if rank == 0:
-        _atomic_text(run / "config.json", json.dumps({"train": asdict(cfg), "model": mc.to_dict(),
+        write_text_atomic(run / "config.json", json.dumps({"train": asdict(cfg), "model": mc.to_dict(),
                                                       "data": str(data)}, indent=1))
     net = model
     if distributed:
@@ -389,8 +368,8 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
         if rank != 0:
             return
         elapsed = elapsed_before + time.perf_counter() - t_start
-        _atomic_save({"model": model.state_dict(), "ema": ema, "optimizer": optimizer.state_dict(),
-                      "step": step_now, "elapsed_s": elapsed, "config": asdict(cfg)}, checkpoint_path)
+        save_checkpoint(checkpoint_path, model=model.state_dict(), ema=ema, optimizer=optimizer.state_dict(),
+                        meta={"step": step_now, "elapsed_s": elapsed, "config": asdict(cfg)})
         export_weights(ema, run, {"kind": cfg.kind, "model": mc.to_dict(), "steps": step_now,
                                   "batch_size": cfg.batch_size, "data": str(data),
                                   "data_units": stream.epoch_length, "wall_time_s": round(elapsed, 1),
@@ -473,13 +452,6 @@ def _preview_units(data, kind: str, count: int = 4) -> list[dict]:
             if len(units) == count:
                 break
     return units
-
-
-def load_model(kind: str, model_dict: dict, state: dict, device="cpu"):
-    cfg = TrainConfig(kind=kind, model={k: v for k, v in model_dict.items() if k != "kind"})
-    model, mc = build_model(cfg)
-    model.load_state_dict(state)
-    return model.to(device).eval(), mc
 
 
 def write_sample_sheet(kind: str, mc, ema: dict, units: list[dict], path: Path, device,

@@ -9,7 +9,7 @@ from pathlib import Path
 
 SPLITS_FILE = Path(__file__).with_name("splits.json")
 SPLIT_NAMES = ("train", "test")
-DEFAULT_DATA_ROOT = Path(__file__).resolve().parents[3] / "shared" / "data"
+DEFAULT_DATA_ROOT = Path(__file__).resolve().parents[2] / "assets" / "synth_data"   # bundled with the project
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ def load_split(name: str, data_root: str | Path | None = None, config: str | Pat
         raise SplitError(f"unknown split '{name}' (choose from {', '.join(SPLIT_NAMES)})")
     root = Path(data_root) if data_root else DEFAULT_DATA_ROOT
     if not root.is_dir():
-        raise SplitError(f"shared data folder not found: {root} (pass --data-root)")
+        raise SplitError(f"data root not found: {root} (pass --data-root)")
     table = json.loads(Path(config).read_text())
     check_disjoint(table)
 

@@ -47,8 +47,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 BENCH = Path(__file__).resolve().parent
-SHARED = ROOT.parent / "shared" / "data"
-HDRI = SHARED / "hdri" / "drei_cc0"
+DATA = ROOT / "assets" / "synth_data"       # the bundled data root (maps at 512 px, environments 512x256)
+HDRI = DATA / "hdri" / "drei_cc0"
 BPY_PYTHON = ROOT / ".venv-bpy" / "bin" / "python"
 FLIP_GOAL = 0.08
 
@@ -82,8 +82,8 @@ GEOMETRIES = {
     "sphere": GeometrySpec("sphere", (0.55, 0.45, -1.75), (0.0, 0.0, 0.0), 42.0, (4.0, 2.0)),
 }
 MATERIALS = {
-    "fabric030": {"folder": SHARED / "materials" / "Fabric030"},
-    "leather008": {"folder": SHARED / "materials" / "3dtextures_me" / "Leather_008"},
+    "fabric030": {"folder": DATA / "materials" / "Fabric030"},
+    "leather008": {"folder": DATA / "materials" / "3dtextures_me" / "Leather_008"},
     # Constant maps; albedo is sRGB-encoded 8-bit (as the renderer uploads it), roughness 51/255 = 0.2.
     "gold": {"albedo_u8": (255, 196, 86), "roughness_u8": 51, "metallic_u8": 255},
 }

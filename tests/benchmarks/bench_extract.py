@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-PHOTO = ROOT.parent / "shared" / "data" / "photos" / "sample_tee_check.png"
+PHOTO = ROOT / "assets" / "photos" / "sample_tee_check.png"
 
 
 def best_of(fn, runs: int = 5) -> float:

@@ -1,5 +1,5 @@
 """Writes a small example scene (plane OBJ, constant metallic PNG, scene.json)
-for cycles_render_scene.py, using the shared Fabric030 material and the
+for cycles_render_scene.py, using the bundled Fabric030 material and the
 studio_small_03 HDRI.  Runs in either venv (needs only numpy + stdlib).
 
     python tests/benchmarks/make_example_scene.py OUT_DIR [--samples 64] [--size 256]
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-SHARED = Path(__file__).resolve().parents[3] / "shared" / "data"
+DATA = Path(__file__).resolve().parents[2] / "assets" / "synth_data"   # the bundled data root
 
 
 def write_png_gray8(path, arr):
@@ -49,12 +49,12 @@ def main():
     out.mkdir(parents=True, exist_ok=True)
     write_plane_obj(out / "plane.obj")
     write_png_gray8(out / "metallic0.png", np.zeros((4, 4)))
-    mat = SHARED / "materials" / "Fabric030"
+    mat = DATA / "materials" / "Fabric030"
     scene = {
         "mesh_obj": "plane.obj",
         "camera": {"position": [0.0, 0.9, 1.1], "target": [0.0, 0.0, 0.0], "up": [0, 1, 0], "yfov_deg": 40.0},
         "width": a.size, "height": a.size,
-        "environment": {"path": str(SHARED / "hdri" / "drei_cc0" / "studio_small_03_1k.hdr"),
+        "environment": {"path": str(DATA / "hdri" / "drei_cc0" / "studio_small_03_1k.hdr"),
                         "rotation_deg": 30.0, "strength": 1.0},
         "material": {"albedo": str(mat / "Fabric030_1K-JPG_Color.jpg"),
                      "normal": str(mat / "Fabric030_1K-JPG_NormalGL.jpg"),

@@ -1,0 +1,1 @@
+"""Small helpers that the app, inference and the renderer all use: atomic file writes."""
