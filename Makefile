@@ -1,5 +1,5 @@
 # The two commands of the README, plus the benchmarks (long; not part of the tests).
-.PHONY: setup run test bench bench-app bench-cycles
+.PHONY: setup run test test-fast fuzz bench bench-app bench-cycles
 
 setup:
 	@bash .ci/setup.sh
@@ -17,6 +17,16 @@ run: setup
 
 test: setup
 	@.venv/bin/python -m pytest -q
+
+# The edit-test loop: everything but the tests marked slow (rendering, training, the CLI and the app).
+test-fast: setup
+	@.venv/bin/python -m pytest -q -m "not slow"
+
+# Bad inputs (tests/fuzz/cases.py, about 1,000, each in a subprocess with a timeout) and kill -9 at 20 random
+# points of every write that replaces an output. Not part of `make test` (a seeded subset is).
+fuzz: setup
+	@PYTHONPATH=. .venv/bin/python tests/fuzz/fuzz.py
+	@PYTHONPATH=. .venv/bin/python tests/fuzz/kill.py --points 20
 
 bench: setup
 	@PYTHONPATH=. .venv/bin/python tests/benchmarks/bench_viewport.py

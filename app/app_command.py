@@ -16,7 +16,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from .desktop import DesktopApp
-    from renderer.image_io import write_image
+    from common.image_io import write_image
 
     app = DesktopApp(args.width, args.height, sample=not args.empty)
     try:

@@ -10,7 +10,7 @@ from typing import Optional
 
 from inference.extraction import KINDS  # 'texture', 'print'
 
-from .document_schema import BACKGROUNDS, check_document
+from .document_schema import BACKGROUNDS, check_document  # noqa: F401  (BACKGROUNDS: the view's modes)
 
 
 @dataclass

@@ -167,7 +167,7 @@ def _list(d: dict, key: str, limit: int, prefix: str = ""):
 def _choice(d: dict, key: str, choices: tuple, prefix: str = "") -> None:
     v = d.get(key)
     if v is not None and v not in choices:
-        raise DocumentError(f"{prefix}{key}: {str(v)[:40]!r} is not one of {', '.join(choices)}")
+        raise DocumentError(f"{prefix}{key}: {v!r:.40} is not one of {', '.join(choices)}")
 
 
 def _boolean(d: dict, key: str, prefix: str = "") -> None:
@@ -188,7 +188,7 @@ def _integer(d: dict, key: str, lo: int, hi: int, prefix: str = "") -> None:
 
 def _finite(v, where: str, lo: float, hi: float) -> None:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise DocumentError(f"{where}: not a finite number ({str(v)[:40]})")
+        raise DocumentError(f"{where}: not a finite number ({v!r:.40})")
     if not lo <= v <= hi:
         raise DocumentError(f"{where}: {v:g} is out of range [{lo:g}, {hi:g}]")
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-from pathlib import Path
+
+from common.atomic_files import write_text_atomic
 
 
 def add_parser(sub) -> None:
@@ -49,8 +49,5 @@ def run(args: argparse.Namespace) -> int:
                       options=options, at_extent=args.at_tile_extent)
     print(report.markdown())
     if args.json:
-        path = Path(args.json)
-        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-        tmp.write_text(json.dumps(report.to_dict(), indent=1))
-        os.replace(tmp, path)
+        write_text_atomic(args.json, json.dumps(report.to_dict(), indent=1))
     return 0

@@ -24,8 +24,9 @@ import numpy as np
 from common.atomic_files import atomic_folder, atomic_path
 
 from renderer.garment import Garment, Panel
-from renderer.image_io import linear_to_srgb, srgb_to_linear, write_image
+from common.image_io import linear_to_srgb, srgb_to_linear, write_image
 from renderer.material import Material, PanelLook, PrintDecal, TilingTransform
+from renderer.tiling import panel_cm, rotate2, tile_angle, tile_coordinates
 
 MODES = ("auto", "transform", "baked")
 PRESETS = ("blender", "unreal", "unity")
@@ -56,29 +57,6 @@ class ExportReport:
     files: list[Path] = field(default_factory=list)
 
 
-# --------------------------------------------------------------------------------------------------------
-# The shader's mapping, in numpy
-
-
-def _rotate2(p: np.ndarray, c: float, s: float) -> np.ndarray:
-    """pbr.glsl's rotate2(p, vec2(c, s)): (c x - s y, s x + c y)."""
-    return np.stack([c * p[..., 0] - s * p[..., 1], s * p[..., 0] + c * p[..., 1]], axis=-1)
-
-
-def _tile_angle(panel: Panel, tiling: TilingTransform) -> float:
-    return math.radians(float(tiling.rotation_deg) + float(panel.grain_deg))
-
-
-def _panel_cm(uv: np.ndarray, panel: Panel) -> np.ndarray:
-    return (np.asarray(uv, np.float64) - np.asarray(panel.uv_min, np.float64)) * panel.cm_per_uv
-
-
-def _tile_coordinates(cm: np.ndarray, panel: Panel, tiling: TilingTransform) -> np.ndarray:
-    a = _tile_angle(panel, tiling)
-    size = np.array([tiling.tile_width_cm, tiling.tile_height_cm], np.float64)
-    return _rotate2(cm - np.asarray(tiling.offset_cm, np.float64), math.cos(a), math.sin(a)) / size
-
-
 def khr_texture_transform(panel: Panel, tiling: TilingTransform) -> dict | None:
     """The KHR_texture_transform (offset, rotation, scale) that maps the panel's glTF texcoords (u, 1 - v) to
     the texcoords the viewer samples, or None when no such transform exists.
@@ -91,7 +69,7 @@ def khr_texture_transform(panel: Panel, tiling: TilingTransform) -> dict | None:
     tiles, or a tile angle that is a multiple of 90 degrees.
     """
     k = float(panel.cm_per_uv)
-    a = _tile_angle(panel, tiling)
+    a = tile_angle(panel, tiling)
     c, s = math.cos(a), math.sin(a)
     inv_size = np.diag([1.0 / tiling.tile_width_cm, 1.0 / tiling.tile_height_cm])
     rot = np.array([[c, -s], [s, c]])
@@ -390,7 +368,7 @@ def _write_transform(glb: _Glb, doc: dict, garment: Garment, looks: list[PanelLo
     turned = 0
     for i, (panel, look) in enumerate(zip(garment.panels, looks)):
         m = look.material
-        a = _tile_angle(panel, look.tiling)
+        a = tile_angle(panel, look.tiling)
         khr = khr_texture_transform(panel, look.tiling)
         if ("albedo", m.uid) not in shared:
             shared[("albedo", m.uid)] = _add_texture(glb, doc, f"{m.name}_baseColor", _png(m.albedo), sampler)
@@ -418,7 +396,7 @@ def _write_transform(glb: _Glb, doc: dict, garment: Garment, looks: list[PanelLo
         doc["materials"].append(material)
 
         def texcoords(used, panel=panel, tiling=look.tiling):
-            t = _tile_coordinates(_panel_cm(uv[used], panel), panel, tiling)
+            t = tile_coordinates(panel_cm(uv[used], panel), panel, tiling)
             return [_gltf_uv(uv[used]), _gltf_uv(t)]
 
         doc["meshes"][0]["primitives"].append(_primitive(glb, garment, panel, i, texcoords))
@@ -433,7 +411,7 @@ def _turned_normal_map(material: Material, angle: float) -> np.ndarray:
     n = _decode_normal(material.normal.astype(np.float64))
     if material.normal_convention == "directx":
         n[..., 1] = -n[..., 1]
-    n[..., :2] = _rotate2(n[..., :2], math.cos(angle), -math.sin(angle))
+    n[..., :2] = rotate2(n[..., :2], math.cos(angle), -math.sin(angle))
     return np.clip(_encode_normal(n), 0.0, 1.0).astype(np.float32)
 
 
@@ -569,9 +547,9 @@ def _bake_look(uv: np.ndarray, panel: Panel, look: PanelLook, texel_cm: float, c
     """pbr.glsl's sampleFabric and applyPrint at the given panel UVs: linear albedo, unit tangent-space normal
     (normal_scale applied), roughness and metallic (factors applied)."""
     m, t = look.material, look.tiling
-    cm = _panel_cm(uv, panel)
-    tc = _tile_coordinates(cm, panel, t)
-    a = _tile_angle(panel, t)
+    cm = panel_cm(uv, panel)
+    tc = tile_coordinates(cm, panel, t)
+    a = tile_angle(panel, t)
 
     def tile_map(role, img):
         h, w = img.shape[:2]
@@ -587,7 +565,7 @@ def _bake_look(uv: np.ndarray, panel: Panel, look: PanelLook, texel_cm: float, c
         if m.normal_convention == "directx":
             n[:, 1] = -n[:, 1]
         n[:, :2] *= m.normal_scale
-        n[:, :2] = _rotate2(n[:, :2], math.cos(a), -math.sin(a))
+        n[:, :2] = rotate2(n[:, :2], math.cos(a), -math.sin(a))
         n = _normalize(n)
     else:
         n = np.tile(np.array([0.0, 0.0, 1.0], np.float32), (len(uv), 1))
@@ -600,7 +578,7 @@ def _bake_look(uv: np.ndarray, panel: Panel, look: PanelLook, texel_cm: float, c
 
 def _apply_print(d: PrintDecal, panel: Panel, cm, texel_cm, cache, color, n, rough, metal):
     b = math.radians(float(d.rotation_deg) + float(panel.grain_deg))
-    local = _rotate2(cm - np.asarray(d.center_cm, np.float64), math.cos(b), -math.sin(b))
+    local = rotate2(cm - np.asarray(d.center_cm, np.float64), math.cos(b), -math.sin(b))
     p = local / np.asarray(d.size_cm, np.float64) + 0.5
     inside = np.all((p >= 0.0) & (p <= 1.0), axis=1)
     if not inside.any():

@@ -516,8 +516,8 @@ class FabricApp:
             self.commit(f"Remove print from {panel_name}")
 
     def panel_cm_at(self, panel_index: int, uv) -> list[float]:
-        panel = self.garment.panels[panel_index]
-        return [float((uv[0] - panel.uv_min[0]) * panel.cm_per_uv), float((uv[1] - panel.uv_min[1]) * panel.cm_per_uv)]
+        from renderer.tiling import panel_cm
+        return [float(v) for v in panel_cm(uv, self.garment.panels[panel_index])]
 
     # ---- environment and view ----------------------------------------------------------------------------
 

@@ -44,7 +44,7 @@ import numpy as np
 
 from inference.extraction import PBRMaps
 from inference.jsonable import jsonable
-from renderer.image_io import ImageReadError, read_image, to_grey, to_rgb, write_image
+from common.image_io import ImageReadError, read_image, to_grey, to_rgb, write_image
 
 from .document import Document
 from .results import ResultStore, RunResult
@@ -158,7 +158,7 @@ def _run_images(result: RunResult) -> list[tuple[str, np.ndarray, int]]:
 
 
 def _encode(path: Path, pixels: np.ndarray, bits: int) -> None:
-    write_image(path, pixels, bits=bits)        # RGBA prints keep straight alpha (renderer.image_io)
+    write_image(path, pixels, bits=bits)        # RGBA prints keep straight alpha (common.image_io)
 
 
 def _read_straight_rgba(path: Path) -> np.ndarray:
@@ -209,7 +209,7 @@ def _write_garment(staging: Path, garment: str) -> str:
         return ""
     source = Path(garment)
     if not source.is_file():
-        raise ProjectError(f"the garment {source} is missing, so the project cannot include it; "
+        raise ProjectError(f"the garment {str(source)!r} is missing, so the project cannot include it; "
                            "open the garment again or choose another")
     name = "garment" + source.suffix.lower()
     if not _link(source, staging / name):
@@ -235,7 +235,8 @@ def contained_file(folder: Path, name, what: str, error=None) -> Path:
     link; otherwise `error` (ProjectError by default) before anything is read. A project refers only to
     files inside its own folder, so opening and re-saving a crafted one can neither read nor copy others."""
     error = error or ProjectError
-    if not isinstance(name, str) or not name or len(name) > 255 or "\0" in name or "\\" in name:
+    if (not isinstance(name, str) or not name or len(name) > 255 or "\\" in name
+            or any(ord(ch) < 32 or ord(ch) == 127 for ch in name)):
         raise error(f"{folder}: {what} is not a file name ({str(name)[:60]!r})")
     parts = Path(name).parts
     if os.path.isabs(name) or name.startswith("~") or any(part in ("..", ".") for part in parts):
@@ -333,8 +334,9 @@ def _open(folder: Path) -> tuple[Document, ResultStore, dict]:
             raise ProjectError(f"{folder}: the document in {PROJECT_JSON} is damaged ({exc})") from exc
         for c in doc.captures:
             c.settings.checkpoint = ""    # weights never come from a project file: the user picks the folder
-        if doc.garment:
-            contained_file(folder, doc.garment, "the project's garment")
+        if doc.garment and not contained_file(folder, doc.garment, "the project's garment").is_file():
+            raise ProjectError(f"{folder}: the project's garment {doc.garment[:80]!r} is missing; copy it back "
+                               "into the folder under that name")
         if any(sep in doc.view.environment for sep in ("/", "\\")) or doc.view.environment.startswith("."):
             raise ProjectError(f"{folder}: view.environment must name a bundled environment, not a path "
                                f"({doc.view.environment[:80]!r})")

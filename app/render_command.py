@@ -63,7 +63,7 @@ def run(args) -> int:
     from renderer.context import create_headless_context, describe
     from renderer.environment import load_environment
     from renderer.garment import load_garment
-    from renderer.image_io import write_image
+    from common.image_io import write_image
     from renderer.material import PanelLook, TilingTransform
     from renderer.render_settings import RenderSettings
     from renderer.scene_renderer import GarmentRenderer

@@ -36,9 +36,6 @@ def add_parser(sub) -> None:
     p.add_argument("--ship", metavar="MODELS_DIR",
                    help="do not train: copy the run's EMA weights (fp16) and model card into MODELS_DIR "
                         "(assets/models for the product)")
-    p.add_argument("--sampling-start", type=float,
-                   help="with --ship: the fraction of the noise schedule the backend's 20 steps start from "
-                        "(1 = pure noise; see inference/compact/sampling.py)")
     p.add_argument("--metrics", metavar="EVAL_JSON",
                    help="with --ship: scores from `fabricdiffusion eval --json` to record in the model card")
     p.add_argument("--model", default="{}", help='model config overrides as JSON, e.g. \'{"block_out_channels": [32, 64, 64]}\'')
@@ -49,14 +46,13 @@ def run(args: argparse.Namespace) -> int:
     from inference.compact.training import TrainConfig, ship, train
     if args.ship:
         from inference.compact.weights import NAMES
-        sampling = {"start": args.sampling_start} if args.sampling_start is not None else None
         metrics = None
         if args.metrics:
             try:
                 metrics = json.loads(open(args.metrics).read())
             except (OSError, json.JSONDecodeError) as exc:
                 raise ValueError(f"--metrics {args.metrics}: not a readable eval JSON ({exc})")
-        path = ship(args.out, args.ship, NAMES[args.kind], metrics=metrics, sampling=sampling)
+        path = ship(args.out, args.ship, NAMES[args.kind], metrics=metrics)
         print(f"shipped {path} ({path.stat().st_size / 1e6:.1f} MB) with its model card")
         return 0
     try:

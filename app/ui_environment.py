@@ -16,7 +16,7 @@ from .ui_state import UiState
 
 def environment_thumbnail(path: Path) -> np.ndarray:
     import cv2
-    from renderer.image_io import read_image
+    from common.image_io import read_image
     radiance = np.asarray(read_image(path), np.float32)[..., :3]
     small = cv2.resize(radiance, (128, 64), interpolation=cv2.INTER_AREA)
     mapped = small / (1.0 + small)                       # Reinhard, then sRGB-ish gamma: a preview only

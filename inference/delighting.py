@@ -22,7 +22,7 @@ from typing import Optional
 import cv2
 import numpy as np
 
-from renderer.image_io import linear_to_srgb, srgb_to_linear
+from common.image_io import linear_to_srgb, srgb_to_linear
 
 _LUMA = np.array([0.2126, 0.7152, 0.0722], np.float32)
 _EPS = 1e-3            # linear floor before the log: black threads must not dominate the estimate

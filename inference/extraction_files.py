@@ -44,7 +44,7 @@ def extraction_meta(result: Extraction, options: ExtractOptions, source: str | N
 def write_extraction(out: str | Path, result: Extraction, meta: dict, bits: int = 8) -> list[Path]:
     """The set as the folder `out`, replaced as a whole (common.atomic_files.atomic_folder): no file of an
     earlier run stays beside the new ones. A folder that holds anything but an earlier extraction is refused."""
-    from renderer.image_io import write_image
+    from common.image_io import write_image
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out}: is a file; give a folder for the texture set")

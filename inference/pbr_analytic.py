@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.fft as sfft
 
-from renderer.image_io import linear_to_srgb, srgb_to_linear
+from common.image_io import linear_to_srgb, srgb_to_linear
 
 from .extraction import PBRMaps
 

@@ -22,7 +22,7 @@ from .extraction import (CancelToken, ExtractionError, Extraction, ExtractOption
                          no_progress)
 from .region import Region, rectify
 
-MAX_PHOTO_PIXELS = 50_000_000       # renderer.image_io.MAX_PIXELS: the pixel budget of one image
+MAX_PHOTO_PIXELS = 50_000_000       # common.image_io.MAX_PIXELS: the pixel budget of one image
 
 _backends: dict[tuple, object] = {}
 _backends_lock = threading.Lock()
@@ -56,7 +56,7 @@ def get_backend(options: ExtractOptions):
 def load_photo(photo) -> np.ndarray:
     """A path or an array → HxWx3 float32 sRGB in [0, 1], EXIF orientation applied, with clear messages
     for what cannot be a photo."""
-    from renderer.image_io import ImageReadError, read_image, read_image_info, to_rgb
+    from common.image_io import ImageReadError, read_image, read_image_info, to_rgb
     if isinstance(photo, (str, Path)):
         try:
             info = read_image_info(photo)

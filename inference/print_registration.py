@@ -3,7 +3,7 @@
 The synthetic print target is the upright art canvas, filling the frame; the crop shows the same print
 smaller (the crop has a margin of 1.12-1.45 around it), off-centre, turned a little and foreshortened by the
 cloth. No pixel of the crop is where its target pixel is, so a pixel loss teaches a blur of where the print
-may be (session 6, out/runs/print_analytic). The synth records a first-order map from target pixels to crop
+may be. The synth records a first-order map from target pixels to crop
 pixels (meta print_affine_target_to_crop: the panel's screen Jacobian at the print's centre; the cloth's
 curvature over the print is left out), and this puts the target where the crop has the print: for training
 (--align-targets) and for the evaluation's in-frame columns.

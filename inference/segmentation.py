@@ -232,7 +232,7 @@ def garment_mask(image: np.ndarray, seed_box=None, strokes: Optional[Sequence[St
                  iterations: int = 5, max_side: int = 640) -> np.ndarray:
     """HxW bool mask of the garment at the photo's full resolution.
 
-    image: HxW(xC) float in [0, 1] (sRGB as read by renderer.image_io.read_image) or uint8.
+    image: HxW(xC) float in [0, 1] (sRGB as read by common.image_io.read_image) or uint8.
     seed_box: (x, y, w, h) in photo pixels, or a Region (its bounds are used), or None for the automatic seed.
     strokes: optional list of (points, radius_px, is_foreground), painted as definite labels and re-run.
     """

@@ -78,10 +78,8 @@ def align_cyclic(image: np.ndarray, reference: np.ndarray) -> np.ndarray:
 
     A tileable texture has no canonical origin: the flat ground truth starts where the material's texture
     starts, while a flattened crop starts wherever the crop did on the garment. Compared pixel by pixel
-    without this, a perfect result scores as a random shift of itself, and the mean colour scores higher
-    (tests/benchmarks/texture_metric_study.py --ceilings, 48 test pairs: SSIM 0.438 for the flat mean colour
-    vs 0.383 for the true tile at a random shift), so the unaligned scores cannot rank textures; both are
-    reported.
+    without this, a perfect result scores as a random shift of itself, and the flat mean colour scores higher
+    than the true tile at a random shift, so the unaligned scores cannot rank textures; both are reported.
     """
     a, b = np.asarray(image, np.float32), np.asarray(reference, np.float32)
     if a.shape[:2] != b.shape[:2]:

@@ -12,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .image_io import ImageReadError, read_image, to_rgb
+from common.image_io import ImageReadError, read_image, to_rgb
 
 MAX_GPU_WIDTH = 2048  # larger environments are area-downsampled: the viewport never shows more detail
 

@@ -19,6 +19,7 @@ from .ibl import ImageBasedLighting, PrefilterConfig
 from .material import Material, PanelLook, PrintDecal
 from .render_settings import BACKGROUNDS, DEBUG_VIEWS, LIGHT_KINDS, TONE_MAPPERS, RenderSettings
 from .shader_library import load_program, set_uniform as _set
+from .tiling import tile_angle
 
 
 SRGB8_ALPHA8 = 0x8C43
@@ -335,7 +336,7 @@ class GarmentRenderer:
         tex.normal.use(location=UNIT_NORMAL)
         tex.metallic_roughness.use(location=UNIT_MR)
         t = look.tiling
-        a = np.radians(t.rotation_deg + panel.grain_deg)
+        a = tile_angle(panel, t)
         for name, value in (("u_albedoFactor", (1.0, 1.0, 1.0)), ("u_roughnessFactor", float(m.roughness_factor)),
                             ("u_metallicFactor", float(m.metallic_factor)), ("u_normalScale", float(m.normal_scale)),
                             ("u_normalDirectX", m.normal_convention == "directx"),

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .image_io import ImageReadError, read_image, to_grey, to_rgb
+from common.image_io import ImageReadError, read_image, to_grey, to_rgb
 from .material import Material
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".exr", ".tif", ".tiff", ".hdr", ".tga", ".bmp", ".webp"}

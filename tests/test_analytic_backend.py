@@ -14,7 +14,7 @@ from inference.lattice import Lattice, cut_period_tile, find_lattice, rectangula
 from inference.print_alpha import alpha_and_colour, print_from_generated
 from inference.quilting import make_tileable
 from inference.tileability import wrap_seam_ratio
-from renderer.image_io import linear_to_srgb, read_image, srgb_to_linear
+from common.image_io import linear_to_srgb, read_image, srgb_to_linear
 
 from conftest import ASSETS, TEST_DATA
 

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow          # renders, trains, or runs the CLI and the app: make test-fast leaves it out
+
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = ROOT / "assets" / "photos" / "sample_tee_check.png"
 PRINT_SAMPLE = ROOT / "assets" / "photos" / "sample_print_tee.png"
@@ -132,7 +134,7 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
     pixels = d.frame(capture=True)
     assert pixels.shape == (800, 1280, 3) and pixels.std() > 10
     import os
-    from renderer.image_io import write_image
+    from common.image_io import write_image
     write_image(SCREENSHOT_OUT, pixels)
     if os.environ.get("UPDATE_SCREENSHOTS"):
         write_image(SCREENSHOT, pixels)

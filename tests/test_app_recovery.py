@@ -8,7 +8,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
+pytestmark = pytest.mark.slow          # runs the real app twice: make test-fast leaves it out
 
 CRASH = """
 import os, sys

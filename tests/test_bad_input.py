@@ -8,7 +8,7 @@ import pytest
 from renderer.camera import orbit_camera
 from renderer.environment import EnvironmentFileError, environment_from_array, load_environment
 from renderer.garment import GarmentError, load_garment
-from renderer.image_io import ImageReadError, read_image, write_image
+from common.image_io import ImageReadError, read_image, write_image
 from renderer.material import Material, PanelLook
 from renderer.render_settings import RenderSettings
 
@@ -63,6 +63,7 @@ def test_mesh_without_uvs_is_unwrapped(tmp_path, renderer):
     assert np.isfinite(img).all()
 
 
+@pytest.mark.slow
 def test_million_triangles_render_and_refuse_to_unwrap(tmp_path, renderer):
     verts, faces, uvs = _grid(709)                       # 1,000,000+ triangles
     assert len(faces) >= 1_000_000
@@ -107,6 +108,7 @@ def test_one_pixel_images(renderer, tmp_path):
     assert read_image(tmp_path / "one.png").shape == (1, 1, 3)
 
 
+@pytest.mark.slow
 def test_huge_images_are_downsampled_not_refused(renderer):
     big = np.zeros((8192, 16384, 3), np.float32)
     big[:4096] = 2.0                                       # bright sky, dark ground

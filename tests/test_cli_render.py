@@ -1,7 +1,10 @@
 import numpy as np
+import pytest
 
 from app.cli import main
-from renderer.image_io import read_image
+from common.image_io import read_image
+
+pytestmark = pytest.mark.slow          # renders, trains, or runs the CLI and the app: make test-fast leaves it out
 
 
 def test_render_default_garment_to_file(tmp_path):

@@ -13,6 +13,8 @@ import torch
 
 from conftest import ROOT, SYNTH_DATA
 
+pytestmark = pytest.mark.slow          # renders, trains, or runs the CLI and the app: make test-fast leaves it out
+
 TINY = {"block_out_channels": [32, 32, 32]}
 TINY_PBR = {"widths": [16, 16, 16]}
 
@@ -216,34 +218,12 @@ def test_residual_pbr_estimator_on_the_analytic_albedo_starts_there():
         PBREstimator(PBRConfig(albedo_residual=True, albedo_base="photo"))
 
 
-def test_periodic_residual_denoiser_starts_at_a_tileable_copy_of_the_crop():
-    """residual='periodic': untrained, the z0 estimate is the crop's periodic component (Moisan), which
-    tiles though the crop does not; a guided 20-step sample stays there (the base is not dropped for the
-    unconditional rows)."""
-    import torch
-    from inference.compact.denoiser import ConditionalDenoiser, DenoiserConfig, decode, encode
-    from inference.compact.sampling import sample
-    from inference.tileability import periodic_smooth, wrap_seam_ratio
-    rng = np.random.default_rng(2)
-    yy, xx = np.mgrid[0:64, 0:64] / 64.0
-    crop = np.clip(0.3 + 0.4 * xx[:, :, None] + 0.1 * rng.random((64, 64, 3)), 0, 1).astype(np.float32)
-    model = ConditionalDenoiser(DenoiserConfig(image_size=64, block_out_channels=(32, 32, 32),
-                                               residual="periodic")).eval()
-    c = encode(torch.from_numpy(crop.transpose(2, 0, 1))[None], 8)
-    with torch.no_grad():
-        z0 = model(torch.randn_like(c), torch.tensor([500]), c)
-    base = np.clip(periodic_smooth(crop)[0], 0, 1)
-    assert np.abs(decode(z0, 8)[0].numpy().transpose(1, 2, 0) - base).max() < 1e-4
-    out = sample(model, crop, samples=1, steps=20, guidance=1.5, seed=0)[0]
-    assert np.abs(out - base).mean() < 0.01
-    assert wrap_seam_ratio(crop) > 3 and wrap_seam_ratio(out) < 1.1
-    part_way = sample(model, crop, samples=1, steps=20, guidance=1.5, seed=0, start=0.4)[0]   # from the noised base
-    assert np.abs(part_way - base).mean() < 0.01
-    with pytest.raises(ValueError, match="start"):
-        sample(model, crop, samples=1, steps=2, start=0.0)
+def test_only_z0_prediction_and_the_analytic_residual_are_offered():
+    from inference.compact.denoiser import ConditionalDenoiser, DenoiserConfig
     with pytest.raises(ValueError, match="prediction_type"):
-        ConditionalDenoiser(DenoiserConfig(image_size=64, block_out_channels=(32, 32, 32), residual="periodic",
-                                           prediction_type="epsilon"))
+        ConditionalDenoiser(DenoiserConfig(image_size=64, block_out_channels=(32, 32, 32), prediction_type="epsilon"))
+    with pytest.raises(ValueError, match="residual"):
+        ConditionalDenoiser(DenoiserConfig(image_size=64, block_out_channels=(32, 32, 32), residual="periodic"))
 
 
 def test_aligned_targets_follow_the_crops_phase():
@@ -264,8 +244,8 @@ def test_residual_shift_process_marginals_and_sampler():
     residual model samples its base exactly (guided or not, any step count), and training runs."""
     from inference.compact.denoiser import ConditionalDenoiser, DenoiserConfig, decode, encode, make_scheduler
     from inference.compact.sampling import sample
-    from inference.tileability import periodic_smooth
-    cfg = DenoiserConfig(image_size=64, block_out_channels=(32, 32, 32), residual="periodic",
+    from inference.compact.analytic_base import analytic_base
+    cfg = DenoiserConfig(image_size=64, block_out_channels=(32, 32, 32), residual="analytic",
                          process="residual_shift", shift_kappa=0.5, shift_steps=20)
     schedule = make_scheduler(cfg)
     assert schedule.etas[0] < 0.01 and abs(float(schedule.etas[-1]) - 0.99) < 1e-5
@@ -285,7 +265,7 @@ def test_residual_shift_process_marginals_and_sampler():
     rng = np.random.default_rng(3)
     crop = rng.random((64, 64, 3)).astype(np.float32)
     model = ConditionalDenoiser(cfg).eval()
-    b = np.clip(periodic_smooth(crop)[0], 0, 1)
+    b = analytic_base(crop, "texture", 64)
     for guidance, steps in ((1.5, 20), (1.0, 7)):
         out = sample(model, crop, samples=2, steps=steps, guidance=guidance, seed=1)
         assert len(out) == 2 and np.abs(out[0] - b).max() < 1e-4
@@ -295,7 +275,7 @@ def test_residual_shift_process_marginals_and_sampler():
 
 
 def test_residual_shift_training_runs_and_resumes(pairs, tmp_path):
-    model = {**TINY, "residual": "periodic", "process": "residual_shift", "shift_steps": 8}
+    model = {**TINY, "residual": "analytic", "process": "residual_shift", "shift_steps": 8}
     _train(pairs, tmp_path / "rs", 3, model=model)
     losses = [json.loads(line)["loss"] for line in open(tmp_path / "rs" / "log.jsonl")]
     assert len(losses) == 3 and all(np.isfinite(losses))
@@ -383,9 +363,8 @@ def test_analytic_residual_print_model_starts_at_the_analytic_print(process):
     crop = _disk_crop()
     expected = analytic_base(crop, "print", 64)
     assert expected[32, 32, 0] > 0.5 and expected[2, 2].max() < 0.05        # the disk kept, the fabric black
-    kwargs = {} if process == "residual_shift" else {"start": 0.3}
     for guidance in (1.0, 1.5):
-        out = sample(model, crop, samples=2, steps=5, guidance=guidance, seed=2, **kwargs)
+        out = sample(model, crop, samples=2, steps=5, guidance=guidance, seed=2)
         if process == "residual_shift":                 # its last step returns the z0 estimate itself
             assert np.abs(out[1] - expected).max() < 1e-4
         else:                                           # DDIM's last step keeps √(1 − ᾱ_0) of its noise
@@ -491,7 +470,7 @@ def test_low_band_space_keeps_the_bases_detail_and_wraps(pairs, tmp_path):
     assert torch.allclose(merged.mean(dim=(2, 3)), (target_image * 2 - 1).mean(dim=(2, 3)), atol=1e-5)
     assert torch.allclose(merge(cell_means(base), base, 8, wrap=True), base_image * 2 - 1, atol=1e-6)
     with pytest.raises(ValueError, match="residual 'analytic'"):
-        ConditionalDenoiser(DenoiserConfig(space="low_band", residual="periodic", process="residual_shift"))
+        ConditionalDenoiser(DenoiserConfig(space="low_band", residual="none"))
     # the cutoff keeps only the smooth part of the correction: a projection (twice = once) that leaves the
     # base's own pattern in place and passes a smooth colour change through
     field = torch.randn(2, 3, 32, 32, generator=g)
@@ -560,7 +539,7 @@ def test_base_at_the_crops_extent_repeats_the_analytic_tile(pairs, tmp_path):
     with pytest.raises(ValueError, match="base_extent"):
         ConditionalDenoiser(DenoiserConfig(kind="print", residual="analytic", base_extent="crop"))
     with pytest.raises(ValueError, match="base_extent"):
-        ConditionalDenoiser(DenoiserConfig(residual="periodic", base_extent="crop"))
+        ConditionalDenoiser(DenoiserConfig(residual="none", base_extent="crop"))
     crop = crops[0]
     cfg = DenoiserConfig(kind="texture", block_out_channels=(32, 32, 32), residual="analytic",
                          process="residual_shift", space="low_band", shift_steps=8, base_extent="crop")

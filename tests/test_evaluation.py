@@ -7,6 +7,8 @@ import pytest
 
 from conftest import SYNTH_DATA
 
+pytestmark = pytest.mark.slow          # renders, trains, or runs the CLI and the app: make test-fast leaves it out
+
 
 
 def test_metrics_sanity():

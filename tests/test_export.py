@@ -13,7 +13,7 @@ from app import export as ex
 from app.export import ExportError, export_glb, export_texture_set
 from common import atomic_files
 from renderer.garment import build_garment
-from renderer.image_io import read_image, srgb_to_linear
+from common.image_io import read_image, srgb_to_linear
 from renderer.material import Material, PanelLook, PrintDecal, TilingTransform
 
 from conftest import checker

@@ -10,6 +10,8 @@ import pytest
 
 from conftest import PHOTOS, ROOT
 
+pytestmark = pytest.mark.slow          # renders, trains, or runs the CLI and the app: make test-fast leaves it out
+
 
 
 def _cli(*args, cwd=ROOT):
@@ -19,7 +21,7 @@ def _cli(*args, cwd=ROOT):
 
 def test_texture_extraction_writes_a_tileable_set(tmp_path):
     from inference.tileability import wrap_seam_ratio
-    from renderer.image_io import read_image
+    from common.image_io import read_image
     meta = json.loads((PHOTOS / "sample_tee_check.json").read_text())
     x, y, w, h = meta["crop_box_xywh"]
     out = tmp_path / "check"
@@ -84,7 +86,7 @@ def _make_bad_inputs(folder):
     pixels = (rng.random((300, 200, 3)) * 255).astype(np.uint8)
     Image.fromarray(pixels).convert("CMYK").save(folder / "cmyk.jpg")
     (folder / "garbage.png").write_bytes(b"\x89PNG\r\n\x1a\n not really")
-    from renderer.image_io import write_image
+    from common.image_io import write_image
     write_image(folder / "deep.png", rng.random((300, 200, 3)).astype(np.float32), bits=16)
     rotated = Image.fromarray(pixels)
     exif = rotated.getexif()

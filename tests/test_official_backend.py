@@ -15,6 +15,8 @@ from inference.backends.official import OfficialBackend, find_pipeline_folder  #
 from inference.circular_padding import count_conv2d, make_conv2d_circular, manual_zero_pads  # noqa: E402
 from inference.extraction import CancelToken, Cancelled, ExtractionError  # noqa: E402
 
+pytestmark = pytest.mark.slow          # renders, trains, or runs the CLI and the app: make test-fast leaves it out
+
 SCHEDULER = dict(num_train_timesteps=1000, beta_start=0.00085, beta_end=0.012, beta_schedule="scaled_linear",
                  steps_offset=1, prediction_type="epsilon")
 

@@ -8,7 +8,7 @@ from inference.extraction import PBRMaps
 from inference.pbr_analytic import estimate_pbr
 from inference.quilting import make_tileable
 from inference.tileability import wrap_seam_ratio
-from renderer.image_io import read_image, srgb_to_linear
+from common.image_io import read_image, srgb_to_linear
 
 from conftest import TEST_DATA
 

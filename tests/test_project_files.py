@@ -15,7 +15,7 @@ from app.project_files import (Autosaver, ProjectError, RecentFiles, discard_rec
                                open_project, recover, save_project)
 from app.results import ResultStore, RunResult
 from inference.extraction import PBRMaps
-from renderer.image_io import read_image_info, write_image
+from common.image_io import read_image_info, write_image
 
 DEAD_PID = 99_999_999          # above any pid_max: no such process
 Q8, Q16 = 0.5 / 255 + 1e-6, 0.5 / 65535 + 1e-6

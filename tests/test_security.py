@@ -42,6 +42,7 @@ def test_pickle_payload_is_well_formed(tmp_path):
     assert sentinel.exists()
 
 
+@pytest.mark.slow
 def test_resume_never_unpickles_a_checkpoint(tmp_path):
     run, sentinel = tmp_path / "run", tmp_path / "ran"
     _plant_pickle(run / "checkpoint.pt", sentinel)
@@ -132,6 +133,7 @@ def test_damaged_model_cards_are_one_line_messages(tmp_path, card):
     assert "\n" not in str(info.value)
 
 
+@pytest.mark.slow
 def test_extract_checkpoint_card_that_is_a_list_is_a_message(tmp_path):
     folder = tmp_path / "models"
     folder.mkdir()
@@ -148,7 +150,7 @@ def _saved_project(tmp_path: Path) -> Path:
     from app.document import Document
     from app.project_files import save_project
     from app.results import ResultStore
-    from renderer.image_io import write_image
+    from common.image_io import write_image
     import numpy as np
     photo = tmp_path / "mine" / "photo_in.png"
     write_image(photo, np.full((8, 8, 3), 0.5, np.float32))
@@ -199,7 +201,7 @@ def test_run_file_that_links_out_is_not_read_or_copied(tmp_path):
     from app.document import Document
     from app.project_files import open_project, save_project
     from app.results import ResultStore, RunResult
-    from renderer.image_io import write_image
+    from common.image_io import write_image
     photo = tmp_path / "mine" / "p.png"
     write_image(photo, np.full((8, 8, 3), 0.5, np.float32))
     doc = Document(photo=str(photo), next_run=2)

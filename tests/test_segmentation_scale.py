@@ -29,7 +29,7 @@ TEES = ("sample_tee_check", "sample_print_tee")
 
 
 def _read(name):
-    from renderer.image_io import read_image
+    from common.image_io import read_image
     folder = PHOTOS if (PHOTOS / f"{name}.png").is_file() else TEST_DATA / "photos"
     meta = json.loads((folder / f"{name}.json").read_text())
     return read_image(folder / f"{name}.png"), meta

@@ -12,6 +12,8 @@ import pytest
 
 from conftest import ROOT, SYNTH_DATA
 
+pytestmark = pytest.mark.slow          # renders, trains, or runs the CLI and the app: make test-fast leaves it out
+
 
 
 @pytest.fixture(scope="module")

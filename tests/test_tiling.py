@@ -87,3 +87,44 @@ def test_garment_units_and_panels():
 def test_plane_panel_is_measured_exactly():
     p = make_plane(0.8).panels[0]
     assert abs(p.cm_per_uv - 80.0) < 1e-6 and p.grain_deg == 0.0
+
+
+@pytest.mark.parametrize("garment_name", ["plane", "tee"])
+def test_numpy_tiling_matches_the_shader_per_pixel(renderer, garment_name):
+    """renderer.tiling (used by export, the baker, the app and the synth) samples the material where the
+    shader does: a smooth periodic texture rendered through the albedo view equals the texture looked up at
+    tiling.tile_coordinates(tiling.panel_cm(uv)) for every garment pixel away from panel borders."""
+    import cv2
+    from renderer.camera import orbit_camera
+    from renderer.tiling import panel_cm, tile_coordinates
+    n = 16                                     # texels per tile: magnified, so no mip level blurs it
+    y, x = (np.mgrid[0:n, 0:n] + 0.5) / n
+    tex = np.stack([0.5 + 0.4 * np.cos(2 * np.pi * x), 0.5 + 0.4 * np.sin(2 * np.pi * y),
+                    0.5 + 0.3 * np.cos(2 * np.pi * (x + y))], axis=-1).astype(np.float32)
+    garment = make_plane(1.0) if garment_name == "plane" else load_garment(ASSETS / "garments/gpg_tee/tee_sim.obj")
+    tiling = TilingTransform(7.0, 4.0, rotation_deg=30.0, offset_cm=(1.5, -2.0))
+    renderer.resize(384, 384)
+    renderer.set_garment(garment)
+    renderer.set_look_all(PanelLook(Material("smooth", tex), tiling))
+    camera = top_down_camera(1.0) if garment_name == "plane" else orbit_camera(*garment.bounds)
+    img = renderer.render_image(camera, RenderSettings(debug_view="albedo", background="color"))
+    gb = renderer.render_gbuffer(camera, 384, 384, with_uv=True)
+    inner = cv2.erode((gb.panel >= 0).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    same = np.ones_like(inner)
+    for dy in (-2, 0, 2):                      # away from the border between two panels as well
+        for dx in (-2, 0, 2):
+            same &= np.roll(gb.panel, (dy, dx), axis=(0, 1)) == gb.panel
+    ok = inner & same
+    expected = np.zeros_like(img[:, :, :3])
+    for i, panel in enumerate(garment.panels):
+        m = ok & (gb.panel == i)
+        if not m.any():
+            continue
+        t = tile_coordinates(panel_cm(gb.uv[m], panel), panel, tiling)
+        # The texture's row 0 is v = 1 (images are stored top row first; pbr.glsl samples (t.x, 1 - t.y)).
+        u, v = t[:, 0] % 1.0, (1.0 - t[:, 1]) % 1.0
+        expected[m] = np.stack([0.5 + 0.4 * np.cos(2 * np.pi * u), 0.5 + 0.4 * np.sin(2 * np.pi * v),
+                                0.5 + 0.3 * np.cos(2 * np.pi * (u + v))], axis=-1)
+    assert ok.sum() > 2000
+    err = np.abs(img[:, :, :3][ok] - expected[ok])
+    assert np.median(err) < 0.01 and np.percentile(err, 99) < 0.05, (np.median(err), np.percentile(err, 99))

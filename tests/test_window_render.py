@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow          # renders, trains, or runs the CLI and the app: make test-fast leaves it out
+
 PROBE = Path(__file__).with_name("window_render_probe.py")
 
 

@@ -23,7 +23,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from renderer.image_io import read_image, to_rgb, write_image  # noqa: E402
+from common.image_io import read_image, to_rgb, write_image  # noqa: E402
 from renderer.texture_set import find_texture_files  # noqa: E402
 
 HERE = Path(__file__).resolve().parent

@@ -26,7 +26,7 @@ import math
 import cv2
 import numpy as np
 
-from renderer.image_io import linear_to_srgb, srgb_to_linear
+from common.image_io import linear_to_srgb, srgb_to_linear
 
 from ..delighting import delight
 from ..extraction import CancelToken, ExtractionError, ProgressFn, no_progress

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..compact.weights import NAMES  # noqa: F401  (re-exported: the models folder's file names)
 from ..extraction import CancelToken, ExtractionError, ExtractOptions, PBRMaps, ProgressFn
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / "assets" / "models"
@@ -71,7 +70,6 @@ class CompactBackend:
         size = config.image_size
         x = cv2.resize(np.asarray(crop, np.float32), (size, size),
                        interpolation=cv2.INTER_AREA if max(crop.shape[:2]) > size else cv2.INTER_CUBIC)
-        start = float(card.get("sampling", {}).get("start", 1.0))     # what the model was evaluated with
         x = np.clip(x, 0, 1)
         base, fraction, method = None, (1.0, 1.0), None
         if config.residual == "analytic":     # it corrects the analytic result and keeps that tile's extent
@@ -79,9 +77,9 @@ class CompactBackend:
             base, analytic = analytic_base_and_details(x, kind, size, config.base_extent)
             fraction, method = analytic.get("tile_fraction", fraction), analytic.get("method")
         out = sample(model, x, samples=samples, steps=steps, guidance=guidance, seed=seed, progress=progress,
-                     cancel=cancel, autocast=bf16_is_native(self.device), start=start, analytic=base)
+                     cancel=cancel, autocast=bf16_is_native(self.device), analytic=base)
         return out, {"confidence": None, "model": card.get("weights"), "steps_trained": card.get("steps"),
-                     "tile_fraction": tuple(fraction), "device": self.device, "sampling_start": start,
+                     "tile_fraction": tuple(fraction), "device": self.device,
                      "base": config.residual, "analytic_method": method}
 
 

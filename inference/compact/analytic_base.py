@@ -1,18 +1,11 @@
 """The analytic backend's result as the compact model's starting point (DenoiserConfig.residual='analytic').
 
-Why it was tried: the analytic backend already gets most of a print right (test prints: SSIM 0.72 against
-the crop's 0.08), so a network that corrects its result (a mask edge cut in the wrong place, a fabric thread
-kept, shading left on the print, a colour off) should have less to learn than one that draws the whole print
-from noise. The network sees the crop and the analytic result; its z0 estimate is that result plus its
-output. For textures the analytic tile (delit, lattice-rectified, tileable) is resized periodically to the
-model's size, and training targets are rolled to its phase rather than the crop's.
-
-Measured (session 6, out/runs/print_analytic, 2200 steps on 7000 print pairs): it loses to the analytic
-backend it starts from (first 64 test prints, SSIM 0.47 against 0.72). The print targets are the upright
-canvas filling the frame, not the print where the crop shows it (smaller, off-centre, foreshortened), so a
-pixel loss teaches the network a blur of where the print may be, and the 20 sampling steps add coloured noise
-to it. On targets put in the crop's frame (print_registration.py, out/runs/print_registered) it still loses:
-SSIM 0.60 against 0.72 (in frame 0.67 against 0.85); the noise stays (session-6 closing note).
+Why: the analytic backend already gets most of a print right, so a network that corrects its result (a mask
+edge cut in the wrong place, a fabric thread kept, shading left on the print, a colour off) has less to learn
+than one that draws the whole print from noise. The network sees the crop and the analytic result; its z0
+estimate is that result plus its output. For textures the analytic tile (delit, lattice-rectified, tileable)
+is resized periodically to the model's size, and training targets are rolled to its phase rather than the
+crop's. (How the print and texture runs on it scored: docs/experiments.md.)
 
 The base is computed with numpy and OpenCV outside the network (on the unflipped crop, then flipped with the
 rest of the training unit: the flipped base stands for the flipped crop's, which the analytic steps would
@@ -23,10 +16,11 @@ pair pays its 30-65 ms once per version of the analytic code.
 from __future__ import annotations
 
 import hashlib
-import os
 from pathlib import Path
 
 import numpy as np
+
+from common.atomic_files import atomic_path
 
 
 EXTENTS = ("tile", "crop")
@@ -123,14 +117,11 @@ class BaseCache:
         if self.folder is None:
             return
         path = self._path(key)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
-            with open(tmp, "wb") as f:
+            with atomic_path(path) as tmp, open(tmp, "wb") as f:
                 np.save(f, base, allow_pickle=False)
-            os.replace(tmp, path)
         except OSError as error:
-            tmp.unlink(missing_ok=True)
             self._print(f"analytic bases kept in memory only: cannot write {self.folder} ({error})")
             self.folder = None
 

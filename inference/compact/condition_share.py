@@ -4,10 +4,8 @@ Why: the UNet sees [z_t, condition] stacked along channels, and its first convol
 conv([z, c]) = conv_z(z) + conv_c(c) + bias exactly (zero and circular padding both pad each channel on its
 own). The condition does not change between sampling steps, and it is most of the input: 384 of a
 low-band texture model's 387 channels, read 40 times in a 20-step guided sample (conditional and
-unconditional rows). With the share computed once the per-step convolution reads 3 channels. Measured with
-tests/benchmarks/bench_extract.py (both rows in one run, session 10's AMD EPYC, 2 cores, AVX2, fp32): 1.21 s
-against 1.31 s for that sample; later in the session, with the machine 1.3-1.9x slower at everything,
-1.72 s against 2.68 s and 1.86 s against 1.90 s.
+unconditional rows). With the share computed once the per-step convolution reads 3 channels
+(tests/benchmarks/bench_extract.py times a sample both ways in one run; docs/experiments.md).
 
 Training never uses the share: each step sees a new condition. The convolution is the UNet's own, its class
 switched in place (adopt), so the parameters and checkpoints are unchanged and nothing is initialised again.

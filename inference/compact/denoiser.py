@@ -10,15 +10,12 @@ do not. Classifier-free guidance: the condition is replaced by zeros in ~10% of 
 
 Parameterisation: the network predicts the clean encoding z0 ("sample" prediction). The first convolution
 maps each 192-channel cell to 64 features, so the network cannot carry per-pixel noise through; trained to
-predict v (or eps) it learnt to leave fine noise in place (measured: at t=300 its x0 estimate was worse than
-the mean image, and 20-step samples stayed noisy). Predicting z0 keeps every output clean; each 8x8 cell of
-the output is then drawn from a learnt 64-dimensional basis of 8x8 patches.
+predict v (or eps) it learns to leave fine noise in place. Predicting z0 keeps every output clean; each 8x8
+cell of the output is then drawn from a learnt 64-dimensional basis of 8x8 patches.
 
-Optionally (residual='periodic') the z0 estimate is the crop's periodic component plus the network's
-output: a learnt correction of a tileable copy of the crop (shading, colour, distortion) rather than an
-image drawn from scratch; see periodic_base.py for why. With residual='analytic' the base is the analytic
-backend's result for the crop, computed outside the network and shown to it as a second condition next to
-the crop (analytic_base.py); with space='low_band' as well, the diffusion runs on the mean colour of each
+With residual='analytic' the z0 estimate is the analytic backend's result for the crop plus the network's
+output: a learnt correction (shading, colour, distortion) rather than an image drawn from scratch. The base
+is computed outside the network and shown to it as a second condition next to the crop (analytic_base.py); with space='low_band' as well, the diffusion runs on the mean colour of each
 cell only and the output keeps the analytic result's detail (low_band.py). With process='residual_shift' the diffusion
 itself runs from that base (plus noise) to the flat texture, so sampling starts where training did
 (residual_shift.py).
@@ -39,7 +36,6 @@ from ..circular_padding import make_conv2d_circular
 from .config_dict import config_from_dict, config_to_dict
 from .condition_share import SplitInputConv
 from .low_band import cell_means, merge, smooth
-from .periodic_base import periodic_component
 
 
 @dataclass
@@ -52,12 +48,11 @@ class DenoiserConfig:
     attention_levels: tuple = (False, False, True)   # self-attention only on the coarsest (8²) grid
     num_train_timesteps: int = 1000
     beta_schedule: str = "squaredcos_cap_v2"  # cosine: keeps fine texture detail at low noise levels
-    prediction_type: str = "sample"          # predict z0 (see the module docstring); or v_prediction / epsilon
+    prediction_type: str = "sample"          # the network predicts z0 (see the module docstring); the only choice
     condition_dropout: float = 0.1           # classifier-free guidance (paper: 10% of steps)
-    # 'periodic': the network's z0 estimate is the periodic component of the condition plus what the
-    # network outputs (its last convolution zero-initialised), so training starts from a tileable copy of
-    # the crop instead of from nothing (see periodic_base.py). 'analytic': the same on the analytic
-    # backend's result, which the network also sees (analytic_base.py). 'none': the network's output alone.
+    # 'analytic': the network's z0 estimate is the analytic backend's result, which the network also sees
+    # (analytic_base.py), plus what the network outputs (its last convolution zero-initialised), so
+    # training starts from that result instead of from nothing. 'none': the network's output alone.
     residual: str = "none"
     # 'ddpm': the usual process to pure noise, sampled by DDIM. 'residual_shift': the process ends at the
     # residual's base plus noise of spread shift_kappa and is trained and sampled on the same shift_steps
@@ -132,11 +127,12 @@ class ConditionalDenoiser(nn.Module):
                                 num_train_timesteps=config.num_train_timesteps)
         with torch.no_grad():                    # the condition's input weights start at zero
             self.unet.conv_in.weight[:, c:].zero_()
-        if config.residual not in ("none", "periodic", "analytic"):
-            raise ValueError(f"residual must be 'none', 'periodic' or 'analytic', not '{config.residual}'")
+        if config.residual not in ("none", "analytic"):
+            raise ValueError(f"residual must be 'none' or 'analytic', not '{config.residual}'")
+        if config.prediction_type != "sample":
+            raise ValueError(f"prediction_type must be 'sample' (the network predicts z0), not "
+                             f"'{config.prediction_type}'")
         if config.residual != "none":
-            if config.prediction_type != "sample":
-                raise ValueError("a residual on the condition needs prediction_type 'sample' (it is a z0 estimate)")
             with torch.no_grad():                # start at z0_hat = the base
                 self.unet.conv_out.weight.zero_()
                 self.unet.conv_out.bias.zero_()
@@ -154,8 +150,7 @@ class ConditionalDenoiser(nn.Module):
             raise ValueError("base_extent 'crop' repeats the analytic texture tile: it needs residual 'analytic' "
                              "and kind 'texture'")
         if config.process == "residual_shift" and config.residual == "none":
-            raise ValueError("process 'residual_shift' ends at the residual's base: it needs a residual "
-                             "('periodic' or 'analytic')")
+            raise ValueError("process 'residual_shift' ends at the residual's base: it needs residual 'analytic'")
         self.circular_convs = make_conv2d_circular(self.unet) if config.kind == "texture" else 0
         self.unet.conv_in = SplitInputConv.adopt(self.unet.conv_in, leading=c)   # condition_share.py
 
@@ -187,13 +182,9 @@ class ConditionalDenoiser(nn.Module):
         return torch.cat([crop, analytic], dim=1)
 
     def base(self, c: torch.Tensor) -> torch.Tensor:
-        """The residual's base for condition c: the periodic component of the crop, encoded, or the analytic
-        base that condition() put after the crop."""
-        cells = self.config.cell_channels
-        if self.config.residual == "analytic":
-            return cell_means(c[:, cells:]) if self.config.space == "low_band" else c[:, cells:]
-        p = self.config.patch
-        return F.pixel_unshuffle(periodic_component(F.pixel_shuffle(c[:, :cells], p)), p)
+        """The residual's base for condition c: the analytic base that condition() put after the crop."""
+        analytic = c[:, self.config.cell_channels:]
+        return cell_means(analytic) if self.config.space == "low_band" else analytic
 
     def encode_target(self, images: torch.Tensor) -> torch.Tensor:
         """(B, 3, H, W) sRGB in [0, 1] → the space the diffusion runs in (z0 for a training target)."""

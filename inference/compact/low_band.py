@@ -1,12 +1,10 @@
 """The low band: a space for a diffusion model that corrects the analytic result's colour and shading and
 leaves its detail alone (DenoiserConfig.space = 'low_band').
 
-Why (session-7 closing note): every compact model that drew 8x8-pixel cells through 64 features at its first
-convolution left coloured blotches and noise in its samples, and lost to the analytic tile it started from.
-What the analytic tile gets most wrong on the texture test split is not detail but the mean colour: the flat
-render x0 is 0.10 brighter than the photographed crop (0.399 against 0.302 in sRGB on pairs 128-175), and the
-analytic tile with x0's mean colour put in gains 0.05 SSIM and 0.11 FLIP (colour_shift_study.py). In the low
-band each 8x8 cell is one RGB value (32² x 3 at 256²), which the network can carry through at full
+Why: a compact model that draws 8x8-pixel cells through 64 features at its first convolution leaves coloured
+blotches and noise in its samples, and loses to the analytic tile it starts from. What the analytic tile gets
+most wrong on the synthetic texture test split is not detail but the mean colour (the flat render is brighter
+than the photographed crop; docs/experiments.md). In the low band each 8x8 cell is one RGB value (32² x 3 at 256²), which the network can carry through at full
 precision; the output is the analytic tile's high band (the tile minus its own low band, upsampled) plus the
 sampled low band, upsampled. The detail is the analytic backend's, so the sampler cannot add pixel noise.
 
@@ -15,14 +13,9 @@ clamped at the edges for prints.
 
 The cutoff (DenoiserConfig.low_band_cutoff): a pattern whose motifs are 16-60 px across lives partly in the
 low band, and the training targets are not in register with the analytic tile (another scale, the cloth's
-distortion), so a model free to change the whole low band learnt to blur the motifs into ghosts (session 7,
-out/runs/texture_lowband: better scores than analytic, visibly worse leopard spots). With a cutoff the
-correction is kept to its smooth part, a few cycles per tile: colour and shading, not the pattern.
-
-Measured (session 7, 20 steps, guidance 1, first 128 texture test pairs; SSIM / MS-SSIM / FLIP): analytic
-0.362 / 0.404 / 0.383, identity 0.322 / 0.432 / 0.379; the whole low band (out/runs/texture_lowband, 1822
-steps) 0.367 / 0.424 / 0.371, with the ghosts; cutoff 2 (out/runs/texture_lowband_smooth, 1160 more steps)
-0.359 / 0.403 / 0.372, the pattern kept. Neither beats identity's MS-SSIM; the smooth one gains only FLIP.
+distortion), so a model free to change the whole low band learns to blur the motifs into ghosts (better
+scores, visibly worse spots). With a cutoff the correction is kept to its smooth part, a few cycles per tile:
+colour and shading, not the pattern (measurements in docs/experiments.md).
 """
 
 from __future__ import annotations

@@ -140,8 +140,8 @@ class PBREstimator(nn.Module):
         else:
             albedo = torch.sigmoid(out[:, 0:3])
         n = torch.cat([torch.tanh(out[:, 3:5]), F.softplus(out[:, 5:6]) + 1e-3], dim=1)
-        # F.normalize(n, dim=1) by hand: the same values, but torch's vector norm over the channel axis
-        # took 90-190 ms of a 520 ms 1024² pass on an AVX2 CPU (session 9); this takes 2 ms
+        # F.normalize(n, dim=1) by hand: the same values, but torch's vector norm over the channel axis is
+        # a large share of a 1024² pass on CPUs without AVX-512 (docs/experiments.md)
         normal = n / (n * n).sum(dim=1, keepdim=True).sqrt().clamp_min(1e-12) * 0.5 + 0.5   # encoded, z > 0
         return {"albedo": albedo, "normal": normal, "roughness": torch.sigmoid(out[:, 6:7]),
                 "metallic": torch.sigmoid(out[:, 7:8])}

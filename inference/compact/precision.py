@@ -1,10 +1,6 @@
-"""Whether bf16 autocast pays on a device: it made a training step 1.85x faster on a CPU that computes bf16 natively
-(reference_facts.md; CUDA with bf16, x86 CPUs with AVX512-BF16 or AMX) and is emulated, many times slower
-than fp32, everywhere else.
-
-Measured (session 9, AMD EPYC with AVX2 only, torch 2.13.0+cpu): the texture normaliser's training step
-under bf16 autocast ran under 1 image/s against 6 images/s in fp32 (first epoch, bases included); the
-Xeons of sessions 1-8 had native bf16 and trained at 18-26 images/s with it.
+"""Whether bf16 autocast pays on a device: it makes a training step faster where the hardware computes bf16
+natively (CUDA with bf16, x86 CPUs with AVX512-BF16 or AMX) and is emulated, several times slower than fp32,
+everywhere else (docs/experiments.md has the measurements).
 """
 
 from __future__ import annotations

@@ -1,11 +1,10 @@
 """Residual shifting (Yue et al., "ResShift", NeurIPS 2023): a diffusion process that ends at the model's
-base (the crop's periodic component) plus a little noise instead of at pure noise, sampled in the same
-few steps it was trained on.
+base (the analytic result) plus a little noise instead of at pure noise, sampled in the same few steps it
+was trained on.
 
-Why: the DDPM normaliser was trained on zt built from the true flat texture and sampled from its base noised
-part-way (sampling.py, start < 1). It never saw those inputs in training and its samples came out worse than
-its own base, even on training pairs (session 4, model card of texture_residual). Here the first sampling
-step gets exactly what training fed it, z_T = base + κ·√η_T·ε, and every later step a draw of the same
+Why: a DDPM model trained on zt built from the true flat texture but sampled from its base noised part-way
+never sees those inputs in training, and its samples come out worse than its own base. Here the first
+sampling step gets exactly what training fed it, z_T = base + κ·√η_T·ε, and every later step a draw of the same
 forward process, given the model's estimate of z0.
 
 Forward, t = 1..T, η_t rising from η_1 ≈ 0 to η_T ≈ 1, base b:

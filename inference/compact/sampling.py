@@ -1,12 +1,6 @@
 """Sampling the compact normaliser: DDIM, classifier-free guidance on the image condition, and the released
 recipe's latent-inversion start (the crop's encoding, standardised per image, noised to the first timestep).
 
-start < 1 begins the 20 steps part-way down the noise schedule (at timestep start * T), from the model's own
-base when it has one (a residual model: the crop's periodic component) noised to that level, as image-to-
-image diffusion does: the steps are spent where the model is reliable instead of on inventing the large-scale
-layout from pure noise, which the compact models do badly (see the model card for the start it was
-evaluated with).
-
 A model trained on the residual-shift process (residual_shift.py) is sampled on that process instead: from
 its base plus noise, through the steps it was trained on, guidance applied to its z0 estimates."""
 
@@ -23,23 +17,19 @@ from .low_band import cell_means
 @torch.inference_mode()
 def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, steps: int = 20,
            guidance: float = 1.5, seed: int = 0, progress: ProgressFn = no_progress,
-           cancel: CancelToken | None = None, autocast: bool = False, start: float = 1.0,
+           cancel: CancelToken | None = None, autocast: bool = False,
            analytic: np.ndarray | None = None) -> list[np.ndarray]:
     """crop: size x size x 3 sRGB float in [0, 1] at the model's image size. Returns `samples` images.
     analytic: a residual-on-analytic model's base for this crop, if the caller has it (analytic_base.py);
     computed here otherwise."""
-    if not 0.0 < start <= 1.0:
-        raise ValueError(f"start must be in (0, 1], not {start}")
     cfg = model.config
     if cfg.process == "residual_shift":
-        if start != 1.0:
-            raise ValueError("start is for the ddpm process; a residual-shift model always starts at its base")
         return _sample_residual_shift(model, crop, samples=samples, steps=steps, guidance=guidance, seed=seed,
                                       progress=progress, cancel=cancel, autocast=autocast, analytic=analytic)
     device = next(model.parameters()).device
     scheduler = make_scheduler(cfg)
-    scheduler.set_timesteps(max(steps, int(round(steps / start))))
-    timesteps = scheduler.timesteps[-steps:]             # the last `steps` of a schedule stretched by 1 / start
+    scheduler.set_timesteps(steps)
+    timesteps = scheduler.timesteps
     generator = torch.Generator().manual_seed(int(seed))
 
     # 1. Condition: the crop's encoding, the same for every sample; zeros for the unconditional rows.
@@ -47,20 +37,15 @@ def sample(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int = 3, st
     cond, base_from = _condition(model, crop, samples, guided, analytic)
     c = base_from[:samples]                                                    # (n, C, g, g)
 
-    # 2. Initial latent by inversion: standardise the crop's encoding (or, starting part-way, take the
-    #    model's base as it is), noise it to the first timestep.
-    if start < 1.0 and cfg.residual != "none":
-        z = model.base(c)
-    else:
-        z = c[:, :cfg.cell_channels]                                           # the crop's own encoding
-        z = cell_means(z) if cfg.space == "low_band" else z
-        if start == 1.0:
-            z = (z - z.mean(dim=(1, 2, 3), keepdim=True)) / z.std(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
+    # 2. Initial latent by inversion: standardise the crop's encoding, noise it to the first timestep.
+    z = c[:, :cfg.cell_channels]                                               # the crop's own encoding
+    z = cell_means(z) if cfg.space == "low_band" else z
+    z = (z - z.mean(dim=(1, 2, 3), keepdim=True)) / z.std(dim=(1, 2, 3), keepdim=True).clamp_min(1e-6)
     noise = torch.randn(z.shape, generator=generator).to(device)
     zt = scheduler.add_noise(z, noise, timesteps[:1].repeat(samples))
     share = model.condition_share(cond)                      # the same at every step (condition_share.py)
 
-    # 3. Denoising loop: the model's output (z0 estimate, or v / eps) from the conditional and unconditional
+    # 3. Denoising loop: the model's z0 estimate from the conditional and unconditional
     #    rows, guided: out = uncond + guidance * (cond - uncond).
     progress("flatten", 0, steps)
     for i, t in enumerate(timesteps):
@@ -106,8 +91,7 @@ def _condition(model: ConditionalDenoiser, crop: np.ndarray, samples: int, guide
 def _sample_residual_shift(model: ConditionalDenoiser, crop: np.ndarray, *, samples: int, steps: int,
                            guidance: float, seed: int, progress: ProgressFn, cancel: CancelToken | None,
                            autocast: bool, analytic: np.ndarray | None = None) -> list[np.ndarray]:
-    """The residual-shift process (residual_shift.py) from its end, the crop's periodic component plus
-    noise, back to z0 in `steps` of its steps, with guidance on the z0 estimates."""
+    """The residual-shift process (residual_shift.py) from its end, the analytic base plus noise, back to z0 in `steps` of its steps, with guidance on the z0 estimates."""
     cfg = model.config
     device = next(model.parameters()).device
     schedule = make_scheduler(cfg)

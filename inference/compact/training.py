@@ -138,8 +138,8 @@ def make_batch(kind: str, units: list[dict], rng: np.random.Generator,
 # ---- losses --------------------------------------------------------------------------------------------
 
 def diffusion_loss(model, scheduler, batch, generator, condition_dropout: float, autocast: bool):
-    """MSE against the configured target (z0, v or eps) at a uniform timestep; the condition is zeroed for
-    a `condition_dropout` share of the batch (classifier-free guidance)."""
+    """MSE of the z0 estimate at a uniform timestep; the condition is zeroed for a `condition_dropout` share
+    of the batch (classifier-free guidance)."""
     core = model.module if hasattr(model, "module") else model
     patch = core.config.patch
     c = core.condition(encode(batch["x"], patch), encode(batch["base"], patch) if "base" in batch else None)
@@ -152,13 +152,9 @@ def diffusion_loss(model, scheduler, batch, generator, condition_dropout: float,
     noise = torch.randn(z0.shape, generator=generator).to(z0.device)
     keep = (torch.rand(b, generator=generator) >= condition_dropout).float().view(b, 1, 1, 1).to(z0.device)
     zt = scheduler.add_noise(z0, noise, t)
-    kind = scheduler.config.prediction_type
-    target = {"sample": z0, "epsilon": noise}.get(kind)
-    if target is None:
-        target = scheduler.get_velocity(z0, noise, t)
     with torch.autocast("cpu" if not z0.is_cuda else "cuda", dtype=torch.bfloat16, enabled=autocast):
         pred = model(zt, t, c * keep, base_from=c)
-    return F.mse_loss(pred.float(), target)
+    return F.mse_loss(pred.float(), z0)
 
 
 def parameter_groups(model) -> list[dict]:
@@ -200,11 +196,9 @@ def pbr_loss(model, batch, autocast: bool):
 
 # ---- checkpoints ---------------------------------------------------------------------------------------
 
-def ship(run: str | Path, models_dir: str | Path, name: str, metrics: dict | None = None,
-         sampling: dict | None = None) -> Path:
+def ship(run: str | Path, models_dir: str | Path, name: str, metrics: dict | None = None) -> Path:
     """Copy a run's EMA weights into the product's models folder as fp16 safetensors (half the bytes; the
-    loader computes in fp32) with its model card, the new file's sha256, any evaluation metrics and the
-    sampler settings the backend should use (e.g. {"start": 0.5}, see sampling.py)."""
+    loader computes in fp32) with its model card, the new file's sha256 and any evaluation metrics."""
     from safetensors.torch import save_file
     run, models_dir = Path(run), Path(models_dir)
     card_path = run / RUN_CARD
@@ -232,8 +226,6 @@ def ship(run: str | Path, models_dir: str | Path, name: str, metrics: dict | Non
         card["total_wall_time_s"] = round(sum(r["wall_time_s"] for r in lineage), 1)
     if metrics:
         card["metrics"] = metrics
-    if sampling:
-        card["sampling"] = sampling
     write_text_atomic(models_dir / f"{name}.json", json.dumps(card, indent=1))
     return path
 
@@ -458,7 +450,7 @@ def write_sample_sheet(kind: str, mc, ema: dict, units: list[dict], path: Path, 
                        align_targets: bool = False, guidance: float = 1.5) -> None:
     """Rows: input | model output (20 steps at this guidance) | ground truth (as trained on), from the EMA
     weights."""
-    from renderer.image_io import write_image
+    from common.image_io import write_image
     model, _ = load_model(kind, mc.to_dict(), ema, device)
     rows = []
     for u in units:

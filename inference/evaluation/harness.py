@@ -17,7 +17,7 @@ magnifies a tile of a few lattice cells (the analytic tile: a median 0.49 of the
 pairs) about twice, which blurs it, and blur is what unaligned pixel metrics reward. The wrap-seam ratio is
 always the tile's own. The detail ratio (metrics.detail_ratio: ln of the output's fine-texture contrast
 over x0's, 0 = as much) goes beside them, because blurring the analytic or compact output improves all three
-pixel metrics (tests/benchmarks/texture_metric_study.py --blur-sweep). At the tile's extent the frame is cut
+pixel metrics (docs/experiments.md). At the tile's extent the frame is cut
 from the repeats and need not wrap, so its wrap-around blur sees that one seam too (a slight upward bias).
 PBR: each estimator gets the flat ground truth x0 (as the paper evaluates its PBR stage) and its maps are
 compared with the true albedo, normal and roughness. `flat prior` (albedo = x0, flat normal, roughness

@@ -1,8 +1,8 @@
 """Image metrics the paper's tables can be computed with offline: SSIM and MS-SSIM (pytorch-msssim), FLIP
 (NVIDIA flip-evaluator), the wrap-seam ratio, a normalised Portilla–Simoncelli statistics distance
 (plenoptic), MSE, and a detail ratio (how much fine texture an output has against its reference: blurring
-the analytic or compact output improves SSIM, MS-SSIM and FLIP alike, session 10's blur sweep, so a method
-must not win them by losing detail unnoticed). LPIPS, DISTS, FID, CLIP-score and TexTile need backbone
+an output improves SSIM, MS-SSIM and FLIP alike, so a method must not win them by losing detail
+unnoticed; docs/experiments.md). LPIPS, DISTS, FID, CLIP-score and TexTile need backbone
 weights that cannot be had here and are not reported at all (never with a substitute backbone under their
 names).
 """

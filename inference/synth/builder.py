@@ -197,7 +197,7 @@ def build(out: str | Path, pairs: int, kind: str = "texture", split: str = "trai
 def write_contact_sheet(out: Path, kind: str, rows: int = 8) -> Path:
     """First pairs of the first shard as a grid: x | x0 | albedo | normal | roughness (textures) or
     x | print over a checker | print on black (prints)."""
-    from renderer.image_io import write_image
+    from common.image_io import write_image
     index = read_index(out)
     first = sorted(index["shards"])[0]
     records = read_shard(out / index["shards"][first]["file"])[:rows]

@@ -14,7 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from renderer.image_io import read_image, to_rgb
+from common.image_io import read_image, to_rgb
 from renderer.material import Material
 from renderer.texture_set import load_texture_set
 

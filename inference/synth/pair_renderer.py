@@ -27,6 +27,7 @@ from renderer.material import Material, PanelLook, PrintDecal, TilingTransform
 from renderer.primitives import make_plane
 from renderer.render_settings import PunctualLight, RenderSettings
 from renderer.scene_renderer import GarmentRenderer, GeometryBuffer
+from renderer.tiling import panel_cm
 
 from . import pseudo_brdf
 from .deformation import deform_garment
@@ -451,7 +452,7 @@ def _screen_jacobian(garment: Garment, panel_index: int, point: np.ndarray, came
     clip = np.c_[garment.positions[tri], np.ones(3)] @ camera.view_projection(1.0).T
     ndc = clip[:, :2] / clip[:, 3:4]
     screen = np.c_[(ndc[:, 0] + 1) / 2 * size, (1 - ndc[:, 1]) / 2 * size]
-    cm = (garment.uvs[tri] - panel.uv_min) * panel.cm_per_uv
+    cm = panel_cm(garment.uvs[tri], panel)
     d_screen, d_cm = (screen[1:] - screen[0]).T, (cm[1:] - cm[0]).T       # 2x2 each
     if abs(np.linalg.det(d_cm)) < 1e-12 or abs(np.linalg.det(d_screen)) < 1e-12:
         return None

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import tarfile
 import time
 from dataclasses import dataclass
@@ -20,6 +19,8 @@ from typing import Iterator
 
 import cv2
 import numpy as np
+
+from common.atomic_files import atomic_path, remove_stale_temporaries as remove_stale, write_text_atomic
 
 INDEX_NAME = "index.json"
 FORMAT_VERSION = 1
@@ -78,17 +79,13 @@ class ShardWriter:
 
     def write(self, path: Path) -> int:
         path = Path(path)
-        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-        with open(tmp, "wb") as f:
+        with atomic_path(path, durable=True) as tmp, open(tmp, "wb") as f:
             with tarfile.open(fileobj=f, mode="w", format=tarfile.USTAR_FORMAT) as tar:
                 for name, data in self._members:
                     info = tarfile.TarInfo(name)
                     info.size = len(data)
                     info.mtime = 0                       # byte-identical shards for the same seed
                     tar.addfile(info, io.BytesIO(data))
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
         return path.stat().st_size
 
 
@@ -105,19 +102,12 @@ def read_index(folder: str | Path) -> dict | None:
 
 
 def write_index(folder: str | Path, index: dict) -> None:
-    path = Path(folder) / INDEX_NAME
-    tmp = path.with_name(f".{INDEX_NAME}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(index, indent=1, sort_keys=True))
-    os.replace(tmp, path)
+    write_text_atomic(Path(folder) / INDEX_NAME, json.dumps(index, indent=1, sort_keys=True))
 
 
 def remove_stale_temporaries(folder: str | Path) -> int:
     """Delete what killed runs left behind (temporary shard and index files)."""
-    count = 0
-    for p in Path(folder).glob(".*.tmp-*"):
-        p.unlink(missing_ok=True)
-        count += 1
-    return count
+    return len(remove_stale(Path(folder)))
 
 
 # ---- reading -------------------------------------------------------------------------------------------

@@ -15,7 +15,7 @@ import numpy as np
 
 from inference.pbr_analytic import estimate_pbr
 from inference.segmentation import garment_mask
-from renderer.image_io import read_image
+from common.image_io import read_image
 
 ROOT = Path(__file__).resolve().parents[2]
 

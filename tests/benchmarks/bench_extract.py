@@ -36,7 +36,7 @@ def main() -> None:
     from inference.backends.analytic import AnalyticBackend
     from inference.extraction import CancelToken, ExtractOptions, no_progress
     from inference.pbr_analytic import estimate_pbr
-    from renderer.image_io import read_image, to_rgb
+    from common.image_io import read_image, to_rgb
 
     photo = to_rgb(read_image(PHOTO))
     crop256 = cv2.resize(photo[620:882, 460:722], (256, 256), interpolation=cv2.INTER_AREA)

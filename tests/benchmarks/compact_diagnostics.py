@@ -180,7 +180,7 @@ def sheet(args) -> None:
     with --at-tile-extent): crop | analytic | each model, 20 steps at --guidance | x0."""
     from inference.evaluation.harness import _flatten_with_extent, _to_size, at_extent_image
     from inference.synth.shards import iter_pairs
-    from renderer.image_io import write_image
+    from common.image_io import write_image
     names = ["analytic"] + [m for m in args.models.split(",") if m]
     rows = []
     for i, r in enumerate(iter_pairs(args.data, limit=args.limit)):

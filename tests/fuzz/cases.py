@@ -50,7 +50,7 @@ def _png_bytes(width: int, height: int, rows: bytes | None = None, channels: int
 
 
 def _write_image(path: Path, pixels: np.ndarray) -> Path:
-    from renderer.image_io import write_image
+    from common.image_io import write_image
     return write_image(path, pixels)
 
 

@@ -102,7 +102,7 @@ def t_extract_cli(photo: str, args: list, out):
     textures = sorted(p.name for p in (folder / "out").glob("texture*.png"))
     if len(textures) != meta["candidates"]:
         raise Garbage(f"{len(textures)} texture files beside a meta.json that lists {meta['candidates']}")
-    from renderer.image_io import read_image
+    from common.image_io import read_image
     _check_pixels(read_image(folder / "out" / "texture.png"), "texture.png")
     return "accepted"
 
@@ -163,7 +163,7 @@ def t_export_set(args: dict, work: str):
         if p.suffix == ".json":
             json.loads(p.read_text(), parse_constant=lambda c: (_ for _ in ()).throw(Garbage(f"{c} in JSON")))
         elif p.suffix in (".png", ".exr"):
-            from renderer.image_io import read_image
+            from common.image_io import read_image
             _check_pixels(read_image(p), p.name, clip=p.suffix == ".png")
 
 

@@ -10,7 +10,6 @@ beside it.
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
 import os
 import random
@@ -57,7 +56,7 @@ def write_texture_set(target: Path, v: int) -> None:
 
 
 def write_extraction_output(target: Path, v: int) -> None:
-    from inference.extraction import Extraction, ExtractOptions, PBRMaps
+    from inference.extraction import Extraction, PBRMaps
     from inference.extraction_files import write_extraction
     rng = np.random.default_rng(v)
     candidates = [rng.random((256, 256, 3)).astype(np.float32) for _ in range(3 - 2 * v)]   # 3, then 1
@@ -71,7 +70,7 @@ def write_project(target: Path, v: int) -> None:
     from app.document import Document
     from app.project_files import save_project
     from app.results import ResultStore, RunResult
-    from renderer.image_io import write_image
+    from common.image_io import write_image
     rng = np.random.default_rng(v)
     photo = target.parent / f"photo_source_{v}.png"
     if not photo.exists():

@@ -8,12 +8,17 @@ crash never leaves half a file behind. No GL and no torch here, so inference/ ma
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
+
+from .atomic_files import atomic_path
 
 # The pixel budget of one image (about 8700x5800, a 50 MP camera's frame): above it a file is refused before
 # its pixels are decoded, because a tiny compressed file can decode to gigabytes (8000x8000 of one colour
@@ -56,6 +61,16 @@ def read_image(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> np.ndar
     their linear values. EXIF orientation is applied so the array is upright. Non-finite values are zeroed.
     """
     path = _checked_path(path)
+    with _decoder_messages() as said:
+        try:
+            return _read(path, max_pixels)
+        except ImageReadError as exc:
+            error = exc
+    detail = said()
+    raise ImageReadError(f"{error} ({detail})" if detail else str(error)) from None
+
+
+def _read(path: Path, max_pixels: int) -> np.ndarray:
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)     # straight alpha, as prints are stored
     inp = oiio.ImageInput.open(str(path), config)
@@ -111,9 +126,8 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8) -> P
             data = data.astype(np.uint8 if bits == 8 else np.uint16)
         file_format = "uint8" if bits == 8 else "uint16"
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path, keep_suffix=True) as tmp:
+        tmp_name = str(tmp)
         out = oiio.ImageOutput.create(tmp_name)
         if out is None:
             raise OSError(f"{path}: no writer for '{suffix}' ({_oiio_error()})")
@@ -125,11 +139,6 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8) -> P
             out.close()
             raise OSError(f"{path}: write failed ({err})")
         out.close()
-        os.replace(tmp_name, path)
-    except BaseException:
-        if os.path.exists(tmp_name):
-            os.unlink(tmp_name)
-        raise
     return path
 
 
@@ -172,6 +181,36 @@ def _checked_path(path) -> Path:
     if path.stat().st_size == 0:
         raise ImageReadError(f"{path}: file is empty")
     return path
+
+
+_stderr_lock = threading.Lock()
+
+
+@contextmanager
+def _decoder_messages():
+    """Hold back what the codec libraries write to the process's stderr while a file is decoded (libpng's
+    "libpng error: ..." lines come before, and apart from, the one-line message a bad file gets); yields a
+    function that returns what they said, as one line, for that message."""
+    with _stderr_lock, tempfile.TemporaryFile() as sink:
+        try:
+            sys.stderr.flush()
+            saved = os.dup(2)
+        except (OSError, ValueError):
+            yield lambda: ""
+            return
+        os.dup2(sink.fileno(), 2)
+        text = []
+
+        def said() -> str:
+            return text[0] if text else ""
+        try:
+            yield said
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            lines = [line.strip() for line in sink.read(4096).decode("utf-8", "replace").splitlines() if line.strip()]
+            text.append("; ".join(dict.fromkeys(lines))[:300])
 
 
 def _oiio_error() -> str:
