@@ -48,7 +48,8 @@ class DesktopApp:
         self._last = time.perf_counter()
         self._frame_times: list[float] = []
         self.frames = 0
-        from .project_files import Autosaver, RecentFiles, find_recoverable, new_session_folder
+        from .autosave import Autosaver, find_recoverable, new_session_folder
+        from .recent_files import RecentFiles
         self.recent = RecentFiles(self.state_dir / "recent.json")
         autosave_root = self.state_dir / "autosave"
         self.recoverable = find_recoverable(autosave_root)
@@ -325,7 +326,7 @@ class DesktopApp:
         imgui.text(f"FabricDiffusion did not close cleanly. An autosave from {when} is available "
                    f"({cand.photo_name or 'no photo'}, {cand.captures} capture(s)).")
         if imgui.button("Recover"):
-            from .project_files import recover
+            from .autosave import recover
             try:
                 doc, store = recover(cand)
                 self.app.adopt(doc, store, None, saved=False)
@@ -337,7 +338,7 @@ class DesktopApp:
             imgui.close_current_popup()
         imgui.same_line()
         if imgui.button("Discard"):
-            from .project_files import discard_recoverable
+            from .autosave import discard_recoverable
             discard_recoverable(cand)
             self.recoverable = []
             self.app.load_sample()
@@ -347,7 +348,7 @@ class DesktopApp:
     def _forget_recovered_autosave(self, cand) -> None:
         """The recovered document now lives in this session (and its autosave): drop the crashed session's
         autosave so it is not offered again, unless the photo is only in that autosave (then after a save)."""
-        from .project_files import discard_recoverable
+        from .autosave import discard_recoverable
         photo = Path(self.app.doc.photo) if self.app.doc.photo else None
         if photo is None or Path(cand.session_folder) not in photo.resolve().parents:
             discard_recoverable(cand)

@@ -1,4 +1,5 @@
-"""A project on disk, autosave with crash recovery, and the recent-projects list.
+"""A project on disk: one folder, saved and opened atomically (autosave.py keeps one per session; recent_files.py
+lists the last ones).
 
 A project is one folder:
 
@@ -17,9 +18,6 @@ Why a whole-folder swap: a save is written into a hidden sibling folder and rena
 at any moment leaves the old project or the new one, never a mix of both; opening a folder finishes or
 undoes a swap a crash cut short. Runs never change once made, so a save hard-links the files of runs it
 already wrote (or read) instead of encoding their pixels again, which keeps saves and autosaves fast.
-
-Autosave is the same save into a per-session folder with a lock file naming the process; a folder whose
-process is gone is what a crashed session left behind, and can be recovered.
 """
 
 from __future__ import annotations
@@ -30,18 +28,17 @@ import os
 import re
 import secrets
 import shutil
-import socket
 import tempfile
 import threading
 import time
 import weakref
 from contextlib import contextmanager
-from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
+from common.atomic_files import fsync_path, write_json_atomic
 from inference.extraction import PBRMaps
 from inference.jsonable import jsonable
 from common.image_io import ImageReadError, read_image, to_grey, to_rgb, write_image
@@ -549,283 +546,6 @@ def _link(source: Path, dest: Path) -> bool:
 
 
 # ================================================================================================
-# autosave and recovery
-# ================================================================================================
-
-LOCK_JSON = "session.json"
-AUTOSAVE_PROJECT = "project"
-
-
-def default_autosave_root() -> Path:
-    """$XDG_STATE_HOME/fabricdiffusion/autosave, by default ~/.local/state/fabricdiffusion/autosave."""
-    state = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
-    return Path(state) / "fabricdiffusion" / "autosave"
-
-
-def new_session_folder(autosave_root: str | os.PathLike) -> Path:
-    """A fresh folder name for this session's autosaves (not created)."""
-    return _absolute(autosave_root) / f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}-{secrets.token_hex(3)}"
-
-
-class Autosaver:
-    """Saves the document every interval_s while it changes, into `folder`/project, beside a lock file that
-    names this process; clear() on a clean exit removes both, so what is left belongs to a crashed session.
-
-    With save_in_background the save runs on a thread that works on a deep copy of the document dict and
-    on copies of the store's RunResults (their arrays are shared: runs never change them), so the UI does
-    not wait for PNG encoding. A failed autosave never raises: it is kept in last_error and retried later.
-    """
-
-    def __init__(self, folder: str | os.PathLike, interval_s: float = 30.0, save_in_background: bool = False):
-        self.folder = _absolute(folder)
-        self.project_folder = self.folder / AUTOSAVE_PROJECT
-        self.interval_s = float(interval_s)
-        self.save_in_background = save_in_background
-        self.last_error = ""
-        self.saves = 0                                  # completed autosaves
-        self._last_attempt: Optional[float] = None
-        self._last_signature = (Document().to_dict(), ())     # an untouched new document is not worth keeping
-        self._thread: Optional[threading.Thread] = None
-        self._closed = False
-        self._write_lock()
-
-    def _write_lock(self) -> None:
-        """The session folder appears with its lock file already in it, so find_recoverable never takes a
-        starting session for a dead one."""
-        lock = {"pid": os.getpid(), "host": socket.gethostname(), "process_start": _process_start(os.getpid()),
-                "started_at": time.time()}
-        if self.folder.is_dir():
-            _write_json_atomic(self.folder / LOCK_JSON, lock)
-            return
-        self.folder.parent.mkdir(parents=True, exist_ok=True)
-        starting = Path(tempfile.mkdtemp(prefix=".starting-", dir=self.folder.parent))
-        try:
-            _write_json_atomic(starting / LOCK_JSON, lock)
-            os.rename(starting, self.folder)
-        except OSError:
-            if not self.folder.is_dir():
-                raise
-            _write_json_atomic(self.folder / LOCK_JSON, lock)
-        finally:
-            shutil.rmtree(starting, ignore_errors=True)
-
-    def maybe_save(self, doc: Document, store: ResultStore, now: float | None = None) -> bool:
-        """Autosave when interval_s passed since the last one and the document (or its runs) changed since.
-        True when a save was made (or started, in the background)."""
-        now = time.monotonic() if now is None else float(now)
-        if self._closed or self.busy:
-            return False
-        if self._last_attempt is not None and now - self._last_attempt < self.interval_s:
-            return False
-        signature = _signature(doc, store)
-        if signature == self._last_signature:
-            return False
-        self._last_attempt, self._last_signature = now, signature
-        doc_dict = copy.deepcopy(signature[0])
-        doc_dict["photo"] = _resolve_reference(doc_dict.get("photo", ""), _last_project.get(), self.project_folder)
-        available = store.runs()
-        results = {r: _frozen_copy(available[r]) for r in sorted(_runs_of(doc_dict)) if r in available}
-        if self.save_in_background:
-            self._thread = threading.Thread(target=self._save, args=(doc_dict, results), daemon=True,
-                                            name="autosave")
-            self._thread.start()
-        else:
-            self._save(doc_dict, results)
-        return True
-
-    @property
-    def busy(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
-
-    def wait(self, timeout: float | None = None) -> None:
-        """Until a background save in flight has finished."""
-        if self._thread is not None:
-            self._thread.join(timeout)
-
-    def mark_saved(self, doc: Document, store: ResultStore) -> None:
-        """The user saved (or opened) the project: the autosave of older state is of no use to a recovery, so
-        remove it, and autosave again only once the document changes."""
-        self.wait()
-        self._last_signature = _signature(doc, store)
-        _remove_tree(self.project_folder)
-        _registry.forget_folder(self.project_folder)
-
-    def clear(self) -> None:
-        """On a clean exit: remove this session's autosave and lock file."""
-        self._closed = True
-        self.wait()
-        _remove_tree(self.folder)
-        _registry.forget_folder(self.project_folder)
-
-    def _save(self, doc_dict: dict, results: dict[int, RunResult]) -> None:
-        try:
-            _save(self.project_folder, doc_dict, results)
-            self.last_error = ""
-            self.saves += 1
-        except Exception as exc:          # an autosave must never take the app down
-            self.last_error = f"autosave failed: {exc}"
-            self._last_signature = None   # try again at the next interval
-
-
-def _signature(doc: Document, store: ResultStore):
-    """What an autosave holds: the document dict and, per run it uses, which result and maps it has."""
-    doc_dict = doc.to_dict()
-    runs = store.runs()
-    used = tuple((r, id(runs[r]), tuple(sorted(runs[r].pbr)), tuple(sorted(runs[r].prints)))
-                 for r in sorted(_runs_of(doc_dict)) if r in runs)
-    return doc_dict, used
-
-
-def _frozen_copy(result: RunResult) -> RunResult:
-    """A RunResult whose dicts the main thread can no longer change (ResultStore.add_pbr adds maps to a run
-    in place); the arrays are shared."""
-    return replace(result, candidates=list(result.candidates), pbr=dict(result.pbr), prints=dict(result.prints),
-                   info=copy.deepcopy(result.info))
-
-
-@dataclass(frozen=True)
-class RecoveryCandidate:
-    """An autosave a session left when it did not exit cleanly."""
-    session_folder: Path
-    project_folder: Path
-    saved_at: float              # seconds since the epoch
-    photo_name: str              # the file name of the photo the document was made from ('' if none)
-    captures: int
-    pid: int
-
-
-def find_recoverable(autosave_root: str | os.PathLike) -> list[RecoveryCandidate]:
-    """Autosaves of sessions whose process is gone, newest first. Sessions of live processes (this one
-    included) are skipped; dead sessions that left no autosave are removed."""
-    root = _absolute(autosave_root)
-    if not root.is_dir():
-        return []
-    found = []
-    for session in root.iterdir():
-        if not session.is_dir() or session.name.startswith("."):
-            if session.is_dir() and (session.name.startswith(".trash-") or (
-                    session.name.startswith(".starting-") and time.time() - session.stat().st_mtime > 3600)):
-                shutil.rmtree(session, ignore_errors=True)
-            continue
-        lock = _read_json_quietly(session / LOCK_JSON)
-        if isinstance(lock, dict) and _session_alive(lock):
-            continue
-        project = session / AUTOSAVE_PROJECT
-        try:
-            with _folder_lock(project):
-                _settle(project)
-            meta = _read_meta(project)
-        except (OSError, ProjectError):
-            if not project.exists():
-                _remove_tree(session)
-            continue
-        source = meta.get("photo_source") if isinstance(meta.get("photo_source"), dict) else {}
-        photo = str(source.get("path") or meta["document"].get("photo") or "")     # the name the user knows
-        captures = meta["document"].get("captures")
-        saved_at = meta.get("saved_at")
-        if not isinstance(saved_at, (int, float)):
-            saved_at = (project / PROJECT_JSON).stat().st_mtime
-        pid = lock.get("pid") if isinstance(lock, dict) else None
-        found.append(RecoveryCandidate(session_folder=session, project_folder=project, saved_at=float(saved_at),
-                                       photo_name=Path(photo).name if photo else "",
-                                       captures=len(captures) if isinstance(captures, list) else 0,
-                                       pid=pid if isinstance(pid, int) else 0))
-    found.sort(key=lambda c: c.saved_at, reverse=True)
-    return found
-
-
-def recover(candidate: RecoveryCandidate) -> tuple[Document, ResultStore]:
-    """Open a crashed session's autosave. doc.photo is an absolute path: the original photo when it is still
-    where it was, else the autosave's copy (so save the document before discard_recoverable())."""
-    doc, store, meta = _open(candidate.project_folder)
-    source = meta.get("photo_source")
-    if doc.photo:
-        original = Path(source["path"]) if isinstance(source, dict) and isinstance(source.get("path"), str) else None
-        if original is not None and original.is_file() and original.stat().st_size == source.get("size"):
-            doc.photo = str(original)
-        else:
-            doc.photo = str(candidate.project_folder / doc.photo)
-    return doc, store
-
-
-def discard_recoverable(candidate: RecoveryCandidate) -> None:
-    """The user declined the recovery (or has saved what was recovered)."""
-    _remove_tree(candidate.session_folder)
-    _registry.forget_folder(candidate.project_folder)
-
-
-def _session_alive(lock: dict) -> bool:
-    host = lock.get("host")
-    if isinstance(host, str) and host and host != socket.gethostname():
-        return True             # another machine's session (a shared home): not ours to take
-    pid = lock.get("pid")
-    if not isinstance(pid, int):
-        return False
-    return _pid_alive(pid, lock.get("process_start"))
-
-
-def _pid_alive(pid: int, process_start: Optional[str] = None) -> bool:
-    """The process exists, and, when its start time is known, is the same process (pids get reused)."""
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        pass                    # exists, owned by someone else
-    except OSError:
-        return False
-    if process_start:
-        now_start = _process_start(pid)
-        if now_start is not None and now_start != process_start:
-            return False
-    return True
-
-
-def _process_start(pid: int) -> Optional[str]:
-    """The process's start time in clock ticks since boot (Linux /proc), which tells a reused pid apart."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-        return stat.rsplit(")", 1)[1].split()[19]
-    except (OSError, IndexError):
-        return None
-
-
-# ================================================================================================
-# recent projects
-# ================================================================================================
-
-class RecentFiles:
-    """The projects opened or saved lately, newest first, in a small JSON file shared by all sessions."""
-
-    def __init__(self, path: str | os.PathLike, limit: int = 10):
-        self.path = _absolute(path)
-        self.limit = int(limit)
-
-    def add(self, folder: str | os.PathLike) -> None:
-        folder = str(_absolute(folder))
-        entries = [folder] + [e for e in self._read() if e != folder]
-        _write_json_atomic(self.path, {"version": 1, "projects": entries[:self.limit]}, durable=False)
-
-    def items(self) -> list[Path]:
-        """The folders that still exist."""
-        return [Path(e) for e in self._read() if Path(e).is_dir()][:self.limit]
-
-    def _read(self) -> list[str]:
-        data = _read_json_quietly(self.path)
-        entries = data.get("projects") if isinstance(data, dict) else None
-        if not isinstance(entries, list):
-            return []
-        seen, out = set(), []
-        for e in entries:
-            if isinstance(e, str) and e not in seen:
-                seen.add(e)
-                out.append(e)
-        return out
-
-
-# ================================================================================================
 # small helpers
 # ================================================================================================
 
@@ -883,36 +603,13 @@ def _read_json_quietly(path: Path):
 
 
 def _write_json_atomic(path: Path, data, durable: bool = True) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=1)
-            f.flush()
-            if durable and DURABLE:
-                os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(path, data, durable=durable and DURABLE)
 
 
 def _fsync(path: Path) -> None:
-    """Flush a file or folder to disk (best effort: some filesystems refuse folders)."""
-    if not DURABLE:
-        return
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+    if DURABLE:
+        fsync_path(path)
 
 
 def _remove_tree(path: Path) -> None:
@@ -925,3 +622,31 @@ def _remove_tree(path: Path) -> None:
     except OSError:
         trash = path
     shutil.rmtree(trash, ignore_errors=True)
+
+
+def _pid_alive(pid: int, process_start: Optional[str] = None) -> bool:
+    """The process exists, and, when its start time is known, is the same process (pids get reused)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass                    # exists, owned by someone else
+    except OSError:
+        return False
+    if process_start:
+        now_start = _process_start(pid)
+        if now_start is not None and now_start != process_start:
+            return False
+    return True
+
+
+def _process_start(pid: int) -> Optional[str]:
+    """The process's start time in clock ticks since boot (Linux /proc), which tells a reused pid apart."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return stat.rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None

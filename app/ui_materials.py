@@ -10,7 +10,7 @@ from imgui_bundle import imgui
 from inference.extraction import BACKENDS, PBR_ESTIMATORS
 
 from .fabric_app import FabricApp
-from .gl_images import ImageTextures
+from .gl_images import ImageTextures, fit
 from .ui_state import UiState
 from .ui_viewport_pane import CAPTURE_PAYLOAD, capture_payload_id
 
@@ -184,10 +184,11 @@ def _pbr_and_tiling_preview(app: FabricApp, textures: ImageTextures, c, result) 
         if changed:
             app.edit_capture(c.id, merge_key=f"rough:{c.id}", roughness_offset=float(v))
     imgui.text("Tiled 3x3 (seams show here):")
-    tex, _ = textures.get(("cand", app.epoch, c.run, chosen), lambda: result.candidates[chosen], max_side=256,
-                          repeat=True)
+    # Tiled on the CPU: the sampler state a UI backend binds cannot turn repeats into clamped edges.
+    tex, _ = textures.get(("tiled3", app.epoch, c.run, chosen), lambda: np.tile(fit(result.candidates[chosen], 256),
+                                                                               (3, 3, 1)), max_side=768)
     size = min(imgui.get_content_region_avail().x, 240.0)
-    imgui.image(imgui.ImTextureRef(tex), imgui.ImVec2(size, size), imgui.ImVec2(0, 0), imgui.ImVec2(3, 3))
+    imgui.image(imgui.ImTextureRef(tex), imgui.ImVec2(size, size))
     if imgui.button("Use on selected panel") and app.selection.panel:
         app.assign(app.selection.panel, c.id)
     imgui.same_line()

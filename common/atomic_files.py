@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Iterator
 
 publish = os.replace          # the one call that makes a written file visible (a seam for failure tests)
-_TEMPORARY = re.compile(r"\.(?P<name>.+)\.tmp-(?P<pid>\d+)-[0-9a-f]+(?P<suffix>\.[A-Za-z0-9]+)?")
+_TEMPORARY = re.compile(r"\.(?P<name>.+)\.tmp-(?P<pid>\d+)(-[0-9a-f]+)?(?P<suffix>\.[A-Za-z0-9]+)?")
 
 
 def temporary_name(path: Path, suffix: str = "") -> Path:

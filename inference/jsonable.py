@@ -1,6 +1,6 @@
 """JSON-safe copies of the dicts that go into metadata files (index.json, meta.json, print params):
 tuples and numpy values become plain lists and numbers, so a value read back compares equal to the one
-written."""
+written. NaN and infinity are not JSON (other readers refuse the file): they become null."""
 
 from __future__ import annotations
 
@@ -18,7 +18,9 @@ def jsonable(value, max_array: int | None = None):
             return f"array{value.shape}"
         return jsonable(value.tolist(), max_array)
     if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
+        value = value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
     if isinstance(value, (int, float, str, bool)) or value is None:
         return value
     return repr(value)

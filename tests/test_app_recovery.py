@@ -32,7 +32,7 @@ RECOVER = """
 import sys
 sys.path.insert(0, {root!r})
 from app.desktop import DesktopApp
-from app.project_files import find_recoverable, recover
+from app.autosave import find_recoverable, recover
 d = DesktopApp(1280, 800, state_dir={state!r}, sample=True)
 assert len(d.recoverable) == 1 and d.recoverable[0].captures == 1, d.recoverable
 for _ in range(2):

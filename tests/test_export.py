@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from app import export as ex
+from app.export import texture_set as ex_set
 from app.export import ExportError, export_glb, export_texture_set
 from common import atomic_files
 from renderer.garment import build_garment
@@ -508,7 +508,7 @@ def test_texture_set_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch):
     export_texture_set(folder, "F", set_material())
     before = {p.name: p.read_bytes() for p in folder.iterdir()}
     brighter = Material("new", np.ones((4, 4, 3)), roughness=np.full((4, 4), 0.9))
-    real_write, calls = ex.write_image, []
+    real_write, calls = ex_set.write_image, []
 
     def failing_write(path, pixels, bits=8):
         calls.append(path)
@@ -516,11 +516,11 @@ def test_texture_set_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch):
             raise OSError(28, "No space left on device")
         return real_write(path, pixels, bits)
 
-    monkeypatch.setattr(ex, "write_image", failing_write)
+    monkeypatch.setattr(ex_set, "write_image", failing_write)
     with pytest.raises(ExportError, match="nothing was changed"):
         export_texture_set(folder, "F", brighter)
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
-    monkeypatch.setattr(ex, "write_image", real_write)
+    monkeypatch.setattr(ex_set, "write_image", real_write)
 
     def failing_exchange(a, b):          # the one step that swaps the new folder in
         raise OSError(5, "Input/output error")
@@ -533,7 +533,7 @@ def test_texture_set_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch):
 
 
 def test_failed_set_into_new_folder_removes_it(tmp_path, monkeypatch):
-    monkeypatch.setattr(ex, "write_image", lambda *a, **k: (_ for _ in ()).throw(OSError(28, "disk full")))
+    monkeypatch.setattr(ex_set, "write_image", lambda *a, **k: (_ for _ in ()).throw(OSError(28, "disk full")))
     with pytest.raises(ExportError, match="disk full"):
         export_texture_set(tmp_path / "a" / "b", "F", set_material())
     assert list(tmp_path.iterdir()) == []

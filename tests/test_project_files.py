@@ -11,8 +11,10 @@ import pytest
 
 import app.project_files as pf
 from app.document import Document, PrintPlacement
-from app.project_files import (Autosaver, ProjectError, RecentFiles, discard_recoverable, find_recoverable,
-                               open_project, recover, save_project)
+import app.autosave as autosave
+from app.autosave import Autosaver, discard_recoverable, find_recoverable, recover
+from app.project_files import ProjectError, open_project, save_project
+from app.recent_files import RecentFiles
 from app.results import ResultStore, RunResult
 from inference.extraction import PBRMaps
 from common.image_io import read_image_info, write_image
@@ -384,9 +386,9 @@ def test_save_errors_say_what_is_wrong(project, tmp_path):
 # ---- autosave and recovery -------------------------------------------------------------------------------
 
 def _pretend_dead(session: Path) -> None:
-    lock = json.loads((session / pf.LOCK_JSON).read_text())
+    lock = json.loads((session / autosave.LOCK_JSON).read_text())
     lock["pid"] = DEAD_PID
-    (session / pf.LOCK_JSON).write_text(json.dumps(lock))
+    (session / autosave.LOCK_JSON).write_text(json.dumps(lock))
 
 
 def test_autosave_waits_for_the_interval_and_a_change(project, tmp_path):
@@ -468,9 +470,9 @@ def test_reused_pid_is_not_taken_for_the_crashed_session(project, tmp_path):
     saver = Autosaver(tmp_path / "auto" / "s1", interval_s=0)
     saver.maybe_save(doc, store, now=0.0)
     assert find_recoverable(tmp_path / "auto") == []
-    lock = json.loads((saver.folder / pf.LOCK_JSON).read_text())
+    lock = json.loads((saver.folder / autosave.LOCK_JSON).read_text())
     lock["process_start"] = "1"                                 # our pid, but a process started earlier
-    (saver.folder / pf.LOCK_JSON).write_text(json.dumps(lock))
+    (saver.folder / autosave.LOCK_JSON).write_text(json.dumps(lock))
     assert len(find_recoverable(tmp_path / "auto")) == 1
     assert find_recoverable(tmp_path / "no-such-root") == []
 

@@ -148,7 +148,8 @@ def test_builder_is_deterministic_resumes_after_kill(tmp_path):
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    (killed / ".shard-00002.tar.tmp-999").write_bytes(b"half a shard")   # what a kill mid-write leaves
+    (killed / ".shard-00002.tar.tmp-99999999-0a1b2c3d").write_bytes(b"half a shard")   # a kill mid-write leaves
+    (killed / ".shard-00002.tar.tmp-99999999").write_bytes(b"half a shard")            # an older version's name
     assert len(read_index(killed)["shards"]) < 3
     build(killed, workers=1, **common)
     assert not list(killed.glob(".*tmp*"))

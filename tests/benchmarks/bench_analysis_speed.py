@@ -1,4 +1,5 @@
-"""Speed of the analytic PBR estimate and the GrabCut garment mask, each as a ratio to a baseline measured
+"""Speed of the analytic backend's extraction (3 samples, quilting, PBR) at 256², the analytic PBR estimate and
+the GrabCut garment mask, each as a ratio to a baseline measured
 in the same run on the same image (a 5x5 Gaussian blur of it), because these machines are noisy: the ratio
 moves far less than the seconds do. Best of 5 runs each.
 
@@ -37,6 +38,15 @@ def main() -> None:
         base = best(lambda: cv2.GaussianBlur(tex, (5, 5), 0))
         t = best(lambda: estimate_pbr(tex))
         print(f"estimate_pbr {size}^2: {t * 1000:.1f} ms = {t / base:.0f}x a 5x5 blur ({base * 1000:.2f} ms)")
+    from inference.backends.analytic import AnalyticBackend
+    crop = read_image(ROOT / "assets" / "photos" / "sample_tee_check.png")[620:876, 460:716, :3]
+    base = best(lambda: cv2.GaussianBlur(crop, (5, 5), 0))
+
+    def extract_and_pbr():
+        candidates, _ = AnalyticBackend().flatten(crop, kind="texture", samples=3, seed=0, steps=20, guidance=1.5)
+        estimate_pbr(candidates[0])
+    t = best(extract_and_pbr, rounds=3)
+    print(f"analytic extract (3 samples) + PBR at 256²: {t:.3f} s = {t / base:.0f}x a 5x5 blur ({base * 1000:.2f} ms)")
     photo = read_image(ROOT / "assets" / "photos" / "sample_tee_check.png")[:, :, :3]
     base = best(lambda: cv2.GaussianBlur(photo, (5, 5), 0))
     t = best(lambda: garment_mask(photo), rounds=3)
