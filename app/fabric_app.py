@@ -436,10 +436,15 @@ class FabricApp:
         return [p.name for p in self.garment.panels] if self.garment else []
 
     def assign(self, panel_names, capture_id: str) -> None:
+        """The capture's material on these panels; a panel that changes material takes the new one's tile size
+        from the photo when there is an estimate (the old material's size means nothing for the new one)."""
         names = [panel_names] if isinstance(panel_names, str) else list(panel_names)
-        for n in names:
-            self.doc.panel(n).material = capture_id
         c = self.doc.capture(capture_id)
+        for n in names:
+            panel = self.doc.panel(n)
+            if panel.material != capture_id and c is not None and c.scale_cm:
+                panel.tiling.width_cm, panel.tiling.height_cm = float(c.scale_cm[0]), float(c.scale_cm[1])
+            panel.material = capture_id
         self.commit(f"Use {c.name if c else 'default fabric'} on {len(names)} panel(s)")
 
     def set_tiling(self, panel_name: str, merge_key: str | None = None, **changes) -> None:

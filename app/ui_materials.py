@@ -146,10 +146,18 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
             imgui.same_line()
         tex, _ = textures.get(("cand", app.epoch, c.run, k), lambda k=k: result.candidates[k], max_side=256,
                               repeat=True)
-        tint = imgui.ImVec4(1, 1, 1, 1) if k == c.chosen else imgui.ImVec4(0.6, 0.6, 0.6, 1)
-        bg = imgui.ImVec4(0.3, 0.6, 1.0, 1) if k == c.chosen else imgui.ImVec4(0, 0, 0, 0)
-        if imgui.image_button(f"cand{k}", imgui.ImTextureRef(tex), imgui.ImVec2(72, 72), None, None, bg, tint):
+        # Every sample at its true colour (dimming would make it look like a darker fabric); the one picked
+        # has a frame.
+        chosen = k == c.chosen
+        imgui.push_style_var(imgui.StyleVar_.frame_padding, imgui.ImVec2(3, 3))
+        imgui.push_style_color(imgui.Col_.button, imgui.ImVec4(1.0, 0.75, 0.2, 1) if chosen else imgui.ImVec4(0, 0, 0, 0))
+        clicked = imgui.image_button(f"cand{k}", imgui.ImTextureRef(tex), imgui.ImVec2(72, 72))
+        imgui.pop_style_color()
+        imgui.pop_style_var()
+        if clicked:
             app.choose_candidate(c.id, k)
+        if imgui.is_item_hovered():
+            imgui.set_tooltip("the sample in use" if chosen else "click to use this sample")
     if c.kind == "texture":
         _pbr_and_tiling_preview(app, textures, c, result)
     else:

@@ -95,6 +95,7 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
     assert c.scale_cm and c.scale_cm[0] > 0
 
     app.assign(app.panel_names, c.id)
+    assert app.doc.panel("front").tiling.width_cm == pytest.approx(c.scale_cm[0])   # the new material's size
     frames(d, 2)
     before = viewport_pixels(d)
     uploads = app.renderer.texture_uploads
@@ -103,7 +104,7 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
     frames(d, 2)
     after_tile = viewport_pixels(d)
     assert app.renderer.texture_uploads == uploads, "a tiling change must not upload textures"
-    assert app.doc.panel("front").tiling.height_cm == pytest.approx(16.0)   # linked
+    assert app.doc.panel("front").tiling.height_cm == pytest.approx(16.0 * c.scale_cm[1] / c.scale_cm[0])  # linked
     # (about 0.01 with the shipped compact PBR maps, whose normals are nearly flat; 0.02 with analytic relief)
     assert np.abs(after_tile - before).mean() > 0.004, "the viewport did not change with the tile size"
 
