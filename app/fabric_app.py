@@ -357,6 +357,8 @@ class FabricApp:
             # A superseded job (the capture was moved or re-run) says nothing.
             if not any(j.key.get("capture") == c.id for j in self.worker.queued()):
                 self._set_in_history(c.id, status=o.status, message=o.message)
+                if o.status == "cancelled":
+                    self.say(f"{c.name}: cancelled")      # the status bar's "Cancelling..." is over
             return
         ex = o.result
         self.store.put(key["run"], self._run_result(ex, key))

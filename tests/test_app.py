@@ -214,6 +214,13 @@ def test_bad_files_and_failing_jobs_keep_the_app_running(desk, tmp_path):
     assert c.status == "failed" and c.message
     frames(d, 3)
     assert app.add_capture("texture", [[-50, -50], [-10, -50], [-10, -10], [-50, -10]]) is None
+    # A cancelled run says so once it has stopped (the status bar does not keep "Cancelling...").
+    c = app.add_capture("texture", [[300, 500], [700, 500], [700, 900], [300, 900]],
+                        settings=CaptureSettings(samples=8))
+    assert c is not None, app.messages[-1].text
+    app.cancel_capture(c.id)
+    settle(d)
+    assert c.status == "cancelled" and app.messages[-1].text.endswith("cancelled"), app.messages[-1].text
 
 
 def test_menus_and_file_dialog_draw(desk, tmp_path):
