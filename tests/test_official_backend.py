@@ -344,3 +344,24 @@ def test_progress_and_cancel_after_first_step(backend):
     token.cancel()
     with pytest.raises(Cancelled):
         _run(backend, _crop(), cancel=token)
+
+
+def test_pickled_pipeline_weights_are_never_loaded(ckpt, tmp_path):
+    """A pipeline folder whose UNet weights are a .bin pickle (the planted payload would create a file when
+    unpickled) is refused with a message, and nothing runs."""
+    import os
+
+    class Payload:
+        def __reduce__(self):
+            return (os.system, (f"touch {tmp_path / 'ran'}",))
+
+    folder = tmp_path / "fabric-diffusion-texture"
+    shutil.copytree(ckpt / "fabric-diffusion-texture", folder)
+    for w in (folder / "unet").glob("diffusion_pytorch_model*.safetensors"):
+        w.unlink()
+    torch.save({"w": Payload()}, folder / "unet" / "diffusion_pytorch_model.bin")
+    with pytest.raises(ExtractionError, match="pickles are never loaded"):
+        OfficialBackend(checkpoint=folder).flatten(np.zeros((64, 64, 3), np.float32), kind="texture", samples=1,
+                                                   seed=0, steps=1, guidance=1.0, progress=lambda *a: None,
+                                                   cancel=CancelToken())
+    assert not (tmp_path / "ran").exists()

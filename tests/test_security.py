@@ -230,3 +230,36 @@ def test_environment_in_a_project_is_a_bundled_name(tmp_path):
     (folder / "project.json").write_text(json.dumps(meta))
     with pytest.raises(ProjectError, match="bundled environment"):
         open_project(folder)
+
+
+@pytest.mark.slow
+def test_extract_writes_only_into_its_output_folder(tmp_path):
+    """strace of a whole `extract`: every file it creates, opens for writing, renames or removes lies in the
+    folder beside its output (where the output and its staging folder live) or in its own temporary folder."""
+    import re
+    import shutil as sh
+    if sh.which("strace") is None:
+        pytest.skip("machine: strace is not installed")
+    work, tmp = tmp_path / "work", tmp_path / "tmp"
+    work.mkdir()
+    tmp.mkdir()
+    log = tmp_path / "strace.log"
+    env = {**os.environ, "HOME": str(tmp_path / "home"), "TMPDIR": str(tmp), "PYTHONDONTWRITEBYTECODE": "1",
+           "XDG_CACHE_HOME": str(tmp_path / "home" / ".cache")}
+    photo = ROOT / "assets/photos/sample_tee_check.png"
+    r = subprocess.run(["strace", "-f", "-qq", "-o", str(log), "-e", "trace=openat,creat,mkdir,mkdirat,rename,renameat,"
+                        "renameat2,unlink,unlinkat,rmdir,link,linkat,symlink,symlinkat", sys.executable, "-m", "app.cli",
+                        "extract", str(photo), "--box", "460,620,200,200", "--pbr-estimator", "analytic",
+                        "-o", str(work / "out")], cwd=work, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    writes = []
+    for line in log.read_text().splitlines():
+        if "= -1" in line:
+            continue                             # failed calls change nothing
+        call = line.split("(", 1)[0].split()[-1]
+        if call == "openat" and not re.search(r"O_WRONLY|O_RDWR|O_CREAT|O_TRUNC", line):
+            continue
+        writes += re.findall(r'"([^"]+)"', line)
+    allowed = (str(work), str(tmp), str(tmp_path / "home"), "/dev/", "/proc/", "/sys/")
+    outside = sorted({p for p in writes if p.startswith("/") and not p.startswith(allowed)})
+    assert not outside, outside
