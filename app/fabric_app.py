@@ -33,6 +33,9 @@ PHOTO_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".hdr", ".
 GARMENT_EXTENSIONS = SUPPORTED_SUFFIXES
 
 
+DEFAULT_PRINT_WIDTH_CM = 12.0
+
+
 @dataclass
 class Message:
     text: str
@@ -478,9 +481,15 @@ class FabricApp:
             self.say("No estimate yet: the panel's material has no scale from the photo.", "warning")
         return bool(done)
 
-    def add_print(self, panel_name: str, capture_id: str, center_cm=None, width_cm: float = 12.0) -> None:
+    def add_print(self, panel_name: str, capture_id: str, center_cm=None, width_cm: float | None = None) -> None:
+        """Place a print capture on a panel, at the panel's centre unless center_cm says; its width is the
+        photo's estimate of the print's size when there is one (else DEFAULT_PRINT_WIDTH_CM)."""
         from renderer.material import PanelLook
         state = self.doc.panel(panel_name)
+        if width_cm is None:
+            c = self.doc.capture(capture_id)
+            width_cm = (float(c.scale_cm[0]) if c is not None and c.scale_cm and 1.0 <= c.scale_cm[0] <= 200.0
+                        else DEFAULT_PRINT_WIDTH_CM)
         if len(state.prints) >= PanelLook.MAX_PRINTS:
             self.say(f"A panel holds at most {PanelLook.MAX_PRINTS} prints.", "warning")
             return

@@ -164,6 +164,11 @@ def test_print_dropped_on_the_garment(desk):
     app.edit_print(name, 0, width_cm=30.0)
     frames(d, 2)
     assert np.abs(viewport_pixels(d) - after).mean() > 0.0005
+    # Placed without a width, a print takes the photo's estimate of its size.
+    assert c.scale_cm, "the print capture has no size estimate"
+    app.add_print(name, c.id)
+    assert app.doc.panel(name).prints[-1].width_cm == pytest.approx(c.scale_cm[0])
+    print(f"print width from the photo: {c.scale_cm[0]:.1f} cm (the sample's JSON: {meta['print'].get('width_cm')})")
 
 
 def test_undo_redo_save_open(desk, tmp_path):
