@@ -99,6 +99,7 @@ def write_shards(target: Path, v: int) -> None:
 
 OPERATIONS = {"project save": write_project, "GLB export": write_glb, "texture-set export": write_texture_set,
               "extraction output": write_extraction_output, "synth shards": write_shards}
+TARGET_NAMES = {"GLB export": "out.glb"}          # the others write a folder called out
 
 
 # ---- one operation under kills ----------------------------------------------------------------------------
@@ -123,19 +124,24 @@ def check_operation(name: str, points: int, seed: int, print_fn=print) -> list[s
     with tempfile.TemporaryDirectory(prefix="kill-") as tmp:
         tmp = Path(tmp)
         # Reference outputs, and how long the new write takes (kill points are spread over it).
+        out_name = TARGET_NAMES.get(name, "out")
         refs = {}
         for v in (0, 1):
             (tmp / f"ref{v}").mkdir()
             t0 = time.perf_counter()
-            p = _run_in_child(fn, tmp / f"ref{v}" / "out", v)
+            p = _run_in_child(fn, tmp / f"ref{v}" / out_name, v)
             p.join()
-            refs[v] = (time.perf_counter() - t0, tmp / f"ref{v}" / "out")
+            refs[v] = (time.perf_counter() - t0, tmp / f"ref{v}" / out_name)
+            if p.exitcode != 0 or not snapshot(refs[v][1]):
+                raise RuntimeError(f"{name}: the reference write {v} failed (exit code {p.exitcode})")
         duration = refs[1][0]
         states = {v: (project_state(refs[v][1]) if name == "project save" else snapshot(refs[v][1])) for v in (0, 1)}
+        if states[0] == states[1]:
+            raise RuntimeError(f"{name}: the previous and the new output are the same; the check would prove nothing")
         for k in range(points):
             work = tmp / f"kill{k}"
             work.mkdir()
-            target = work / "out"
+            target = work / out_name
             p = _run_in_child(fn, target, 0)
             p.join()
             before = project_state(target) if name == "project save" else snapshot(target)
