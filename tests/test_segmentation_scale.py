@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 
 from conftest import ASSETS, PHOTOS, TEST_DATA
+
+pytestmark = pytest.mark.slow          # GrabCut on three full photos: make test-fast leaves it out
 from inference.extraction import ExtractionError
 from inference.region import Region, parse_box, parse_quad
 from inference.segmentation import GarmentSegmenter, garment_mask
