@@ -67,9 +67,8 @@ class DesktopApp:
         self._last = now
         self._frame_times = (self._frame_times + [dt])[-60:]
         self.ui.fps = len(self._frame_times) / max(sum(self._frame_times), 1e-9)
-        for path in self.window.dropped_files:
-            if self.app.open_any(path):
-                self._remember(path)
+        for path in self.window.dropped_files:        # a dropped project opens in the background, as below
+            self.app.open_any(path, wait=False, on_opened=lambda p=path: self.recent.add(p))
         self.window.dropped_files.clear()
         self.app.update()
         # Passthru: the host window paints no background under the panes (software GL pays for every pixel twice).
@@ -113,7 +112,7 @@ class DesktopApp:
                   or io.want_text_input or self.ui.viewport_drag.kind or self.ui.drag.kind)
         if active:
             return 0.0
-        if self.app.worker.busy:
+        if self.app.worker.busy or self.app.opening is not None:
             return 1 / 20
         return 0.5
 
@@ -154,10 +153,10 @@ class DesktopApp:
         folder = self.app.project_folder.name if self.app.project_folder else "untitled"
         return f"FabricDiffusion — {folder}{' •' if self.app.history.dirty else ''}"
 
-    def _remember(self, path) -> None:
-        p = Path(path)
-        if p.is_dir():
-            self.recent.add(p)
+    def _open_project(self, path) -> None:
+        """Open a project in the background (frames go on; the status bar says so); once it is open it goes
+        on the recent list. A folder that is no project gets the one-line message and is not remembered."""
+        self.app.open_project(path, wait=False, on_opened=lambda: self.recent.add(path))
 
     def _menu_bar(self) -> None:
         if not imgui.begin_main_menu_bar():
@@ -182,8 +181,7 @@ class DesktopApp:
             if imgui.begin_menu("Recent projects", bool(self.recent.items())):
                 for r in self.recent.items():
                     if imgui.menu_item_simple(str(r)):
-                        if self.app.open_project(r):
-                            self.recent.add(r)
+                        self._open_project(r)
                 imgui.end_menu()
             if imgui.menu_item_simple("Save project", "Ctrl+S"):
                 self._save()
@@ -273,8 +271,7 @@ class DesktopApp:
         elif purpose == "garment":
             app.set_garment_file(path)
         elif purpose == "project_open":
-            if app.open_project(path):
-                self.recent.add(path)
+            self._open_project(path)
         elif purpose == "project_save":
             if app.save_project(path):
                 self.recent.add(path)
@@ -293,6 +290,9 @@ class DesktopApp:
                  | imgui.WindowFlags_.no_saved_settings | imgui.WindowFlags_.no_focus_on_appearing
                  | imgui.WindowFlags_.no_nav)
         imgui.begin("##status", None, flags)
+        if self.app.opening_status:
+            imgui.text(self.app.opening_status)
+            imgui.same_line()
         progress = self.app.worker.progress()
         if progress is not None:
             frac = progress.done / progress.total if progress.total else 0.0

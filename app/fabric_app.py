@@ -1,14 +1,16 @@
 """The app: one document, its undo history and pixels, the worker thread, the garment renderer, and every
 action a designer can take (the UI's buttons and the tests call the same methods). Only the main thread
-calls in here; results from the worker arrive through `poll_jobs` once per frame."""
+calls in here; results from the worker arrive through `poll_jobs` once per frame, and a project opened in the
+background (`open_project(wait=False)`) is read on its own thread and applied by `update`."""
 
 from __future__ import annotations
 
 import json
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -50,6 +52,77 @@ class Selection:
     print_index: int = -1        # index into the selected panel's prints
 
 
+def resolve_in(path: str, folder: Optional[Path]) -> str:
+    """A relative path names a file in `folder` when there is one there; otherwise it stays as it is."""
+    p = Path(path)
+    if not p.is_absolute() and folder is not None and (folder / p).exists():
+        return str(folder / p)
+    return str(p)
+
+
+@dataclass
+class ProjectRead:
+    """Everything opening a project reads from disk: the document, its runs' pixels, the decoded photo and
+    the parsed garment. read_project_files makes one without touching the app, GL or imgui, so it runs on
+    any thread; FabricApp.adopt then makes it current on the main thread in one step. A photo or garment
+    that cannot be read does not stop the open (as when the app loads them itself): its message is kept."""
+    folder: Path
+    doc: Document
+    store: ResultStore
+    photo: Optional[np.ndarray] = None
+    photo_error: str = ""
+    garment: Optional[Garment] = None
+    garment_error: str = ""
+
+
+def read_project_files(folder: str | Path) -> ProjectRead:
+    """Read, validate and decode a project folder. Raises ProjectError (or OSError) when it cannot be opened."""
+    from inference.pipeline import load_photo
+    from .project_files import read_project
+    folder = Path(folder)
+    doc, store = read_project(folder)
+    read = ProjectRead(folder, doc, store)
+    if doc.photo:
+        try:
+            read.photo = load_photo(resolve_in(doc.photo, folder))
+        except (ExtractionError, OSError, ValueError) as exc:
+            read.photo_error = str(exc)
+    try:
+        read.garment = load_garment(resolve_in(doc.garment, folder) if doc.garment else DEFAULT_GARMENT)
+    except (ValueError, OSError) as exc:
+        read.garment_error = str(exc)
+    return read
+
+
+class ProjectOpening:
+    """One project being read on its own thread. Not on the Worker: that runs the models one job at a time,
+    so an open would wait behind an extraction, and making the opened document current cancels its jobs."""
+
+    def __init__(self, folder: Path, on_opened: Optional[Callable[[], None]] = None):
+        self.folder = folder
+        self.on_opened = on_opened
+        self.started = time.monotonic()
+        self.result: Optional[ProjectRead] = None
+        self.error = ""
+        self.done = threading.Event()
+        self._thread: Optional[threading.Thread] = None
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self.run, name="fabricdiffusion-open-project", daemon=True)
+        self._thread.start()
+
+    def run(self) -> None:
+        from .project_files import ProjectError
+        try:
+            self.result = read_project_files(self.folder)
+        except (ProjectError, OSError) as exc:
+            self.error = str(exc) or type(exc).__name__
+        except Exception as exc:  # a bug in a reader must not leave the app opening forever
+            self.error = f"{type(exc).__name__}: {exc}"
+        finally:
+            self.done.set()
+
+
 class FabricApp:
     def __init__(self, ctx, viewport_size=(800, 640), samples: int = 4, state_dir: Path | None = None):
         self.ctx = ctx
@@ -81,6 +154,7 @@ class FabricApp:
         self._run_counter = 1     # run numbers never go back, not even when undo rolls doc.next_run back
         self._last_signature = None
         self._last_multisampled = True
+        self.opening: Optional[ProjectOpening] = None    # a project being read in the background
         self.set_garment_file("")
 
     # ---- messages and history ----------------------------------------------------------------------------
@@ -130,31 +204,30 @@ class FabricApp:
     def _load_photo_pixels(self, path: str, clear_on_failure: bool = False) -> bool:
         from inference.pipeline import load_photo
         if not path:
-            self.photo, self.mask = None, None
-            self.photo_version += 1
-            self.mask_version += 1
+            self._show_photo(None)
             return True
-        resolved = self.resolve_path(path)
         try:
-            self.photo = load_photo(resolved)
+            pixels = load_photo(self.resolve_path(path))
         except (ExtractionError, OSError, ValueError) as exc:
-            self.say(f"Could not open the photo: {exc}", "error")
-            if clear_on_failure:     # the document names another photo now: never show (or cut) the old one
-                self.photo, self.mask = None, None
-                self.photo_version += 1
-                self.mask_version += 1
+            self._photo_failed(str(exc), clear_on_failure)
             return False
-        self.photo_version += 1
-        self.mask = None
-        self.mask_version += 1
-        self.refresh_mask()
+        self._show_photo(pixels)
         return True
 
+    def _show_photo(self, pixels: Optional[np.ndarray]) -> None:
+        """These pixels (or none) are the photo now; its mask is made again from them."""
+        self.photo, self.mask = pixels, None
+        self.photo_version += 1
+        self.mask_version += 1
+        self.refresh_mask()
+
+    def _photo_failed(self, message: str, clear_on_failure: bool) -> None:
+        self.say(f"Could not open the photo: {message}", "error")
+        if clear_on_failure:     # the document names another photo now: never show (or cut) the old one
+            self._show_photo(None)
+
     def resolve_path(self, path: str) -> str:
-        p = Path(path)
-        if not p.is_absolute() and self.project_folder is not None and (self.project_folder / p).exists():
-            return str(self.project_folder / p)
-        return str(p)
+        return resolve_in(path, self.project_folder)
 
     def refresh_mask(self) -> None:
         """Re-run GrabCut (with the refine strokes) on the worker thread."""
@@ -418,6 +491,14 @@ class FabricApp:
     def _load_garment(self, path: str) -> bool:
         try:
             garment = load_garment(self.resolve_path(path) if path else DEFAULT_GARMENT)
+        except (ValueError, OSError) as exc:
+            self.say(f"Could not open the garment: {exc}", "error")
+            return False
+        return self._show_garment(garment)
+
+    def _show_garment(self, garment: Garment) -> bool:
+        """Upload a loaded garment to the renderer and make it current (main thread: GL)."""
+        try:
             self.renderer.set_garment(garment)
         except (ValueError, OSError) as exc:
             self.say(f"Could not open the garment: {exc}", "error")
@@ -632,22 +713,55 @@ class FabricApp:
         except (OSError, KeyError, ValueError):
             return ""
 
-    def open_project(self, folder: str | Path) -> bool:
-        from .project_files import ProjectError, open_project
-        try:
-            doc, store = open_project(folder)
-        except (ProjectError, OSError) as exc:
-            self.say(f"Could not open the project: {exc}", "error")
+    def open_project(self, folder: str | Path, wait: bool = True,
+                     on_opened: Optional[Callable[[], None]] = None) -> bool:
+        """Open a project folder; on_opened() runs once it is the current document.
+
+        With wait (the tests, the CLI) the folder is read here and the answer is whether it opened. Without
+        wait (the desktop UI) it is read, validated and its images decoded on a background thread while
+        frames go on; True means the read started, and `update` makes the result current in one step. Either
+        way a project that cannot be opened leaves the current one untouched and says why in one line. One
+        open at a time: another one asked for meanwhile is refused with a message."""
+        if self.opening is not None:
+            self.say(f"Still opening {self.opening.folder.name}; open {Path(folder).name} once it is open",
+                     "warning")
             return False
-        self.adopt(doc, store, Path(folder))
-        for listener in self.saved_listeners:
-            listener()
-        self.say(f"Opened {folder}")
+        opening = ProjectOpening(Path(folder), on_opened)
+        if wait:
+            opening.run()
+            return self._finish_opening(opening)
+        self.opening = opening
+        opening.start()
         return True
 
-    def adopt(self, doc: Document, store: ResultStore, project_folder: Optional[Path], saved: bool = True) -> None:
+    @property
+    def opening_status(self) -> str:
+        """What the status bar shows while a project is read in the background ('' when none is)."""
+        if self.opening is None:
+            return ""
+        return f"Opening {self.opening.folder.name}... {time.monotonic() - self.opening.started:.0f} s"
+
+    def _finish_opening(self, opening: ProjectOpening) -> bool:
+        """Apply a finished read: the opened project becomes current, or the error is said."""
+        from .project_files import project_opened
+        if opening.result is None:
+            message = (opening.error or "unknown error").splitlines()[0]
+            self.say(f"Could not open the project: {message}", "error")
+            return False
+        project_opened(opening.folder)
+        self.adopt(opening.result.doc, opening.result.store, opening.folder, read=opening.result)
+        for listener in self.saved_listeners:
+            listener()
+        self.say(f"Opened {opening.folder}")
+        if opening.on_opened is not None:
+            opening.on_opened()
+        return True
+
+    def adopt(self, doc: Document, store: ResultStore, project_folder: Optional[Path], saved: bool = True,
+              read: Optional[ProjectRead] = None) -> None:
         """Make another document current (an opened project, a recovered autosave): its photo, garment and
-        pixels replace these, and results of jobs started for the old one are ignored."""
+        pixels replace these, and results of jobs started for the old one are ignored. With `read`, the photo
+        and garment come from that already decoded project instead of from disk."""
         self.worker.cancel()
         self.epoch += 1
         self._apply_scale_when_ready = ""
@@ -655,8 +769,18 @@ class FabricApp:
         self.store = store
         self.doc = doc
         self._run_counter = max(self._run_counter, doc.next_run)
-        self._load_photo_pixels(doc.photo, clear_on_failure=True)
-        self._load_garment(doc.garment)
+        if read is None:
+            self._load_photo_pixels(doc.photo, clear_on_failure=True)
+            self._load_garment(doc.garment)
+        else:
+            if read.photo_error:
+                self._photo_failed(read.photo_error, clear_on_failure=True)
+            else:
+                self._show_photo(read.photo)
+            if read.garment is not None:
+                self._show_garment(read.garment)
+            else:
+                self.say(f"Could not open the garment: {read.garment_error}", "error")
         self.selection = Selection()
         self.history.reset(self.doc)
         if not saved:
@@ -692,11 +816,12 @@ class FabricApp:
         self.say(f"Exported {c.name} to {report.path} ({preset})")
         return report
 
-    def open_any(self, path: str | Path) -> bool:
-        """What a dropped file means: a photo, a garment or a project folder."""
+    def open_any(self, path: str | Path, wait: bool = True, on_opened: Optional[Callable[[], None]] = None) -> bool:
+        """What a dropped file means: a photo, a garment or a project folder (opened as open_project does,
+        with wait and on_opened)."""
         p = Path(path)
         if p.is_dir() and (p / "project.json").exists():
-            return self.open_project(p)
+            return self.open_project(p, wait=wait, on_opened=on_opened)
         if p.suffix.lower() in PHOTO_EXTENSIONS:
             return self.open_photo(p)
         if p.suffix.lower() in GARMENT_EXTENSIONS:
@@ -720,7 +845,12 @@ class FabricApp:
         return c
 
     def update(self) -> None:
-        """Once per frame, before drawing: results in, deferred actions."""
+        """Once per frame, before drawing: results in (jobs, a project read in the background), deferred
+        actions."""
+        opening = self.opening
+        if opening is not None and opening.done.is_set():
+            self.opening = None
+            self._finish_opening(opening)
         self.poll_jobs()
         cid = self._apply_scale_when_ready
         if cid:

@@ -312,10 +312,22 @@ def open_project(folder: str | os.PathLike) -> tuple[Document, ResultStore]:
     A run whose files are missing or damaged does not stop the open: its captures come back 'failed' with a
     message and no run, so they can be run again. Captures that were queued or running come back 'cancelled'.
     """
-    folder = _absolute(folder)
-    doc, store, _ = _open(folder)
-    _last_project.set(folder)
+    doc, store = read_project(folder)
+    project_opened(folder)
     return doc, store
+
+
+def read_project(folder: str | os.PathLike) -> tuple[Document, ResultStore]:
+    """open_project without making `folder` the project that later saves resolve a relative photo against.
+    Safe on any thread: a background open reads with this while the current document stays in use (and is
+    still saved against its own folder), then calls project_opened once the read document becomes current."""
+    doc, store, _ = _open(_absolute(folder))
+    return doc, store
+
+
+def project_opened(folder: str | os.PathLike) -> None:
+    """`folder` holds the current document now: a save without photo_base resolves its relative photo there."""
+    _last_project.set(_absolute(folder))
 
 
 def _open(folder: Path) -> tuple[Document, ResultStore, dict]:

@@ -255,3 +255,98 @@ def test_menus_and_file_dialog_draw(desk, tmp_path):
     assert d.ui.dialog.open
     d.ui.dialog.open = False
     frames(d, 2)
+
+
+def _large_project(folder: Path, captures: int, runs: int) -> Path:
+    """A project of `captures` captures over `runs` runs of small images. One run is saved; the others link
+    its files and repeat its index entry, so making it takes a fraction of a second and opening it (every
+    run's images decoded) takes seconds."""
+    import os
+    import app.project_files as pf
+    from app.document import Document
+    from app.results import ResultStore, RunResult
+    from common.image_io import write_image
+    from inference.extraction import PBRMaps
+    rng = np.random.default_rng(3)
+    image = lambda *shape: rng.random(shape, dtype=np.float32)
+    photo = folder.parent / "large_photo.png"
+    write_image(photo, image(48, 64, 3))
+    doc = Document(photo=str(photo))
+    c = doc.new_capture("texture", [[2, 2], [30, 2], [30, 30], [2, 30]], quad=False)
+    c.run, c.status = 1, "done"
+    result = RunResult(kind="texture", candidates=[image(16, 16, 3) for _ in range(3)], crop=image(16, 16, 3))
+    result.pbr[0] = PBRMaps(albedo=image(16, 16, 3), normal=image(16, 16, 3), roughness=image(16, 16),
+                            metallic=image(16, 16))
+    store = ResultStore()
+    store.put(1, result)
+    pf.save_project(folder, doc, store)
+    meta = json.loads((folder / "project.json").read_text())
+    for run in range(2, runs + 1):
+        (folder / "runs" / str(run)).mkdir()
+        for f in (folder / "runs" / "1").iterdir():
+            os.link(f, folder / "runs" / str(run) / f.name)
+        meta["runs"][str(run)] = meta["runs"]["1"]
+    first = meta["document"]["captures"][0]
+    meta["document"]["captures"] = [dict(first, id=f"c{i}", name=f"Fabric {i}", run=1 + i % runs)
+                                    for i in range(1, captures + 1)]
+    meta["document"]["next_capture"], meta["document"]["next_run"] = captures + 1, runs + 1
+    (folder / "project.json").write_text(json.dumps(meta))
+    return folder
+
+
+def test_a_large_project_opens_while_frames_go_on(desk, tmp_path, monkeypatch):
+    """Reading, validating and decoding a project happen on a background thread: frames keep coming while
+    the status bar says 'Opening ...', then one frame makes the whole project current. A second open
+    meanwhile is refused; a damaged project says why in one line and leaves the open one as it is."""
+    import time
+    import app.project_files as pf
+    monkeypatch.setattr(pf, "DURABLE", False)
+    d, app = desk, desk.app
+    folder = _large_project(tmp_path / "large.fabric", captures=2000, runs=200)
+    bad = tmp_path / "bad.fabric"
+    bad.mkdir()
+    (bad / "project.json").write_text('{"format": "fabricdiffusion-project", "version": 1, "document": {"capt')
+    frames(d, 2)
+    before = app.doc
+    started = time.perf_counter()
+    d._open_project(folder)                              # what File > Open project and Recent projects do
+    assert app.opening is not None and app.opening_status.startswith("Opening large.fabric...")
+    assert not app.open_project(bad, wait=False)         # one open at a time
+    assert app.messages[-1].level == "warning" and "Still opening large.fabric" in app.messages[-1].text
+    loading_frames = []
+    while app.opening is not None and time.perf_counter() - started < 60:
+        t = time.perf_counter()
+        d.frame(wait_s=d._idle_wait())                  # as DesktopApp.run draws them
+        if app.opening is not None:
+            loading_frames.append(time.perf_counter() - t)
+            assert app.doc is before and app.project_folder != folder
+    load_s = time.perf_counter() - started
+    assert app.opening is None, "the project did not open within 60 s"
+    print(f"opened 2000 captures / 200 runs in {load_s:.2f} s over {len(loading_frames)} frames "
+          f"(longest {max(loading_frames, default=0) * 1000:.0f} ms)")
+    assert len(loading_frames) >= 3, f"only {len(loading_frames)} frames in {load_s:.2f} s of opening"
+    assert max(loading_frames) < load_s / 2
+    assert len(app.doc.captures) == 2000 and len(app.store.runs()) == 200
+    assert app.project_folder == folder and not app.history.dirty
+    assert app.messages[-1].text == f"Opened {folder}"
+    assert folder in d.recent.items()
+    settle(d)
+    assert app.photo is not None and app.photo.shape == (48, 64, 3)
+
+    opened = app.doc
+    d._open_project(bad)
+    assert app.opening is not None
+    while app.opening is not None and time.perf_counter() - started < 90:
+        d.frame()
+    m = app.messages[-1]
+    assert m.level == "error" and m.text.startswith("Could not open the project: ") and "\n" not in m.text
+    assert "damaged" in m.text, m.text
+    assert app.doc is opened and app.project_folder == folder and len(app.doc.captures) == 2000
+    assert bad not in d.recent.items()
+    assert not app.open_project(bad)                     # the synchronous open says the same
+    assert app.messages[-1].text == m.text and app.doc is opened
+
+    from app.document import Document
+    from app.results import ResultStore
+    app.adopt(Document(), ResultStore(), None)           # leave the shared app light for whatever runs next
+    frames(d, 2)

@@ -195,6 +195,24 @@ def test_open_marks_unfinished_captures_cancelled(project, tmp_path):
     assert [(c.status, c.run) for c in opened.captures] == [("cancelled", 1), ("cancelled", 0)]
 
 
+
+def test_read_project_leaves_relative_photos_to_the_current_project(project, tmp_path):
+    """A background open reads with read_project while the current document stays in use: until
+    project_opened, saving that document still finds its relative photo in its own folder."""
+    doc, store, _ = project
+    other_photo = tmp_path / "photos" / "other.png"
+    write_image(other_photo, _rng_image(np.random.default_rng(11), 12, 16, 3))
+    other = save_project(tmp_path / "other", Document(photo=str(other_photo)), ResultStore())
+    current, current_store = open_project(save_project(tmp_path / "current", doc, store))
+    assert current.photo == "photo.png"
+    read, _ = pf.read_project(other)
+    assert read.photo == "photo.png"
+    save_project(tmp_path / "saved", current, current_store)
+    assert (tmp_path / "saved" / "photo.png").read_bytes() == (tmp_path / "current" / "photo.png").read_bytes()
+    pf.project_opened(other)
+    save_project(tmp_path / "saved", read, ResultStore())
+    assert (tmp_path / "saved" / "photo.png").read_bytes() == other_photo.read_bytes()
+
 # ---- saves cut short ------------------------------------------------------------------------------------
 
 class Boom(OSError):
