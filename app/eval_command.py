@@ -1,4 +1,5 @@
-"""`fabricdiffusion eval`: Markdown tables like the paper's, on a held-out synthetic split."""
+"""`fabricdiffusion eval`: Markdown tables like the paper's, on a held-out synthetic split or a photo dev set
+(a folder with cases.json, e.g. Blender Cycles renders): per material, at physical scale."""
 
 from __future__ import annotations
 
@@ -13,10 +14,11 @@ def add_parser(sub) -> None:
                        description="Print the paper-style tables (SSIM, MS-SSIM, FLIP, wrap-seam ratio, detail "
                                    "ratio, Portilla-Simoncelli distance, time; PBR MSE/SSIM) for the given "
                                    "backends.")
-    p.add_argument("--data", required=True, help="a folder built by `fabricdiffusion synth --split test`")
+    p.add_argument("--data", required=True, help="a folder built by `fabricdiffusion synth --split test`, or a "
+                                                 "photo set (a folder with cases.json)")
     p.add_argument("--backends", default="identity,analytic",
                    help="comma list of identity, periodic, mean-colour (baselines), analytic, compact, official")
-    p.add_argument("--pbr", default="flat prior,analytic", help="comma list of flat prior, analytic, compact "
+    p.add_argument("--pbr", default="flat prior,analytic", help="comma list of flat prior, analytic, compact, auto "
                                                                "('' to skip)")
     p.add_argument("--limit", type=int, help="evaluate only the first N pairs")
     p.add_argument("--skip", type=int, default=0, help="leave out the first N of those (e.g. the pairs a "
@@ -31,6 +33,9 @@ def add_parser(sub) -> None:
                    help="show each texture at the extent its tile covers in the crop (as the garment shows it) "
                         "instead of resized to the pair size")
     p.add_argument("--json", help="also write the scores to this JSON file")
+    p.add_argument("--materials", help="photo sets: comma list of the materials to score (default: all)")
+    p.add_argument("--sheet", help="photo sets: also write a contact sheet PNG (crop | output 2x2 | truth at "
+                                   "extent | output at extent | albedo | normal | roughness), last method")
     p.set_defaults(run=run)
 
 
@@ -45,8 +50,15 @@ def run(args: argparse.Namespace) -> int:
     options = {"steps": args.steps, "seed": args.seed, "guidance": args.guidance}
     if args.checkpoint:
         options["checkpoint"] = args.checkpoint
-    report = evaluate(args.data, backends, pbr, limit=args.limit, skip=args.skip, with_ps=not args.no_ps,
-                      options=options, at_extent=args.at_tile_extent)
+    from inference.evaluation.photo_cases import is_photo_set
+    if is_photo_set(args.data):
+        from inference.evaluation.photo_cases import evaluate_photo_set
+        report = evaluate_photo_set(args.data, backends, pbr, options=options, limit=args.limit,
+                                    with_ps=not args.no_ps, sheet=args.sheet,
+                                    materials=[m for m in (args.materials or "").split(",") if m] or None)
+    else:
+        report = evaluate(args.data, backends, pbr, limit=args.limit, skip=args.skip, with_ps=not args.no_ps,
+                          options=options, at_extent=args.at_tile_extent)
     print(report.markdown())
     if args.json:
         write_text_atomic(args.json, json.dumps(report.to_dict(), indent=1))

@@ -27,7 +27,8 @@ def add_parser(sub) -> None:
     p.add_argument("--alpha-threshold", type=number(0, 1), default=0.1)
     p.add_argument("--normal-strength", type=number(0, 100), default=1.0)
     p.add_argument("--pbr-estimator", choices=("auto", "analytic", "compact"), default="auto",
-                   help="auto: the compact estimator when its weights are installed, else analytic")
+                   help="auto: analytic albedo and normal (with relief), compact roughness where its "
+                        "weights are installed (each map from the estimator that wins it on the dev set)")
     p.add_argument("--garment-width-cm", type=number(1, 1000),
                    help="the garment's width at the captured rows, for the tile size (default: an adult top)")
     p.add_argument("--no-scale", action="store_true", help="skip the tile-size estimate (no segmentation)")

@@ -102,9 +102,10 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
         current = PBR_ESTIMATORS.index(s.pbr_estimator) if s.pbr_estimator in PBR_ESTIMATORS else 0
         changed, e = imgui.combo("PBR maps", current, list(PBR_ESTIMATORS))
         if imgui.is_item_hovered():
-            imgui.set_tooltip("auto: the compact estimator when its weights are installed, else analytic.\n"
-                              "compact scores closer to ground truth, but its normal maps are nearly flat;\n"
-                              "analytic gives visible relief. Takes effect on the next Run or sample pick.")
+            imgui.set_tooltip("auto: each map from the estimator that wins it on the dev set: analytic\n"
+                              "albedo and normal (with relief), compact roughness where installed.\n"
+                              "compact alone gives nearly flat normal maps. Takes effect on the next Run\n"
+                              "or sample pick.")
         if changed:
             app.edit_capture(c.id, pbr_estimator=PBR_ESTIMATORS[e])
     if s.backend == "official":
@@ -175,6 +176,7 @@ def _pbr_and_tiling_preview(app: FabricApp, textures: ImageTextures, c, result) 
         imgui.text_disabled("estimating PBR maps...")
     else:
         imgui.text("PBR maps: albedo - normal - roughness - metallic")
+        imgui.text_disabled(f"estimated by {maps.estimator}")
         for i, (name, arr) in enumerate((("albedo", maps.albedo), ("normal", maps.normal),
                                           ("roughness", maps.roughness), ("metallic", maps.metallic))):
             if i:

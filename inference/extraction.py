@@ -14,8 +14,8 @@ import numpy as np
 
 KINDS = ("texture", "print")
 BACKENDS = ("analytic", "compact", "official")
-# Who estimates the PBR maps: 'auto' is the compact estimator when its weights are installed (assets/models,
-# or the compact backend's checkpoint folder), else the analytic one.
+# Who estimates the PBR maps: 'auto' takes each map from the estimator that wins it on the Cycles dev set
+# (inference.pipeline.estimate_pbr: analytic albedo and normal with relief, compact roughness when installed).
 PBR_ESTIMATORS = ("auto", "analytic", "compact")
 
 # progress(stage, done, total): stage is a short human label ("flatten", "pbr", ...), counts are steps.
@@ -102,7 +102,7 @@ class PBRMaps:
     roughness: np.ndarray
     metallic: np.ndarray
     height: Optional[np.ndarray] = None
-    estimator: str = "analytic"      # which PBR estimator made them ('analytic' or 'compact')
+    estimator: str = "analytic"      # which estimator made them: 'analytic', 'compact' or 'auto: ...' (per map)
 
 
 @dataclass

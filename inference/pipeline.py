@@ -153,29 +153,46 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
     return result
 
 
+AUTO_ROUGHNESS_FROM = "compact"     # `auto`: roughness from the compact estimator, every other map analytic
+
+
 def estimate_pbr(texture: np.ndarray, options: ExtractOptions):
-    """PBR maps of a flat texture, by options.pbr_estimator: the compact estimator ('compact'; 'auto' when
-    its weights are installed) or the analytic one. The compact weights come from the compact backend's
-    checkpoint folder when that backend is chosen and the folder holds a PBR estimator, else from
-    assets/models."""
-    if options.pbr_estimator in ("auto", "compact"):
-        maps = None
-        try:
-            from .backends.compact import estimate_pbr_compact, is_installed
-            folder = options.checkpoint if options.backend == "compact" else None
-            folder = folder if folder and is_installed("pbr", folder) else None
-            maps = estimate_pbr_compact(texture, replace(options, checkpoint=folder))
-        except ImportError:                 # no torch in this environment
-            if options.pbr_estimator == "compact":
-                raise
-        if maps is not None:
-            return maps
-        if options.pbr_estimator == "compact":
-            raise ExtractionError("the compact PBR estimator's weights are not installed (assets/models/"
-                                  "pbr_estimator.json and .safetensors); choose the analytic estimator, or "
-                                  "train one with `fabricdiffusion train pbr`")
+    """PBR maps of a flat texture, by options.pbr_estimator: 'analytic', 'compact', or 'auto', which takes
+    each map from the estimator that wins it on the Cycles dev set (docs/evaluation.md): albedo, normal,
+    height and metallic from the analytic estimator (its normal map has relief; the compact one's is flat),
+    roughness from the compact estimator when its weights are installed. The compact weights come from the
+    compact backend's checkpoint folder when that backend is chosen and the folder holds a PBR estimator,
+    else from assets/models."""
     from .pbr_analytic import estimate_pbr as analytic_pbr
-    return analytic_pbr(texture, normal_strength=options.normal_strength)
+    if options.pbr_estimator == "analytic":
+        return analytic_pbr(texture, normal_strength=options.normal_strength)
+    compact = _compact_pbr(texture, options, required=options.pbr_estimator == "compact")
+    if options.pbr_estimator == "compact":
+        return compact
+    maps = analytic_pbr(texture, normal_strength=options.normal_strength)
+    if compact is not None:
+        maps = replace(maps, roughness=compact.roughness, estimator="auto: analytic, compact roughness")
+    else:
+        maps = replace(maps, estimator="auto: analytic")
+    return maps
+
+
+def _compact_pbr(texture: np.ndarray, options: ExtractOptions, required: bool):
+    """The compact estimator's maps, or None where it is not installed (an error when required)."""
+    try:
+        from .backends.compact import estimate_pbr_compact, is_installed
+    except ImportError:                     # no torch in this environment
+        if required:
+            raise
+        return None
+    folder = options.checkpoint if options.backend == "compact" else None
+    folder = folder if folder and is_installed("pbr", folder) else None
+    maps = estimate_pbr_compact(texture, replace(options, checkpoint=folder))
+    if maps is None and required:
+        raise ExtractionError("the compact PBR estimator's weights are not installed (assets/models/"
+                              "pbr_estimator.json and .safetensors); choose the analytic estimator, or "
+                              "train one with `fabricdiffusion train pbr`")
+    return maps
 
 
 MIN_CROP_SIDE = 8                  # px of the rectified crop: below this there is no texture to see

@@ -308,27 +308,30 @@ def test_backend_lattice_path_on_a_tiled_material():
           f"cut ratios {[round(i['cut_ratio'], 2) for i in details['candidates']]}")
 
 
-def test_backend_quilting_path_tiles():
+def test_backend_without_a_lattice_tiles():
+    """No repeat: the first candidate is the whole delit crop made tileable (its periodic component, tile
+    fraction 1), the others seam-cut quilting of part of it; every one tiles."""
     img = shade(material("Fabric060", (slice(300, 556), slice(300, 556))), shading_field((256, 256)))
     candidates, details = _flatten(img)
-    assert details["method"] == "quilting" and details["lattice"] is None
-    assert 0.0 < details["confidence"] <= 0.75
-    for c, info in zip(candidates, details["candidates"]):
+    assert details["method"] == "periodic" and details["lattice"] is None
+    assert 0.0 < details["confidence"] <= 0.9
+    assert details["candidates"][0]["tile_fraction"] == [1.0, 1.0]
+    for c, info in zip(candidates[1:], details["candidates"][1:]):
         h, w = info["tile_size"]
         assert info["tile_fraction"] == [w / 256, h / 256] and 0.45 < w / 256 < 1 and 0.45 < h / 256 < 1
     ratios = [wrap_seam_ratio(c) for c in candidates]
-    print(f"backend quilting Fabric060 (shaded): wrap seams {np.round(ratios, 3).tolist()}")
+    print(f"backend periodic + quilting Fabric060 (shaded): wrap seams {np.round(ratios, 3).tolist()}")
     assert_tiles(ratios)
     for c in candidates:
         assert 128 <= min(c.shape[:2]) and max(c.shape[:2]) <= 1024
 
 
-def test_backend_quilting_on_an_unshaded_photo_crop():
+def test_backend_without_a_lattice_on_an_unshaded_photo_crop():
     img = material("Fabric045", (slice(100, 356), slice(200, 456)))
     candidates, details = _flatten(img)
-    assert details["method"] == "quilting"
+    assert details["method"] == "periodic"
     ratios = [wrap_seam_ratio(c) for c in candidates]
-    print(f"backend quilting Fabric045: wrap seams {np.round(ratios, 3).tolist()}")
+    print(f"backend periodic + quilting Fabric045: wrap seams {np.round(ratios, 3).tolist()}")
     assert_tiles(ratios)
 
 

@@ -161,7 +161,11 @@ def test_compact_backend_loads_verified_weights(pairs, tmp_path):
     # the pipeline's PBR step: the compact estimator from the compact backend's folder, unless told otherwise
     from inference.pipeline import estimate_pbr
     texture = out[0]
-    assert estimate_pbr(texture, ExtractOptions(backend="compact", checkpoint=str(models))).estimator == "compact"
+    auto = estimate_pbr(texture, ExtractOptions(backend="compact", checkpoint=str(models)))
+    alone = estimate_pbr(texture, ExtractOptions(backend="compact", checkpoint=str(models), pbr_estimator="compact"))
+    analytic = estimate_pbr(texture, ExtractOptions(pbr_estimator="analytic"))
+    assert alone.estimator == "compact" and auto.estimator == "auto: analytic, compact roughness"
+    assert np.array_equal(auto.roughness, alone.roughness) and np.array_equal(auto.normal, analytic.normal)
     chosen = ExtractOptions(backend="compact", checkpoint=str(models), pbr_estimator="analytic")
     assert estimate_pbr(texture, chosen).estimator == "analytic"
     strong = compact.estimate_pbr_compact(texture, ExtractOptions(backend="compact", checkpoint=str(models),
@@ -318,7 +322,7 @@ def test_albedo_gain_starts_at_the_analytic_albedo_and_only_the_gain_moves_the_m
 
 
 def test_pbr_estimator_choice_without_installed_weights(tmp_path, monkeypatch):
-    """'auto' falls back to the analytic estimator when no compact weights are installed; 'compact' says
+    """'auto' takes every map from the analytic estimator when no compact weights are installed; 'compact' says
     what is missing; an unknown name is refused."""
     from inference.backends import compact
     from inference.extraction import ExtractionError, ExtractOptions
@@ -326,7 +330,7 @@ def test_pbr_estimator_choice_without_installed_weights(tmp_path, monkeypatch):
     monkeypatch.setattr(compact, "MODELS_DIR", tmp_path / "no_models")
     compact._cache.clear()
     texture = np.random.default_rng(0).random((64, 64, 3)).astype(np.float32)
-    assert estimate_pbr(texture, ExtractOptions()).estimator == "analytic"
+    assert estimate_pbr(texture, ExtractOptions()).estimator == "auto: analytic"
     with pytest.raises(ExtractionError, match="weights are not installed"):
         estimate_pbr(texture, ExtractOptions(pbr_estimator="compact"))
     with pytest.raises(ExtractionError, match="unknown PBR estimator"):

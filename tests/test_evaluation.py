@@ -118,3 +118,66 @@ def test_print_tables_score_in_the_crops_frame_too(tmp_path):
     analytic = report.flatten[1]
     assert len(analytic.values["ssim_in_frame"]) == 3 and "ssim_aligned" not in analytic.values
     assert analytic.mean("ssim_in_frame") > analytic.mean("ssim") + 0.05
+
+
+def _photo_set(folder, tile, period=96, angle=0.0):
+    """A photo set of one case: a flat grey 'garment' on a darker background, showing tile repeated every
+    period px (turned angle degrees on screen), the box exactly one tile, and tile as the flat ground truth."""
+    import json
+    from common.image_io import write_image
+    from inference.evaluation.photo_cases import tile_frame
+    (folder / "photos").mkdir(parents=True)
+    (folder / "flat").mkdir()
+    (folder / "gt" / "m").mkdir(parents=True)
+    photo = np.full((384, 320, 3), 0.2, np.float32)
+    photo[40:360, 40:280] = tile_frame(tile, (period, period), 384, angle)[40:360, 40:280]
+    write_image(folder / "photos" / "p.png", photo)
+    write_image(folder / "flat" / "m.png", tile)
+    write_image(folder / "gt" / "m" / "albedo.png", tile)
+    write_image(folder / "gt" / "m" / "normal.png", np.tile(np.array([0.5, 0.5, 1.0], np.float32), (64, 64, 1)))
+    write_image(folder / "gt" / "m" / "roughness.png", np.full((64, 64), 0.7, np.float32))
+    case = {"id": "m_0", "photo": "photos/p.png", "box": [100, 120, period, period], "material": "m",
+            "flat": "flat/m.png", "gt": {k: f"gt/m/{k}.png" for k in ("albedo", "normal", "roughness")},
+            "tile_px": period, "tile_cm_local": 10.0, "uv_rotation_deg": angle, "uv_mirrored": False}
+    (folder / "cases.json").write_text(json.dumps([case]))
+
+
+def test_a_photo_set_is_scored_at_physical_scale_after_the_best_phase(tmp_path):
+    """The crop of a box that holds exactly one tile, at any phase and turned as the photo shows it, scores
+    as the tile itself; the mean colour scores low and has no detail; the table has every column."""
+    from inference.evaluation.photo_cases import evaluate_photo_set
+    cells = np.random.default_rng(4).random((32, 32, 3)).astype(np.float32)
+    tile = 0.3 + 0.5 * np.kron(cells, np.ones((3, 3, 1), np.float32))
+    for angle in (0.0, 90.0):
+        folder = tmp_path / f"set{int(angle)}"
+        _photo_set(folder, tile, angle=angle)
+        report = evaluate_photo_set(folder, ("identity", "mean-colour"), ("flat prior", "analytic"),
+                                    with_ps=False, show_progress=False)
+        ident, mean = report.scores["identity"]["all"], report.scores["mean-colour"]["all"]
+        assert ident.mean("ssim") > 0.9 and ident.mean("flip") < 0.1, angle
+        assert ident.mean("de_raw") < 1.0 and abs(ident.mean("detail")) < 0.1
+        assert mean.mean("ssim") < 0.5 < ident.mean("ssim") - 0.4 and mean.mean("detail") < -2
+        flat_prior = report.pbr["flat prior"]["all"]
+        assert flat_prior.mean("normal_deg") < 1.0 and flat_prior.mean("tilt_corr") == 0.0
+    text = report.markdown()
+    for column in ("ΔE exposure", "detail", "tile err", "tilt corr", "RMS tilt"):
+        assert column in text
+
+
+def test_normal_and_colour_scores():
+    """A flat normal map scores 0 tilt correlation against relief, the relief itself 1; an exposure change
+    leaves the exposure-matched ΔE near 0."""
+    from inference.evaluation.photo_cases import mean_colour_delta_e, normal_scores
+    yy, xx = np.mgrid[0:64, 0:64] / 64.0
+    n = np.stack([0.3 * np.sin(2 * np.pi * 4 * xx), 0.2 * np.cos(2 * np.pi * 3 * yy), np.ones_like(xx)], -1)
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    relief, flat = (n * 0.5 + 0.5).astype(np.float32), np.tile(np.float32([0.5, 0.5, 1.0]), (64, 64, 1))
+    same, none = normal_scores(relief, relief), normal_scores(flat, relief)
+    assert same["tilt_corr"] == pytest.approx(1.0) and same["normal_deg"] < 0.5
+    assert none["tilt_corr"] == 0.0 and none["normal_deg"] > 5 and none["tilt_rms_ratio"] == 0.0
+    assert normal_scores(relief, flat)["tilt_corr"] == 0.0
+    colour = np.full((8, 8, 3), [0.6, 0.4, 0.3], np.float32)
+    from common.image_io import linear_to_srgb, srgb_to_linear
+    darker = linear_to_srgb(0.5 * srgb_to_linear(colour))
+    assert mean_colour_delta_e(darker, colour) > 10
+    assert mean_colour_delta_e(darker, colour, match_exposure=True) < 1.0

@@ -1,14 +1,16 @@
 """The analytic flattening backend: no weights, deterministic, fast; the fallback and the baseline.
 
-Texture: delight -> find the repeat lattice -> when there is one, resample a whole number of cells into an
+Texture: delight -> stripes (one orientation: inference.stripes registers the repeats onto one period and
+rebuilds a tile that repeats exactly) -> else find the repeat lattice -> when there is one, resample a whole number of cells into an
 axis-aligned tile (rotation/shear rectified) and cut its wrap-around seam where the next period agrees best
-(so drift between repeats does not show); when there is none, seam-cut quilting of the delit crop.
+(so drift between repeats does not show); when there is none, the delit crop's periodic component (the whole crop, its
+wrap-around seam closed by a smooth correction) as the first candidate and seam-cut quilting for the others.
 Candidates differ by seed: the lattice cut's phase (where in the crop the tile is read), or the quilting's
 window, overlap and period choice. With place_seams=True each tile is then rolled so its border falls on its
 quietest lines (the same periodic texture, a nicer preview); off by default, because it would also flatter the
 wrap-seam ratio that the evaluation compares backends with. Output tiles keep the crop's native detail,
 resized (periodically) only to stay within [128, 1024] px. details: confidence, scores (per candidate),
-method ('lattice' | 'quilting' | 'print'), lattice ([[ax, ay], [bx, by]] px in the crop, or None),
+method ('stripes' | 'lattice' | 'periodic' | 'quilting' | 'print'), lattice ([[ax, ay], [bx, by]] px in the crop, or None),
 lattice_confidence, candidates (per-candidate periods / phase / overlap / cut_ratio, or the quilting info,
 and each one's tile_fraction), tile_fraction ((fx, fy) of candidate 0: its extent in crop pixels over the
 crop's size, which inference.tile_scale needs).
@@ -32,6 +34,8 @@ from ..delighting import delight
 from ..extraction import CancelToken, ExtractionError, ProgressFn, no_progress
 from ..lattice import Lattice, find_lattice, rectangular_cell, rectify_region, resize_periodic
 from ..quilting import make_tileable, place_wrap_seam, quilting_confidence
+from ..stripes import find_stripes, stripe_tile
+from ..tileability import periodic_smooth
 
 PRINT_LEVEL = 0.1        # the black level a print pixel starts from (the released rule's threshold)
 
@@ -86,6 +90,9 @@ class AnalyticBackend:
         delit = delight(img)
         cancel.raise_if_cancelled()
         progress("lattice", 1, total)
+        stripes = find_stripes(delit)
+        if stripes is not None:
+            return self._stripes(delit, stripes, samples, seed, progress, total)
         lattice = find_lattice(delit, min_confidence=self.lattice_confidence)
         cancel.raise_if_cancelled()
         candidates, scores, extras = [], [], []
@@ -94,6 +101,8 @@ class AnalyticBackend:
             progress("tile", 2 + i, total)
             if lattice is not None:
                 tile, score, extra = self._lattice_tile(delit, lattice, seed, i)
+            elif i == 0:
+                tile, score, extra = self._periodic_tile(delit)
             else:
                 tile, info = make_tileable(delit, seed=seed + i, cache=cache)
                 score, extra = quilting_confidence(info["cut_ratio"]), info
@@ -110,12 +119,46 @@ class AnalyticBackend:
         details = {
             "confidence": float(max(scores)),
             "scores": scores,
-            "method": "lattice" if lattice is not None else "quilting",
+            "method": "lattice" if lattice is not None else extras[0].get("method", "quilting"),
             "lattice": lattice.as_list() if lattice is not None else None,
             "lattice_confidence": float(lattice.confidence) if lattice is not None else 0.0,
             "candidates": extras,
             "tile_fraction": extras[0]["tile_fraction"],
         }
+        return candidates, details
+
+    @staticmethod
+    def _periodic_tile(img):
+        """The whole delit crop made tileable by removing its smooth component (tileability.periodic_smooth):
+        every pixel of the crop stays where it is, only a smooth field that closes the wrap-around seam is
+        taken away. For a crop of about one repeat of an irregular print or a stochastic fabric this keeps the
+        crop's content, which quilting rearranges (on the Cycles dev set it scores above quilting and above the
+        crop itself)."""
+        periodic, smooth = periodic_smooth(img)
+        spread = float(np.std(img)) + 1e-6
+        score = float(np.clip(1.0 - 2.0 * float(np.std(smooth)) / spread, 0.2, 0.9))
+        return np.clip(periodic, 0.0, 1.0).astype(np.float32), score, {"method": "periodic"}
+
+    def _stripes(self, img, stripes, samples, seed, progress, total):
+        """Stripes: the crop's repeats registered onto one period and rebuilt as a tile that repeats exactly
+        (inference.stripes); further candidates are the same tile at other phases."""
+        tile, info = stripe_tile(img, stripes)
+        h, w = img.shape[:2]
+        fraction = [float(tile.shape[1] / w), float(tile.shape[0] / h)]
+        size = output_size(*tile.shape[:2], self.min_out_px, self.max_out_px)
+        rng = np.random.default_rng(seed)
+        candidates, extras = [], []
+        for i in range(samples):
+            progress("tile", 2 + i, total)
+            shift = (0, 0) if i == 0 else (int(rng.integers(tile.shape[0])), int(rng.integers(tile.shape[1])))
+            t = np.roll(tile, shift, axis=(0, 1))
+            candidates.append(np.clip(resize_periodic(t, size), 0.0, 1.0).astype(np.float32))
+            extras.append({**info, "roll": list(shift), "tile_fraction": fraction})
+        progress("tile", total, total)
+        confidence = float(np.clip(stripes.explained * stripes.coherence, 0.0, 1.0))
+        details = {"confidence": confidence, "scores": [confidence] * samples, "method": "stripes", "lattice": None,
+                   "lattice_confidence": 0.0, "stripes": {k: v for k, v in info.items() if k != "tile_px"},
+                   "candidates": extras, "tile_fraction": fraction}
         return candidates, details
 
     @staticmethod

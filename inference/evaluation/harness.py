@@ -20,8 +20,9 @@ over x0's, 0 = as much) goes beside them, because blurring the analytic or compa
 pixel metrics (docs/experiments.md). At the tile's extent the frame is cut
 from the repeats and need not wrap, so its wrap-around blur sees that one seam too (a slight upward bias).
 PBR: each estimator gets the flat ground truth x0 (as the paper evaluates its PBR stage) and its maps are
-compared with the true albedo, normal and roughness. `flat prior` (albedo = x0, flat normal, roughness
-0.708) is the floor there.
+compared with the true albedo, normal and roughness (normals also by angular error and tilt-field
+correlation, metrics.normal_scores, which a flat map cannot win). `flat prior` (albedo = x0, flat normal,
+roughness 0.708) is the floor there; `auto` is what extraction ships (each map from its winning estimator).
 """
 
 from __future__ import annotations
@@ -90,11 +91,13 @@ class EvaluationReport:
             lines.append("| " + " | ".join(cells) + " |")
         if self.pbr:
             lines += ["", "PBR maps from the flat ground truth (MSE ↓ / SSIM ↑):", ""]
-            head = ["estimator"] + [f"{m} MSE" for m in PBR_MAPS] + [f"{m} SSIM" for m in PBR_MAPS] + ["s / sample"]
+            head = ["estimator"] + [f"{m} MSE" for m in PBR_MAPS] + [f"{m} SSIM" for m in PBR_MAPS] + \
+                   ["normal error °", "tilt corr ↑", "s / sample"]
             lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
             for s in self.pbr:
                 cells = [s.name] + [_cell(s, f"{m}_mse", 4) for m in PBR_MAPS] + \
-                        [_cell(s, f"{m}_ssim") for m in PBR_MAPS] + [_cell(s, "seconds")]
+                        [_cell(s, f"{m}_ssim") for m in PBR_MAPS] + \
+                        [_cell(s, "normal_deg", 1), _cell(s, "tilt_corr", 2), _cell(s, "seconds")]
                 lines.append("| " + " | ".join(cells) + " |")
         return "\n".join(lines)
 
@@ -172,6 +175,9 @@ def _estimate_pbr(name: str, flat: np.ndarray, options: dict):
     if name == "analytic":
         from ..pbr_analytic import estimate_pbr
         return estimate_pbr(flat)
+    if name == "auto":
+        from ..pipeline import estimate_pbr
+        return estimate_pbr(flat, ExtractOptions(**options))
     if name == "compact":
         from ..backends.compact import estimate_pbr_compact
         maps = estimate_pbr_compact(flat, ExtractOptions(backend="compact", **options))
@@ -251,6 +257,10 @@ def evaluate(data: str | Path, backends=("identity", "analytic"), pbr_estimators
                     est = _to_size(np.asarray(getattr(maps, m), np.float32), size)
                     scores.add(f"{m}_mse", metrics.mse(est, truth[m]))
                     scores.add(f"{m}_ssim", metrics.ssim(est, truth[m]))
+                    if m == "normal":
+                        n = metrics.normal_scores(est, truth[m])
+                        scores.add("normal_deg", n["normal_deg"])
+                        scores.add("tilt_corr", n["tilt_corr"])
         done += 1
         if progress:
             progress.update(done)

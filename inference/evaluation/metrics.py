@@ -9,6 +9,9 @@ names).
 
 from __future__ import annotations
 
+import math
+
+import cv2
 import numpy as np
 
 from ..tileability import align_cyclic, wrap_seam_ratio  # noqa: F401 (align_cyclic: used by the harness)
@@ -124,3 +127,50 @@ class PortillaSimoncelliDistance:
                 continue
             values.append(np.linalg.norm(stats[key] - ref) / norm)
         return float(np.mean(values)) if values else 0.0
+
+
+# ---- colour -------------------------------------------------------------------------------------------
+
+def _srgb_to_linear(c):
+    c = np.asarray(c, np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def _lab(rgb_srgb: np.ndarray) -> np.ndarray:
+    px = np.clip(np.asarray(rgb_srgb, np.float32).reshape(1, -1, 3), 0, 1)
+    return cv2.cvtColor(px, cv2.COLOR_RGB2Lab).reshape(-1, 3).astype(np.float64)
+
+
+def mean_colour_delta_e(test: np.ndarray, reference: np.ndarray, match_exposure: bool = False) -> float:
+    """CIE76 ΔE between the mean colours (means taken in linear light); match_exposure first scales the test's
+    linear colour so its mean luminance equals the reference's (one exposure, no white balance)."""
+    lum = np.array([0.2126, 0.7152, 0.0722])
+    t = _srgb_to_linear(test[:, :, :3]).reshape(-1, 3).mean(axis=0)
+    r = _srgb_to_linear(reference[:, :, :3]).reshape(-1, 3).mean(axis=0)
+    if match_exposure and t @ lum > 1e-6:
+        t = t * (r @ lum) / (t @ lum)
+    enc = lambda c: np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(np.clip(c, 0, None), 1 / 2.4) - 0.055)
+    a, b = _lab(np.clip(enc(t), 0, 1)[None, None]), _lab(np.clip(enc(r), 0, 1)[None, None])
+    return float(np.linalg.norm(a - b))
+
+
+# ---- normals ------------------------------------------------------------------------------------------
+
+def _decode_normal(n: np.ndarray) -> np.ndarray:
+    v = np.asarray(n, np.float64)[:, :, :3] * 2.0 - 1.0
+    return v / np.maximum(np.linalg.norm(v, axis=2, keepdims=True), 1e-9)
+
+
+def normal_scores(estimate: np.ndarray, truth: np.ndarray) -> dict:
+    """Mean angular error (degrees), tilt-field correlation and RMS-tilt ratio of two encoded normal maps.
+
+    The tilt field is (nx, ny) per pixel, mean removed; its correlation is sum(e·t) / sqrt(sum|e|² sum|t|²),
+    1 for the same relief, 0 for a flat map or unrelated relief."""
+    e, t = _decode_normal(estimate), _decode_normal(truth)
+    angle = np.degrees(np.arccos(np.clip((e * t).sum(axis=2), -1.0, 1.0)))
+    te = e[:, :, :2] - e[:, :, :2].reshape(-1, 2).mean(axis=0)
+    tt = t[:, :, :2] - t[:, :, :2].reshape(-1, 2).mean(axis=0)
+    ne, nt = float((te ** 2).sum()), float((tt ** 2).sum())
+    corr = float((te * tt).sum() / math.sqrt(ne * nt)) if ne > 1e-12 and nt > 1e-12 else 0.0
+    rms_ratio = math.sqrt(ne / nt) if nt > 1e-12 else float("nan")
+    return {"normal_deg": float(angle.mean()), "tilt_corr": corr, "tilt_rms_ratio": rms_ratio}

@@ -1,0 +1,127 @@
+"""Stripes and irregular prints in the analytic backend: a striped crop (any angle, bent by folds) becomes a tile
+of its own stripes that repeats exactly; fine ribs whose phase drifts are registered; plaids, checks and prints
+are not taken for stripes; an irregular print keeps its content instead of being quilted."""
+
+import math
+
+import numpy as np
+import pytest
+
+from common.image_io import linear_to_srgb, srgb_to_linear
+from inference.backends.analytic import AnalyticBackend
+from inference.delighting import delight
+from inference.evaluation import metrics
+from inference.evaluation.photo_cases import best_phase, tile_frame
+from inference.quilting import make_tileable
+from inference.stripes import find_stripes, stripe_tile
+from inference.tileability import wrap_seam_ratio
+
+GREEN, DARK, CREAM = np.float32([0.35, 0.6, 0.45]), np.float32([0.12, 0.2, 0.16]), np.float32([0.85, 0.8, 0.7])
+
+
+def stripe_profile(t):
+    """One period: a wide dark stripe and a thin cream one on green (t in cycles)."""
+    t = t % 1.0
+    out = np.broadcast_to(GREEN, t.shape + (3,)).copy()
+    out[(t > 0.1) & (t < 0.35)] = DARK
+    out[(t > 0.6) & (t < 0.68)] = CREAM
+    return out
+
+
+def striped_crop(size=256, period=41.0, angle_deg=30.0, fold_px=3.0, shading=0.35, seed=0):
+    """Stripes whose normal points angle_deg from +x, displaced along the normal by a smooth fold field,
+    under smooth shading, with thread noise."""
+    ys, xs = np.mgrid[0:size, 0:size].astype(np.float64) + 0.5
+    a = math.radians(angle_deg)
+    fold = fold_px * np.sin(2 * np.pi * xs / 190.0 + 0.4) * np.cos(2 * np.pi * ys / 230.0)
+    s = (xs * math.cos(a) + ys * math.sin(a) + fold) / period
+    rgb = stripe_profile(s)
+    shade = 1.0 - shading * (xs / size) + 0.2 * shading * np.sin(ys / 40.0)
+    lin = srgb_to_linear(rgb) * shade[:, :, None]
+    noisy = linear_to_srgb(lin) + np.random.default_rng(seed).normal(0, 0.02, rgb.shape)
+    return np.clip(noisy, 0, 1).astype(np.float32)
+
+
+def ideal_score(tile, period, angle_deg, size=256):
+    """SSIM of the tile shown over a frame against the ideal straight stripes, at the best phase."""
+    ys, xs = np.mgrid[0:size, 0:size].astype(np.float64) + 0.5
+    a = math.radians(angle_deg)
+    ideal = stripe_profile((xs * math.cos(a) + ys * math.sin(a)) / period).astype(np.float32)
+    period_px = (tile.shape[1], tile.shape[0])
+    first = tile_frame(tile, period_px, size)
+    shown = tile_frame(tile, period_px, size, offset=best_phase(first, ideal))
+    # The delit tile keeps the crop's mean colour; compare the pattern, not the exposure.
+    shown = shown * (ideal.mean((0, 1)) / np.maximum(shown.mean((0, 1)), 1e-6))
+    return metrics.ssim(np.clip(shown, 0, 1), ideal)
+
+
+@pytest.mark.parametrize("angle", [0.0, 30.0, 90.0, 135.0])
+def test_stripes_are_found_at_any_angle_and_rebuilt_to_repeat_exactly(angle):
+    crop = striped_crop(angle_deg=angle)
+    found = find_stripes(delight(crop))
+    assert found is not None
+    assert abs(found.period_px - 41.0) / 41.0 < 0.02, found.period_px
+    assert min(abs(found.angle_deg - angle % 180), 180 - abs(found.angle_deg - angle % 180)) < 1.5
+    candidates, details = AnalyticBackend().flatten(crop, samples=2)
+    assert details["method"] == "stripes"
+    for tile in candidates:
+        assert wrap_seam_ratio(tile) <= 1.10
+    # the rebuilt tile is the straight stripes; quilting the same delit crop breaks them (why stripes exist)
+    fx, fy = details["tile_fraction"]
+    tile = np.asarray(candidates[0])
+    from inference.lattice import resize_periodic
+    native = resize_periodic(tile, (round(fy * crop.shape[0]), round(fx * crop.shape[1])))
+    quilted, _ = make_tileable(delight(crop), seed=0)
+    ours, theirs = ideal_score(native, 41.0, angle), ideal_score(quilted, 41.0, angle)
+    assert ours > 0.7 and ours > theirs + 0.25, (ours, theirs)
+
+
+def test_fine_ribs_whose_phase_drifts_are_registered():
+    """Corduroy-like ribs, 5 px apart, shifted by folds by several periods over the crop: no straight profile
+    fits, the locally registered one does, and the tile shows ribs of the right spacing."""
+    size, period = 256, 5.0
+    ys, xs = np.mgrid[0:size, 0:size].astype(np.float64) + 0.5
+    drift = 9.0 * np.sin(2 * np.pi * xs / 300.0) + 6.0 * np.sin(2 * np.pi * ys / 170.0 + 1.0)
+    grey = 0.5 + 0.25 * np.cos(2 * np.pi * (ys + drift) / period)
+    crop = np.repeat(grey[:, :, None], 3, axis=2).astype(np.float32)
+    found = find_stripes(crop)
+    assert found is not None and found.lag is not None
+    assert abs(found.period_px - period) / period < 0.06       # the drift also stretches the ribs ~4% on average
+    tile, info = stripe_tile(crop, found)
+    assert info["registered"]
+    h, w = tile.shape[:2]            # it repeats exactly: the same profile rendered twice as large is 2x2 tiles
+    twice, _ = stripe_tile(crop, found, size=(2 * w, 2 * h))
+    np.testing.assert_allclose(twice, np.tile(tile, (2, 2, 1)), atol=1e-4)
+    column = tile[:, 0, 0] - tile[:, 0, 0].mean()
+    spectrum = np.abs(np.fft.rfft(column))
+    peak = int(np.argmax(spectrum[1:])) + 1
+    assert abs(tile.shape[0] / peak - period) / period < 0.08
+    assert float(tile.std()) > 0.1                    # the ribs keep their contrast after registration
+
+
+@pytest.mark.parametrize("family", ["plaid", "gingham", "animal", "tweed"])
+def test_two_dimensional_patterns_are_not_stripes(family):
+    from inference.synth.textiles import generate_textile
+    texture = np.asarray(generate_textile(family, 3, 256).albedo, np.float32)[:, :, :3]
+    assert find_stripes(delight(texture)) is None
+
+
+def test_plain_noise_is_not_stripes():
+    noise = np.random.default_rng(1).random((200, 200, 3)).astype(np.float32)
+    assert find_stripes(noise) is None
+    assert find_stripes(np.full((64, 64, 3), 0.5, np.float32)) is None
+
+
+def test_an_irregular_print_keeps_its_content():
+    """A crop of about one repeat of an irregular print: the first candidate is the whole crop made tileable
+    (its periodic component), which stays far closer to the crop than quilting's rearrangement, and tiles."""
+    from inference.synth.textiles import generate_textile
+    texture = np.asarray(generate_textile("animal", 7, 256).albedo, np.float32)[:, :, :3]
+    candidates, details = AnalyticBackend().flatten(texture, samples=2)
+    assert details["method"] == "periodic" and details["candidates"][1].get("method") != "periodic"
+    assert details["tile_fraction"] == pytest.approx([1.0, 1.0])
+    from inference.lattice import resize_periodic
+    first = resize_periodic(candidates[0], texture.shape[:2])
+    quilted = resize_periodic(candidates[1], texture.shape[:2])
+    assert wrap_seam_ratio(candidates[0]) <= 1.10
+    assert metrics.ssim(first, texture) > 0.8 > metrics.ssim(metrics.align_cyclic(quilted, texture), texture)
