@@ -33,6 +33,9 @@ def add_parser(sub) -> None:
                    help="show each texture at the extent its tile covers in the crop (as the garment shows it) "
                         "instead of resized to the pair size")
     p.add_argument("--json", help="also write the scores to this JSON file")
+    p.add_argument("--garments", help="photo sets: a folder holding each case's garment as <name>.obj (or .glb, "
+                                      ".gltf, .ply) at any depth, for the tile size from the garment in hand "
+                                      "(e.g. assets/synth_data/garments for the Cycles dev set)")
     p.add_argument("--materials", help="photo sets: comma list of the materials to score (default: all)")
     p.add_argument("--sheet", help="photo sets: also write a contact sheet PNG (crop | output 2x2 | truth at "
                                    "extent | output at extent | albedo | normal | roughness), last method")
@@ -54,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
     if is_photo_set(args.data):
         from inference.evaluation.photo_cases import evaluate_photo_set
         report = evaluate_photo_set(args.data, backends, pbr, options=options, limit=args.limit,
+                                    garments=_garment_profiles(args.garments, args.data) if args.garments else None,
                                     with_ps=not args.no_ps, sheet=args.sheet,
                                     materials=[m for m in (args.materials or "").split(",") if m] or None)
     else:
@@ -63,3 +67,26 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         write_text_atomic(args.json, json.dumps(report.to_dict(), indent=1))
     return 0
+
+
+def _garment_profiles(folder: str, data: str) -> dict:
+    """name -> silhouette profile for every garment the photo set's cases name and the folder holds."""
+    from pathlib import Path
+
+    from inference.evaluation.photo_cases import read_cases
+    from inference.garment_profile import garment_profile
+    from renderer.garment import SUPPORTED_SUFFIXES, load_garment
+    root = Path(folder)
+    if not root.is_dir():
+        raise ValueError(f"--garments {folder}: no such folder")
+    names = {str(c.record.get("garment", "")) for c in read_cases(data)} - {""}
+    files = {p.stem: p for p in sorted(root.rglob("*")) if p.suffix.lower() in SUPPORTED_SUFFIXES}
+    missing = sorted(n for n in names if n not in files)
+    if missing:
+        raise ValueError(f"--garments {folder}: no file for {', '.join(missing)}")
+    profiles = {}
+    for name in sorted(names):
+        garment = load_garment(files[name])
+        profiles[name] = garment_profile(garment.positions, garment.faces)
+    return profiles
+

@@ -31,6 +31,9 @@ def add_parser(sub) -> None:
                         "weights are installed (each map from the estimator that wins it on the dev set)")
     p.add_argument("--garment-width-cm", type=number(1, 1000),
                    help="the garment's width at the captured rows, for the tile size (default: an adult top)")
+    p.add_argument("--garment", type=path,
+                   help="the 3D garment in the photo (.obj, .glb, ...): the tile size then comes from matching its "
+                        "silhouette to the photo's, with no width assumed")
     p.add_argument("--no-scale", action="store_true", help="skip the tile-size estimate (no segmentation)")
     p.add_argument("--bits", type=int, choices=(8, 16), default=8)
     p.add_argument("-o", "--out", type=path, required=True,
@@ -55,8 +58,14 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(f"\r{stage}: {done}/{total}   ")
             sys.stderr.flush()
 
+    profile = None
+    if args.garment and not args.no_scale:
+        from inference.garment_profile import garment_profile
+        from renderer.garment import load_garment
+        garment = load_garment(args.garment)
+        profile = garment_profile(garment.positions, garment.faces)
     result = extract(args.photo, region, options, progress=progress, garment_width_cm=args.garment_width_cm,
-                     estimate_scale=not args.no_scale)
+                     estimate_scale=not args.no_scale, garment_profile=profile)
     meta = extraction_meta(result, options, str(args.photo), region)
     files = write_extraction(args.out, result, meta, bits=args.bits)
     if sys.stderr.isatty():
@@ -65,5 +74,7 @@ def run(args: argparse.Namespace) -> int:
     size = f"; tile {scale.width_cm:.3g} x {scale.height_cm:.3g} cm (±{scale.sigma_cm:.2g})" if scale else ""
     if result.info.get("tile_scale_skipped"):
         size = f"; no tile size: {result.info['tile_scale_skipped']}"
+    if isinstance(result.info.get("garment_fit"), str):
+        size += f"; {result.info['garment_fit']}"
     print(f"{len(files)} files in {args.out} ({options.backend}, confidence {result.confidence:.2f}{size})")
     return 0

@@ -15,6 +15,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from inference.extraction import ExtractionError, ExtractOptions
+from inference.garment_profile import garment_profile
 from inference.region import Region
 from renderer.assets import ASSETS_DIR, DEFAULT_GARMENT, DEFAULT_MATERIAL, DEFAULT_TILE_CM, bundled_environments
 from renderer.environment import load_environment
@@ -147,6 +148,7 @@ class FabricApp:
         default.name = "Fabric048 (bundled)"
         self.looks = SceneLooks(default)
         self.garment: Optional[Garment] = None
+        self.garment_profile = None          # its silhouette profile, for the tile size (inference.garment_profile)
         self.render_count = 0
         self.saved_listeners: list = []               # called after a save or an open (the autosaver resets)
         self._apply_scale_when_ready = ""   # the sample's capture: its tile size goes on the panels when done
@@ -347,12 +349,14 @@ class FabricApp:
         self._run_counter = run + 1
         self.doc.next_run = run + 1
         photo, mask, width_cm = self.photo, self.mask, (self.doc.garment_width_cm or None)
+        # The garment in hand gives the tile size, unless the user typed the garment's width.
+        profile = self.garment_profile if width_cm is None else None
         c.status, c.message = "queued", ""
 
         def work(progress, cancel):
             from inference.pipeline import extract
             result = extract(photo, region, options, progress=progress, cancel=cancel, garment_mask=mask,
-                             garment_width_cm=width_cm)
+                             garment_width_cm=width_cm, garment_profile=profile)
             return result
 
         self.worker.submit(Job("extract", f"{c.name}: {options.backend}", work,
@@ -504,6 +508,10 @@ class FabricApp:
             self.say(f"Could not open the garment: {exc}", "error")
             return False
         self.garment = garment
+        try:
+            self.garment_profile = garment_profile(garment.positions, garment.faces)
+        except ValueError:
+            self.garment_profile = None          # a flat or degenerate mesh: the width prior is used
         for p in garment.panels:
             if p.name not in self.doc.panels:
                 self.doc.panels[p.name] = PanelState(tiling=self._default_tiling())

@@ -86,7 +86,9 @@ def load_photo(photo) -> np.ndarray:
 def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *,
             progress: ProgressFn = no_progress, cancel: Optional[CancelToken] = None,
             garment_mask: Optional[np.ndarray] = None, garment_width_cm: Optional[float] = None,
-            estimate_scale: bool = True) -> Extraction:
+            estimate_scale: bool = True, garment_profile=None) -> Extraction:
+    """garment_profile: the 3D garment's silhouette profile (inference.garment_profile), when the garment is
+    known: the tile size then comes from matching it to the photo's silhouette instead of a width prior."""
     cancel = cancel or CancelToken()
     timings: dict[str, float] = {}
     t = time.perf_counter()
@@ -142,7 +144,8 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
         progress("scale", 0, 1)
         skipped = _why_no_tile_scale(image)
         if skipped is None:
-            result.tile_scale = suggest_tile_scale(image, region, details, garment_mask, garment_width_cm)
+            result.tile_scale = suggest_tile_scale(image, region, details, garment_mask, garment_width_cm,
+                                                   garment_profile, result.info)
             skipped = _implausible(result.tile_scale)
         if skipped is not None:
             result.tile_scale = None
@@ -216,11 +219,24 @@ def _implausible(scale: TileScale):
 
 
 def suggest_tile_scale(image: np.ndarray, region: Region, details: dict, garment_mask=None,
-                       garment_width_cm=None) -> TileScale:
-    """Tile size in cm for the chosen candidate: silhouette method, the candidate's extent as a fraction
-    of the crop from the backend (a lattice cut can be one period of a bigger crop)."""
+                       garment_width_cm=None, garment_profile=None, info: Optional[dict] = None) -> TileScale:
+    """Tile size in cm for the chosen candidate, the candidate's extent as a fraction of the crop from the
+    backend (a lattice cut can be one period of a bigger crop): from the garment in hand when its profile
+    is given and matches the photo's silhouette, else the silhouette with a garment width (given or the
+    default). info gets a note when a given garment does not match."""
     from .segmentation import garment_mask as segment
-    from .tile_scale import estimate_tile_scale
+    from .tile_scale import estimate_tile_scale, garment_tile_scale
     mask = garment_mask if garment_mask is not None else segment(image, seed_box=None)
     fraction = details.get("tile_fraction", (1.0, 1.0))
+    if garment_profile is not None:
+        from .garment_profile import fit_profile
+        fit = fit_profile(mask, garment_profile)
+        if fit is not None:
+            if info is not None:
+                info["garment_fit"] = {"px_per_cm": round(fit.px_per_cm, 3), "yaw_deg": fit.yaw_deg,
+                                       "cost": round(fit.cost, 3)}
+            return garment_tile_scale(fit, garment_profile, region, tile_fraction=fraction)
+        if info is not None:
+            info["garment_fit"] = ("the photo's silhouette does not match the garment's (too little of it shows "
+                                   "whole, or another shape); the tile size assumes a garment width instead")
     return estimate_tile_scale(mask, region, garment_width_cm=garment_width_cm, tile_fraction=fraction)

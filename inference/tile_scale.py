@@ -34,6 +34,9 @@ Uncertainty (one sigma, relative, combined in quadrature; sigma_cm = relative * 
   (independent of the garment width in cm); the view term then drops to VIEW_CORRECTED_REL_SIGMA.
 * truncation: when the silhouette reaches the left/right photo edge in most of the region's rows the width
   is only a lower bound (tile size an upper bound): method 'silhouette_truncated' adds TRUNCATED_REL_SIGMA.
+* the garment in hand (garment_tile_scale): when its 3D model is known, its silhouette profile is matched to
+  the photo's (inference.garment_profile) and gives pixels per cm directly, method 'garment'; no width is
+  assumed.
 * no garment pixels in the region's rows: method 'default' assumes the garment spans the photo's width
   (a framed product shot) with FALLBACK_REL_SIGMA.
 """
@@ -125,6 +128,28 @@ def silhouette_heights(mask: np.ndarray, region: Region) -> np.ndarray:
         last = h - 1 - np.argmax(sub[::-1], axis=0)
         out[has] = (last - first + 1)[has]
     return out
+
+
+def garment_tile_scale(fit, profile, region: Region, tile_fraction=(1.0, 1.0),
+                       focal_px: Optional[float] = None) -> TileScale:
+    """Tile size from the garment in hand: pixels per cm from its silhouette profile matched to the photo's
+    (inference.garment_profile.fit_profile); method 'garment'. The uncertainty is the fit's mean relative width
+    error with the view term (the fabric under the region is nearer the camera than the silhouette's edges)."""
+    fx, fy = _check_fraction(tile_fraction)
+    depth = 1.0
+    view_rel = VIEW_REL_SIGMA
+    rows = region.rows()
+    centre = float(np.median(rows)) if len(rows) else fit.top_row
+    k = profile.yaws_deg.index(int(round(fit.yaw_deg))) if int(round(fit.yaw_deg)) in profile.yaws_deg else 0
+    width_cm = float(profile.width_at(k, fit.depth_cm(np.array([centre])))[0])
+    if focal_px is not None and width_cm > 0:
+        focal_px = _check_positive(focal_px, "focal length in pixels")
+        depth = max(0.5, 1.0 - FRONT_DEPTH_FRACTION * width_cm * fit.px_per_cm / focal_px)
+        view_rel = VIEW_CORRECTED_REL_SIGMA
+    rel = math.hypot(fit.cost, view_rel)
+    tile_w = region.width_px * fx / fit.px_per_cm * depth
+    tile_h = region.height_px * fy / fit.px_per_cm * depth
+    return TileScale(float(tile_w), float(tile_h), float(rel * max(tile_w, tile_h)), "garment", width_cm)
 
 
 def estimate_tile_scale(mask: np.ndarray, region: Region, garment_width_cm: Optional[float] = None,

@@ -370,3 +370,93 @@ def test_tile_size_on_the_close_up(photos):
     # the suit runs off the photo at the crop's rows: the silhouette is only a lower bound, and says so
     assert ts.method == "silhouette_truncated"
     assert ts.sigma_cm > 0.45 * ts.width_cm
+
+
+# ---- the garment in hand (inference.garment_profile) --------------------------------------------------
+
+def _tee_like_mesh():
+    """A flat-ish tee: a torso box 50 cm wide and 70 cm tall with two sleeves 20 cm long reaching out from
+    its top 18 cm, as triangles (metres, Y up, facing +Z)."""
+    import trimesh
+    parts = [trimesh.creation.box((0.50, 0.70, 0.20)),
+             trimesh.creation.box((0.20, 0.18, 0.12)).apply_translation((0.35, 0.26, 0)),
+             trimesh.creation.box((0.20, 0.18, 0.12)).apply_translation((-0.35, 0.26, 0))]
+    parts = [p.subdivide().subdivide() for p in parts]
+    mesh = trimesh.util.concatenate(parts)
+    return np.asarray(mesh.vertices, np.float32), np.asarray(mesh.faces, np.int64)
+
+
+def _silhouette(positions, faces, px_per_cm, yaw_deg, top_row, size=(900, 700)):
+    """The mesh's orthographic silhouette: turned yaw_deg about Y, px_per_cm, its top at top_row, centred."""
+    a = np.radians(yaw_deg)
+    p = np.asarray(positions, np.float64) * 100
+    x = p[:, 0] * np.cos(a) + p[:, 2] * np.sin(a)
+    u = size[1] / 2 + x * px_per_cm
+    v = top_row + (p[:, 1].max() - p[:, 1]) * px_per_cm
+    mask = np.zeros(size, np.uint8)
+    pts = np.stack([u, v], -1)[faces].round().astype(np.int32)
+    cv2.fillPoly(mask, list(pts), 1)
+    return mask.astype(bool)
+
+
+@pytest.mark.parametrize("yaw, top, tolerance", [(0, 60, 0.02), (30, 60, 0.02), (-20, -100, 0.05)])
+def test_the_garments_own_profile_gives_pixels_per_cm(yaw, top, tolerance):
+    """The silhouette of the mesh itself, at a known scale and turn, is matched back to within 2 %; where the
+    photo cuts off its upper part (top=-100: the sleeves half show) scale and turn partly trade off, 5 %;
+    another shape does not match."""
+    from inference.garment_profile import fit_profile, garment_profile
+    positions, faces = _tee_like_mesh()
+    profile = garment_profile(positions, faces)
+    assert profile.height_cm == pytest.approx(70.0, abs=0.5)
+    assert profile.widths_cm[profile.yaws_deg.index(0)].max() == pytest.approx(90.0, abs=1.0)   # sleeve to sleeve
+    mask = _silhouette(positions, faces, 9.0, yaw, top)
+    fit = fit_profile(mask, profile)
+    assert fit is not None and abs(fit.px_per_cm / 9.0 - 1) < tolerance, fit
+    assert abs(fit.top_row - top) < 0.03 * 70 * 9.0
+    disc = np.zeros((900, 700), np.uint8)
+    cv2.circle(disc, (350, 450), 300, 1, -1)
+    assert fit_profile(disc.astype(bool), profile) is None
+
+
+def test_garment_tile_scale_and_a_mismatch_falls_back():
+    """With a profile the tile size is region px / (pixels per cm) x its fraction, method 'garment'; when the
+    photo does not show this garment the width prior is used and the result says why."""
+    from inference.garment_profile import garment_profile
+    from inference.pipeline import suggest_tile_scale
+    positions, faces = _tee_like_mesh()
+    profile = garment_profile(positions, faces)
+    mask = _silhouette(positions, faces, 9.0, 0, 60)
+    region = parse_box("300,300,90,90")
+    info = {}
+    scale = suggest_tile_scale(np.zeros((900, 700, 3), np.float32), region, {"tile_fraction": (0.5, 1.0)},
+                               mask, garment_profile=profile, info=info)
+    assert scale.method == "garment" and info["garment_fit"]["cost"] < 0.05
+    assert scale.width_cm == pytest.approx(90 * 0.5 / 9.0, rel=0.03)
+    assert scale.height_cm == pytest.approx(90 / 9.0, rel=0.03)
+    assert scale.garment_width_cm == pytest.approx(50.0, abs=1.5)       # torso width at the region's rows
+    disc = np.zeros((900, 700), np.uint8)
+    cv2.circle(disc, (350, 450), 300, 1, -1)
+    info = {}
+    fallback = suggest_tile_scale(np.zeros((900, 700, 3), np.float32), region, {}, disc.astype(bool),
+                                  garment_profile=profile, info=info)
+    assert fallback.method != "garment" and "does not match" in info["garment_fit"]
+
+
+def test_the_apps_default_sample_is_measured_with_its_garment(tmp_path):
+    """The app's default photo and garment (the check tee, seen 32 degrees from the front): the tile size from
+    the garment in hand is within 10 % of the truth, where the 40 cm width prior is 51 % off; the CLI takes the
+    garment with --garment and records it."""
+    import subprocess
+    import sys
+    meta = json.loads((PHOTOS / "sample_tee_check.json").read_text())
+    x, y, w, h = meta["crop_box_xywh"]
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "app.cli", "extract", str(PHOTOS / "sample_tee_check.png"),
+                        "--box", f"{x},{y},{w},{h}", "--garment", str(TEE_MESH), "--samples", "1", "-o", str(out)],
+                       capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    info = json.loads((out / "meta.json").read_text())
+    fraction = info["info"]["tile_fraction"][0]
+    truth = w * fraction * meta["tile_cm"] / meta["crop_tile_px_at_centre"]
+    assert info["tile_size_cm"]["method"] == "garment"
+    assert abs(info["tile_size_cm"]["width"] / truth - 1) < 0.10, (info["tile_size_cm"], truth)

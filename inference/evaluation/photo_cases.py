@@ -190,7 +190,8 @@ class PhotoSetReport:
 
     def to_dict(self) -> dict:
         def table(d):
-            return {m: {mat: {k: {"mean": s.mean(k), "std": s.std(k), "median": _median(s, k), "n": len(v)}
+            return {m: {mat: {k: {"mean": s.mean(k), "std": s.std(k), "median": _median(s, k),
+                                  "median_abs": float(np.median(np.abs(v))), "n": len(v)}
                               for k, v in s.values.items()} for mat, s in per.items()} for m, per in d.items()}
         return {"data": self.data, "cases": self.cases, "garment_known": self.garment_known,
                 "flatten": table(self.scores), "pbr": table(self.pbr)}
@@ -225,7 +226,7 @@ def _read_grey(path: Path) -> np.ndarray:
     return (a[:, :, 0] if a.ndim == 3 else a).astype(np.float32)
 
 
-def _run_method(name: str, case: PhotoCase, photo: np.ndarray, options: ExtractOptions, garment_width):
+def _run_method(name: str, case: PhotoCase, photo: np.ndarray, options: ExtractOptions, garments):
     """(tile, tile_fraction, tile width in cm or None) of one method on one case."""
     from ..pipeline import extract
     from ..region import Region, rectify
@@ -234,8 +235,8 @@ def _run_method(name: str, case: PhotoCase, photo: np.ndarray, options: ExtractO
         crop = rectify(photo, region, max_side=options.max_crop_px)
         tile, fraction = _flatten_with_extent(name, crop, "texture", {})
         return tile, fraction, None
-    result = extract(photo, region, replace(options, backend=name, pbr=False),
-                     garment_width_cm=garment_width(case, photo, region) if garment_width else None)
+    profile = garments.get(str(case.record.get("garment", ""))) if garments else None
+    result = extract(photo, region, replace(options, backend=name, pbr=False), garment_profile=profile)
     fraction = tuple(result.info.get("tile_fraction") or (1.0, 1.0))
     width = result.tile_scale.width_cm if result.tile_scale is not None else None
     return result.texture, fraction, width
@@ -244,10 +245,10 @@ def _run_method(name: str, case: PhotoCase, photo: np.ndarray, options: ExtractO
 def evaluate_photo_set(data, methods=("identity", "analytic"), pbr_estimators=("flat prior", "analytic"),
                        options: Optional[dict] = None, limit: Optional[int] = None, with_ps: bool = True,
                        sheet: Optional[str] = None, show_progress: bool = True,
-                       garment_width=None, materials=None) -> PhotoSetReport:
-    """Score methods on every case (see the module docstring). garment_width: optional callable
-    (case, photo, region) -> the garment's width in cm at the box's rows (None: the default prior);
-    materials: only the cases of these materials."""
+                       garments: Optional[dict] = None, materials=None) -> PhotoSetReport:
+    """Score methods on every case (see the module docstring). garments: garment name (a case's "garment")
+    -> its silhouette profile (inference.garment_profile), so the tile size comes from the garment in hand;
+    without it the default width prior is used. materials: only the cases of these materials."""
     from ..pipeline import load_photo
     from ..synth.shards import ProgressLine
     cases = [c for c in read_cases(data) if not materials or c.material in materials]
@@ -255,7 +256,7 @@ def evaluate_photo_set(data, methods=("identity", "analytic"), pbr_estimators=("
     if not cases:
         raise ValueError(f"{data}: no cases of the materials {', '.join(materials or [])}")
     options = ExtractOptions(**(options or {}))
-    report = PhotoSetReport(str(data), len(cases), list(methods), garment_known=garment_width is not None)
+    report = PhotoSetReport(str(data), len(cases), list(methods), garment_known=bool(garments))
     report.scores = {m: {} for m in methods}
     ps = metrics.PortillaSimoncelliDistance() if with_ps else None
     progress = ProgressLine("eval", len(cases)) if show_progress else None
@@ -275,7 +276,7 @@ def evaluate_photo_set(data, methods=("identity", "analytic"), pbr_estimators=("
         for name in methods:
             t = time.perf_counter()
             try:
-                tile, fraction, width_cm = _run_method(name, case, photo, options, garment_width)
+                tile, fraction, width_cm = _run_method(name, case, photo, options, garments)
             except ExtractionError as exc:
                 raise ExtractionError(f"case {case.id}, {name}: {exc}") from exc
             seconds = time.perf_counter() - t
