@@ -368,6 +368,9 @@ class FabricApp:
         if result is None or not 0 <= index < len(result.candidates):
             return
         c.chosen = int(index)
+        sizes = result.info.get("candidate_tile_cm")
+        if isinstance(sizes, list) and index < len(sizes) and c.scale_cm:
+            c.scale_cm = [float(v) for v in sizes[index]]     # each sample covers its own extent of the crop
         self.commit(f"Pick sample {index + 1} of {c.name}")
         if result.kind == "texture" and result.pbr_for(index) is None:
             self._queue_pbr(c, result, index)
@@ -455,7 +458,8 @@ class FabricApp:
     def _run_result(ex, key: dict) -> RunResult:
         kind = key["options"].kind
         result = RunResult(kind=kind, candidates=ex.candidates, crop=ex.crop,
-                           info={"timings": ex.timings, "confidence": ex.confidence, "backend": key["options"].backend})
+                           info={"timings": ex.timings, "confidence": ex.confidence, "backend": key["options"].backend,
+                                 "candidate_tile_cm": ex.info.get("candidate_tile_cm")})
         if kind == "texture" and ex.pbr is not None:
             result.pbr[ex.chosen] = ex.pbr
         if kind == "print":

@@ -150,6 +150,9 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
         if skipped is not None:
             result.tile_scale = None
             result.info["tile_scale_skipped"] = skipped
+        else:
+            result.info["candidate_tile_cm"] = candidate_tile_sizes(result.tile_scale, details,
+                                                                    len(result.candidates))
         timings["scale"] = time.perf_counter() - t
     result.timings = timings
     progress("done", 1, 1)
@@ -216,6 +219,21 @@ def _implausible(scale: TileScale):
         return (f"the silhouette gives a {scale.width_cm:.3g} x {scale.height_cm:.3g} cm tile, outside "
                 f"{lo:g}-{hi:g} cm; set the tile size by hand")
     return None
+
+
+def candidate_tile_sizes(scale: TileScale, details: dict, count: int) -> list:
+    """[width, height, sigma] in cm for each candidate: the candidates of one crop share its pixels per cm,
+    and each covers its own extent of the crop (details["candidates"][i]["tile_fraction"]), so picking
+    another sample changes the tile's size with it."""
+    base = details.get("tile_fraction") or (1.0, 1.0)
+    extras = details.get("candidates") or []
+    sizes = []
+    for i in range(count):
+        f = (extras[i].get("tile_fraction") if i < len(extras) and isinstance(extras[i], dict) else None) or base
+        kx, ky = float(f[0]) / float(base[0]), float(f[1]) / float(base[1])
+        sizes.append([round(scale.width_cm * kx, 3), round(scale.height_cm * ky, 3),
+                      round(scale.sigma_cm * max(kx, ky), 3)])
+    return sizes
 
 
 def suggest_tile_scale(image: np.ndarray, region: Region, details: dict, garment_mask=None,

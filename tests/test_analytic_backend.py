@@ -296,7 +296,10 @@ def test_backend_lattice_path_on_a_tiled_material():
     img = tiled_material("Fabric048", 160, 2, 300)
     candidates, details = _flatten(img)
     assert details["method"] == "lattice"
-    for c, info in zip(candidates, details["candidates"]):
+    # the last of three samples is the whole crop made tileable (the crop may hold a bigger repeat)
+    assert details["candidates"][-1]["method"] == "periodic" and details["candidates"][-1]["tile_fraction"] == [1, 1]
+    assert details["scores"][-1] < details["scores"][0]
+    for c, info in zip(candidates[:-1], details["candidates"][:-1]):
         assert info["cut_ratio"] < 1.2               # the repeats agree where the wrap seam was cut
         assert min(c.shape[:2]) >= 128
         k1, k2 = info["periods"]                      # whole 20 px grid cells out of the 300 px crop
@@ -305,7 +308,7 @@ def test_backend_lattice_path_on_a_tiled_material():
     # Printed only: on this grid (flat white cells, thin grey lines) a border along a grid line reads 1.5-2.5
     # and one through the white 0.2-0.4, whatever the tile's quality.
     print(f"backend lattice Fabric048 grid: wrap seams {[round(wrap_seam_ratio(c), 3) for c in candidates]}, "
-          f"cut ratios {[round(i['cut_ratio'], 2) for i in details['candidates']]}")
+          f"cut ratios {[round(i['cut_ratio'], 2) for i in details['candidates'][:-1]]}")
 
 
 def test_backend_without_a_lattice_tiles():
@@ -434,6 +437,7 @@ def test_backend_print_isolates_the_print_on_black(print_rgb, fabric_rgb):
     candidates, details = _flatten(img, kind="print")
     assert details["method"] == "print" and details["confidence"] > 0.5
     for g in candidates:
+        # (the second candidate would also take in large enclosed parts; the letters' counters are small)
         visible = alpha_and_colour(g, "released")[0] > 0.5
         iou = (visible & mask).sum() / (visible | mask).sum()
         assert iou > 0.85, iou
@@ -444,7 +448,7 @@ def test_backend_print_isolates_the_print_on_black(print_rgb, fabric_rgb):
         assert inside.sum() > 0.8 * mask.sum()
         colour = rgba[:, :, :3][inside].mean(axis=0)
         assert np.abs(colour - np.array(print_rgb) * 0.9).max() < 0.12   # about the print's own colour
-    assert not np.array_equal(candidates[0], candidates[1])
+    assert not np.array_equal(candidates[0], candidates[2])
 
 
 def test_backend_print_without_a_print_is_empty():

@@ -93,6 +93,17 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
     result = app.store.get(c.run)
     assert len(result.candidates) == 3 and result.pbr_for(c.chosen) is not None
     assert c.scale_cm and c.scale_cm[0] > 0
+    # the loaded garment measures the tile: the third sample is the whole crop made tileable, whose true width
+    # is the box's (one 8 cm map repeat spans crop_tile_px_at_centre there); picking a sample takes its size
+    sizes = result.info["candidate_tile_cm"]
+    assert c.scale_cm[:2] == pytest.approx(sizes[0][:2])
+    crop_cm = w * meta["tile_cm"] / meta["crop_tile_px_at_centre"]
+    assert abs(sizes[2][0] / crop_cm - 1) < 0.10, (sizes, crop_cm)
+    app.choose_candidate(c.id, 2)
+    assert c.scale_cm[0] == pytest.approx(sizes[2][0])
+    app.undo()
+    assert app.doc.captures[0].scale_cm[0] == pytest.approx(sizes[0][0]) and app.doc.captures[0].chosen == 0
+    c = app.doc.captures[0]
 
     app.assign(app.panel_names, c.id)
     assert app.doc.panel("front").tiling.width_cm == pytest.approx(c.scale_cm[0])   # the new material's size

@@ -452,7 +452,7 @@ def test_the_apps_default_sample_is_measured_with_its_garment(tmp_path):
     x, y, w, h = meta["crop_box_xywh"]
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "app.cli", "extract", str(PHOTOS / "sample_tee_check.png"),
-                        "--box", f"{x},{y},{w},{h}", "--garment", str(TEE_MESH), "--samples", "1", "-o", str(out)],
+                        "--box", f"{x},{y},{w},{h}", "--garment", str(TEE_MESH), "--samples", "3", "-o", str(out)],
                        capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr
     info = json.loads((out / "meta.json").read_text())
@@ -460,3 +460,9 @@ def test_the_apps_default_sample_is_measured_with_its_garment(tmp_path):
     truth = w * fraction * meta["tile_cm"] / meta["crop_tile_px_at_centre"]
     assert info["tile_size_cm"]["method"] == "garment"
     assert abs(info["tile_size_cm"]["width"] / truth - 1) < 0.10, (info["tile_size_cm"], truth)
+    # each sample's own size: the third is the whole crop made tileable, the crop's width in cm
+    sizes = info["info"]["candidate_tile_cm"]
+    assert len(sizes) == 3 and sizes[0][0] == pytest.approx(info["tile_size_cm"]["width"], rel=1e-3)
+    crop_cm = w * meta["tile_cm"] / meta["crop_tile_px_at_centre"]
+    assert info["info"]["candidates"][2]["method"] == "periodic"
+    assert abs(sizes[2][0] / crop_cm - 1) < 0.10, (sizes, crop_cm)

@@ -6,7 +6,8 @@ axis-aligned tile (rotation/shear rectified) and cut its wrap-around seam where 
 (so drift between repeats does not show); when there is none, the delit crop's periodic component (the whole crop, its
 wrap-around seam closed by a smooth correction) as the first candidate and seam-cut quilting for the others.
 Candidates differ by seed: the lattice cut's phase (where in the crop the tile is read), or the quilting's
-window, overlap and period choice. With place_seams=True each tile is then rolled so its border falls on its
+window, overlap and period choice; with three or more, a lattice's last candidate is the whole crop made
+tileable (the crop may hold a larger repeat than the lattice found). With place_seams=True each tile is then rolled so its border falls on its
 quietest lines (the same periodic texture, a nicer preview); off by default, because it would also flatter the
 wrap-seam ratio that the evaluation compares backends with. Output tiles keep the crop's native detail,
 resized (periodically) only to stay within [128, 1024] px. details: confidence, scores (per candidate),
@@ -17,7 +18,9 @@ crop's size, which inference.tile_scale needs).
 
 Print: the print is separated from its fabric: a smooth background colour model (a quadratic fit over the
 crop's border and the pixels that look like it), the colour distance to it thresholded with Otsu, cleaned by
-morphology, soft-edged; the print is put on black encoded for the print-alpha rules of inference.print_alpha
+morphology, soft-edged; the second candidate also takes in the large parts the print encloses (a white face
+inside a cartoon on a white shirt, which has the shirt's colour), where the first shows the garment through
+them (an outlined logo, a ring); the print is put on black encoded for the print-alpha rules of inference.print_alpha
 (see encode_print): g = t + (1 - t) * colour where opaque, t * alpha on the soft edge, t = 0.1.
 """
 
@@ -37,6 +40,7 @@ from ..quilting import make_tileable, place_wrap_seam, quilting_confidence
 from ..stripes import find_stripes, stripe_tile
 from ..tileability import periodic_smooth
 
+ENCLOSED_FILL_SHARE = 0.1  # an enclosed part of a print at least this share of it is print, not a gap
 PRINT_LEVEL = 0.1        # the black level a print pixel starts from (the released rule's threshold)
 
 
@@ -99,7 +103,12 @@ class AnalyticBackend:
         cache: dict = {}
         for i in range(samples):
             progress("tile", 2 + i, total)
-            if lattice is not None:
+            if lattice is not None and i == samples - 1 and samples >= 3:
+                # The crop may hold a bigger repeat than the lattice found (one over-check of a gingham):
+                # the last sample is the whole crop made tileable.
+                tile, score, extra = self._periodic_tile(delit)
+                score = min(score, 0.5 * lattice.confidence)
+            elif lattice is not None:
                 tile, score, extra = self._lattice_tile(delit, lattice, seed, i)
             elif i == 0:
                 tile, score, extra = self._periodic_tile(delit)
@@ -249,10 +258,12 @@ class AnalyticBackend:
         rng = np.random.default_rng(seed)
         candidates, fractions, thresholds = [], [], []
         for i in range(samples):
-            factor = 1.0 if i == 0 else float(rng.uniform(0.8, 1.25))
-            soft = 0.5 if i == 0 else float(rng.uniform(0.35, 0.7))
+            # candidate 1 is candidate 0 with the large parts the print encloses made opaque (light-on-light
+            # prints); the others vary the threshold and the edge
+            factor = 1.0 if i <= 1 else float(rng.uniform(0.8, 1.25))
+            soft = 0.5 if i <= 1 else float(rng.uniform(0.35, 0.7))
             t = base_t * factor
-            alpha = _print_alpha(dist, t, soft, min_area=max(4, int(5e-4 * h * w)))
+            alpha = _print_alpha(dist, t, soft, min_area=max(4, int(5e-4 * h * w)), fill_enclosed=i == 1)
             cancel.raise_if_cancelled()
             progress("segment", 2 + i, total)
             g = encode_print(colour, alpha)
@@ -312,9 +323,13 @@ def _otsu_separability(dist: np.ndarray, t: float) -> float:
     return float(np.clip(p * (1 - p) * (m1 - m0) ** 2 / dist.var(), 0.0, 1.0))
 
 
-def _print_alpha(dist: np.ndarray, t: float, soft: float, min_area: int) -> np.ndarray:
-    """Binary mask (distance > t) opened, closed, small specks dropped, opaque; around it a soft edge: a ramp
-    over [t (1 - soft), t (1 + soft)] in the one-pixel ring outside the mask, slightly blurred (alpha <= 0.95)."""
+def _print_alpha(dist: np.ndarray, t: float, soft: float, min_area: int, fill_enclosed: bool = False) -> np.ndarray:
+    """Binary mask (distance > t) opened, closed, small specks dropped, opaque; with fill_enclosed, every large
+    part the print encloses (not connected to the crop's border) made opaque too: a white face inside a
+    cartoon's outline on a white shirt has the ground's colour, and only its being enclosed says it belongs to
+    the print (but so does the garment seen through a ring or an outlined logo, which is why it is a choice,
+    not the rule: filled by default, the synthetic print test split scores lower). Around the mask a soft edge: a ramp over [t (1 - soft), t (1 + soft)] in the one-pixel ring outside
+    it, slightly blurred (alpha <= 0.95)."""
     mask = (dist > t).astype(np.uint8)
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
@@ -323,6 +338,16 @@ def _print_alpha(dist: np.ndarray, t: float, soft: float, min_area: int) -> np.n
     keep = np.zeros(n, bool)
     keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_area
     mask = keep[labels].astype(np.uint8)
+    if fill_enclosed and mask.any():
+        n, labels, stats, _ = cv2.connectedComponentsWithStats((1 - mask).astype(np.uint8), connectivity=4)
+        border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+        enclosed = np.ones(n, bool)
+        enclosed[border] = False
+        # only a large enclosed part is the print's own ground-coloured fill (a face inside an outline); a
+        # small one is a gap in it (a letter's counter, the hole of a ring) that shows the garment
+        whole = float(mask.sum() + stats[enclosed, cv2.CC_STAT_AREA].sum())
+        enclosed &= stats[:, cv2.CC_STAT_AREA] >= ENCLOSED_FILL_SHARE * whole
+        mask = np.where(mask.astype(bool) | enclosed[labels], 1, 0).astype(np.uint8)
     inside = mask.astype(bool)
     grown = cv2.dilate(mask, kernel).astype(bool)
     ramp = np.clip((dist - t * (1 - soft)) / max(2 * soft * t, 1e-6), 0.0, 1.0)

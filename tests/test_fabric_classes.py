@@ -1,6 +1,7 @@
-"""Stripes and irregular prints in the analytic backend: a striped crop (any angle, bent by folds) becomes a tile
-of its own stripes that repeats exactly; fine ribs whose phase drifts are registered; plaids, checks and prints
-are not taken for stripes; an irregular print keeps its content instead of being quilted."""
+"""Fabric classes the analytic backend must handle, each on a synthetic case: stripes (any angle, bent by
+folds) become a tile of their own stripes that repeats exactly; fine ribs whose phase drifts are registered;
+plaids, checks and prints are not taken for stripes; an irregular print keeps its content instead of being
+quilted; white inside a print on a white shirt stays opaque."""
 
 import math
 
@@ -125,3 +126,23 @@ def test_an_irregular_print_keeps_its_content():
     quilted = resize_periodic(candidates[1], texture.shape[:2])
     assert wrap_seam_ratio(candidates[0]) <= 1.10
     assert metrics.ssim(first, texture) > 0.8 > metrics.ssim(metrics.align_cyclic(quilted, texture), texture)
+
+
+def test_white_inside_a_print_on_a_white_shirt_stays_opaque():
+    """A cartoon-like print on a white shirt: a dark outline around a white face with coloured eyes. The face
+    has the shirt's colour, so only its being enclosed says it is print: the second candidate keeps it opaque,
+    the first shows the garment through it (as an outlined logo needs); the shirt around stays transparent."""
+    from inference.print_alpha import alpha_and_colour
+    shirt = np.full((200, 200, 3), 0.93, np.float32)
+    ys, xs = np.mgrid[0:200, 0:200]
+    r = np.hypot(xs - 100, ys - 100)
+    img = shirt.copy()
+    img[(r > 52) & (r < 60)] = (0.1, 0.1, 0.12)                       # the outline
+    for cx in (82, 118):                                               # the eyes
+        img[np.hypot(xs - cx, ys - 88) < 7] = (0.2, 0.35, 0.8)
+    candidates, details = AnalyticBackend().flatten(img, kind="print", samples=2)
+    open_, filled = (alpha_and_colour(c, rule="released")[0] for c in candidates)
+    h, w = filled.shape[:2]
+    centre, corner = (h // 2, w // 2 + 15), (3, 3)                    # the face's white, the shirt
+    assert filled[centre] > 0.99 and open_[centre] < 0.01
+    assert filled[corner] < 0.01 and open_[corner] < 0.01
