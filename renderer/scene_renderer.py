@@ -19,7 +19,7 @@ from .ibl import ImageBasedLighting, PrefilterConfig
 from .material import Material, PanelLook, PrintDecal
 from .render_settings import BACKGROUNDS, DEBUG_VIEWS, LIGHT_KINDS, TONE_MAPPERS, RenderSettings
 from .shader_library import load_program, set_uniform as _set
-from .tiling import tile_angle
+from .tiling import print_angle, tile_angle
 
 
 SRGB8_ALPHA8 = 0x8C43
@@ -352,7 +352,7 @@ class GarmentRenderer:
         centers, sizes, rotations, opacity, rough, metal = [], [], [], [], [], []
         for i, d in enumerate(look.prints[:count]):
             self._texture_for_print(d).use(location=UNIT_PRINTS[i])
-            a = np.radians(d.rotation_deg + panel.grain_deg)
+            a = print_angle(panel, d)
             centers += [float(d.center_cm[0]), float(d.center_cm[1])]
             sizes += [float(d.size_cm[0]), float(d.size_cm[1])]
             rotations += [float(np.cos(a)), float(np.sin(a))]

@@ -40,3 +40,20 @@ def tile_coordinates(cm, panel: Panel, tiling: TilingTransform) -> np.ndarray:
     a = tile_angle(panel, tiling)
     size = np.array([tiling.tile_width_cm, tiling.tile_height_cm], np.float64)
     return rotate2(np.asarray(cm, np.float64) - np.asarray(tiling.offset_cm, np.float64), math.cos(a), math.sin(a)) / size
+
+
+def print_angle(panel: Panel, decal) -> float:
+    """Radians a print is turned by on this panel (pbr.glsl's u_printRotation): its rotation less the panel's
+    grain line. applyPrint turns panel cm by minus this angle, the opposite sense to a tile's turn, so
+    subtracting the grain points the print's +y (its top: textures are uploaded bottom row first) up the
+    garment at rotation 0, as the grain points a tile's +V."""
+    return math.radians(float(decal.rotation_deg) - float(panel.grain_deg))
+
+
+def print_coordinates(cm, panel: Panel, decal) -> np.ndarray:
+    """pbr.glsl's applyPrint: the print's texture coordinates (0..1 inside it, +y towards its top row) of
+    panel centimetres, p = R(-angle) (cm - centre) / size + 0.5."""
+    a = print_angle(panel, decal)
+    local = rotate2(np.asarray(cm, np.float64) - np.asarray(decal.center_cm, np.float64), math.cos(a), -math.sin(a))
+    return local / np.asarray(decal.size_cm, np.float64) + 0.5
+

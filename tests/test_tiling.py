@@ -128,3 +128,37 @@ def test_numpy_tiling_matches_the_shader_per_pixel(renderer, garment_name):
     assert ok.sum() > 2000
     err = np.abs(img[:, :, :3][ok] - expected[ok])
     assert np.median(err) < 0.01 and np.percentile(err, 99) < 0.05, (np.median(err), np.percentile(err, 99))
+
+
+def test_a_print_at_angle_zero_reads_upright_on_every_panel():
+    """On every panel of the tee, however the panel lies in the UV layout (the front is turned 127° there), a
+    print's top (its +y: textures go up from their bottom row) points up the garment (world +Y) at rotation 0,
+    it is not mirrored, and +30 turns it 30° counter-clockwise as seen from outside the garment."""
+    import math
+    from renderer.assets import DEFAULT_GARMENT
+    from renderer.garment import load_garment
+    from renderer.material import PrintDecal
+    from renderer.tiling import print_coordinates
+    garment = load_garment(DEFAULT_GARMENT)
+    rgba = np.ones((8, 8, 4), np.float32)
+    for panel in garment.panels:
+        faces = garment.faces[panel.face_start:panel.face_start + panel.face_count]
+        idx = np.unique(faces)
+        cm = (garment.uvs[idx] - panel.uv_min) * panel.cm_per_uv
+        fit, *_ = np.linalg.lstsq(np.column_stack([cm, np.ones(len(idx))]), garment.positions[idx], rcond=None)
+        to_3d = fit[:2].T                                      # d(position) / d(cm), 3x2
+        outward = garment.normals[idx].mean(axis=0)
+        outward /= np.linalg.norm(outward)
+        up = np.array([0.0, 1.0, 0.0]) - outward[1] * outward
+        up /= np.linalg.norm(up)
+        centre = cm.mean(axis=0)
+        for rotation in (0.0, 30.0):
+            decal = PrintDecal(rgba, center_cm=tuple(centre), size_cm=(10.0, 10.0), rotation_deg=rotation)
+            p0 = print_coordinates(centre, panel, decal)
+            step = np.column_stack([print_coordinates(centre + e, panel, decal) - p0 for e in np.eye(2)])
+            print_up = to_3d @ np.linalg.solve(step, [0.0, 1.0])
+            print_right = to_3d @ np.linalg.solve(step, [1.0, 0.0])
+            print_up -= (print_up @ outward) * outward
+            angle = math.degrees(math.atan2(np.cross(up, print_up) @ outward, up @ print_up))
+            assert np.cross(print_right, print_up) @ outward > 0, (panel.name, "mirrored")
+            assert abs(angle - rotation) < 8.0, (panel.name, rotation, angle)   # the grain is a least-squares fit

@@ -13,7 +13,7 @@ import numpy as np
 from common.image_io import linear_to_srgb, srgb_to_linear
 from renderer.garment import Garment, Panel
 from renderer.material import PanelLook, PrintDecal
-from renderer.tiling import panel_cm, rotate2, tile_angle, tile_coordinates
+from renderer.tiling import panel_cm, print_coordinates, rotate2, tile_angle, tile_coordinates
 
 from .report import ExportError
 from .sampling import decode_normal, encode_normal, normalize, prefiltered, sample
@@ -168,9 +168,7 @@ def _bake_look(uv: np.ndarray, panel: Panel, look: PanelLook, texel_cm: float, c
 
 
 def _apply_print(d: PrintDecal, panel: Panel, cm, texel_cm, cache, color, n, rough, metal):
-    b = math.radians(float(d.rotation_deg) + float(panel.grain_deg))
-    local = rotate2(cm - np.asarray(d.center_cm, np.float64), math.cos(b), -math.sin(b))
-    p = local / np.asarray(d.size_cm, np.float64) + 0.5
+    p = print_coordinates(cm, panel, d)
     inside = np.all((p >= 0.0) & (p <= 1.0), axis=1)
     if not inside.any():
         return

@@ -395,11 +395,12 @@ class PairRenderer:
         centre_screen = np.array([px + 0.5, py + 0.5])
         centre_cm = vertex_cm + np.linalg.solve(jacobian, centre_screen - vertex_screen)
         up = np.linalg.solve(jacobian, np.array([0.0, -1.0]))
-        # Print +y lies along cm (-sin a, cos a) (applyPrint in pbr.glsl): point it up on screen.
+        # Print +y lies along cm (-sin a, cos a) for the turn a = rotation - grain (applyPrint in pbr.glsl,
+        # renderer.tiling.print_angle): point it up on screen.
         angle = float(np.degrees(np.arctan2(-up[0], up[1])) + rng.normal(0, cfg.orientation_jitter_deg))
         longer = float(rng.uniform(cfg.print_size_cm[0], min(cfg.print_size_cm[1], max_cm[py, px])))
         placed = replace(decal, center_cm=(float(centre_cm[0]), float(centre_cm[1])), size_cm=(longer, longer),
-                         rotation_deg=angle - panel.grain_deg)
+                         rotation_deg=angle + panel.grain_deg)      # renderer.tiling.print_angle
         # Footprint: the art's box (canvas fractions, y down) → panel cm → screen.
         u0, v0, u1, v1 = art_box
         corners = np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]])
