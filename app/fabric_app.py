@@ -157,6 +157,7 @@ class FabricApp:
         self._last_signature = None
         self._last_multisampled = True
         self.opening: Optional[ProjectOpening] = None    # a project being read in the background
+        self._backend_reasons: dict = {}                 # (backend, kind, checkpoint) -> why it cannot run
         self.set_garment_file("")
 
     # ---- messages and history ----------------------------------------------------------------------------
@@ -361,6 +362,15 @@ class FabricApp:
 
         self.worker.submit(Job("extract", f"{c.name}: {options.backend}", work,
                                key={"capture": c.id, "run": run, "options": options, "epoch": self.epoch}))
+
+    def backend_unavailable(self, name: str, kind: str, checkpoint: str = "") -> Optional[str]:
+        """Why a backend cannot run this capture (None when it can), remembered per backend, kind and
+        checkpoint folder: the Materials pane asks every frame, and the official check reads the disk."""
+        key = (name, kind, checkpoint or "")
+        if key not in self._backend_reasons:
+            from inference.pipeline import backend_unavailable
+            self._backend_reasons[key] = backend_unavailable(name, kind, checkpoint or None)
+        return self._backend_reasons[key]
 
     def choose_candidate(self, capture_id: str, index: int) -> None:
         c = self.doc.capture(capture_id)

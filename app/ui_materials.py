@@ -95,9 +95,15 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
     if changed:
         app.edit_capture(c.id, kind="texture" if k == 0 else "print", rerun=True)
     s = c.settings
-    changed, b = imgui.combo("Backend", BACKENDS.index(s.backend) if s.backend in BACKENDS else 0, list(BACKENDS))
+    reasons = {b: app.backend_unavailable(b, c.kind, s.checkpoint) for b in BACKENDS}
+    labels = [b if reasons[b] is None else f"{b} (unavailable)" for b in BACKENDS]
+    changed, b = imgui.combo("Backend", BACKENDS.index(s.backend) if s.backend in BACKENDS else 0, labels)
     if changed:
         app.edit_capture(c.id, backend=BACKENDS[b])
+    if reasons.get(s.backend):
+        imgui.push_text_wrap_pos(0.0)
+        imgui.text_colored(imgui.ImVec4(1, 0.55, 0.3, 1), f"{s.backend} cannot run: {reasons[s.backend]}")
+        imgui.pop_text_wrap_pos()
     if c.kind == "texture":
         current = PBR_ESTIMATORS.index(s.pbr_estimator) if s.pbr_estimator in PBR_ESTIMATORS else 0
         changed, e = imgui.combo("PBR maps", current, list(PBR_ESTIMATORS))
@@ -176,7 +182,9 @@ def _pbr_and_tiling_preview(app: FabricApp, textures: ImageTextures, c, result) 
         imgui.text_disabled("estimating PBR maps...")
     else:
         imgui.text("PBR maps: albedo - normal - roughness - metallic")
+        imgui.push_text_wrap_pos(0.0)
         imgui.text_disabled(f"estimated by {maps.estimator}")
+        imgui.pop_text_wrap_pos()
         for i, (name, arr) in enumerate((("albedo", maps.albedo), ("normal", maps.normal),
                                           ("roughness", maps.roughness), ("metallic", maps.metallic))):
             if i:

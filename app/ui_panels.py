@@ -6,6 +6,7 @@ from __future__ import annotations
 from imgui_bundle import imgui
 
 from .fabric_app import FabricApp
+from .panel_labels import panel_label
 from .ui_state import UiState
 from .ui_viewport_pane import CAPTURE_PAYLOAD
 
@@ -20,7 +21,7 @@ def draw_panels_pane(app: FabricApp, ui: UiState) -> None:
         state = app.doc.panel(name)
         imgui.push_id(name)
         current = ids.index(state.material) if state.material in ids else 0
-        if imgui.selectable(f"{name}##sel", app.selection.panel == name, 0, imgui.ImVec2(150, 0))[0]:
+        if imgui.selectable(f"{panel_label(name)}##sel", app.selection.panel == name, 0, imgui.ImVec2(150, 0))[0]:
             app.selection.panel = name
             app.selection.print_index = -1
         if imgui.begin_drag_drop_target():
@@ -57,7 +58,7 @@ def _tiling(app: FabricApp, name: str) -> None:
     t = state.tiling
     panel = app.garment.panels[app.garment.panel_index(name)]
     pw, ph = panel.size_cm
-    imgui.text(f"{name}: {pw:.0f} × {ph:.0f} cm")
+    imgui.text(f"{panel_label(name)}: {pw:.0f} × {ph:.0f} cm")
     imgui.set_next_item_width(110)
     changed, v = imgui.drag_float("Tile width (cm)", float(t.width_cm), 0.05, 0.1, 500.0, "%.2f")
     if changed:
@@ -98,7 +99,7 @@ def _tiling(app: FabricApp, name: str) -> None:
 
 def _prints(app: FabricApp, ui: UiState, name: str, print_captures) -> None:
     state = app.doc.panel(name)
-    imgui.text(f"Prints on {name} ({len(state.prints)}/4)")
+    imgui.text(f"Prints on {panel_label(name)} ({len(state.prints)}/4)")
     for i, p in enumerate(list(state.prints)):
         imgui.push_id(f"print{i}")
         c = app.doc.capture(p.capture_id)

@@ -10,6 +10,7 @@ import time
 from imgui_bundle import imgui
 
 from .fabric_app import FabricApp
+from .panel_labels import panel_label
 from .ui_state import UiState
 
 CAPTURE_PAYLOAD = "CAPTURE"
@@ -43,7 +44,7 @@ def draw_viewport_pane(app: FabricApp, ui: UiState, dt: float) -> None:
                  imgui.ImVec2(0, 1), imgui.ImVec2(1, 0))
     _accept_drops(app, origin, w, h)
     _handle_mouse(app, ui, origin, w, h, hovered)
-    sel = app.selection.panel or "none"
+    sel = panel_label(app.selection.panel) if app.selection.panel else "none"
     hint = "drag: orbit - right-drag: pan - wheel: zoom - F: frame - click: select panel"
     if ui.place_print:
         hint = "Move print: click or drag on the garment to place the selected print"

@@ -53,6 +53,35 @@ def get_backend(options: ExtractOptions):
     return backend
 
 
+def backend_unavailable(name: str, kind: str = "texture", checkpoint=None) -> Optional[str]:
+    """None when the backend can run a capture of this kind with this checkpoint folder, else why not, in
+    one line (the app shows it beside the backend's name instead of offering a run that fails)."""
+    if name == "analytic":
+        return None
+    if name == "compact":
+        try:
+            from .backends.compact import is_installed
+        except ImportError:
+            return "needs torch, which this installation lacks"
+        model = "texture" if kind == "texture" else "print"
+        if not is_installed(model, checkpoint or None):
+            where = f"'{checkpoint}'" if checkpoint else "assets/models"
+            return (f"no compact {model} model in {where} (train one with `fabricdiffusion train {model} ... "
+                    "--ship assets/models`)")
+        return None
+    if name == "official":
+        import importlib.util
+        if importlib.util.find_spec("diffusers") is None:
+            return "needs the diffusers package, which this installation lacks"
+        from .backends.official import check_pipeline_folder, find_pipeline_folder
+        try:
+            check_pipeline_folder(find_pipeline_folder(checkpoint, kind))
+        except ExtractionError as exc:
+            return str(exc).splitlines()[0]
+        return None
+    return f"unknown backend '{name}'"
+
+
 def load_photo(photo) -> np.ndarray:
     """A path or an array → HxWx3 float32 sRGB in [0, 1], EXIF orientation applied, with clear messages
     for what cannot be a photo."""

@@ -119,3 +119,16 @@ def test_bad_input_gets_a_clear_message(tmp_path, case, args, ok):
         ours = [line for line in r.stderr.splitlines() if line.startswith("fabricdiffusion")]
         assert len(ours) == 1 and "error" in ours[0]       # (libpng may add its own line before ours)
         assert not out.exists()
+
+
+def test_unavailable_backends_say_why(tmp_path):
+    """The analytic backend always runs; the compact one without its model and the official one without a
+    pipeline folder each give one line saying what is missing (the app shows it beside their names)."""
+    from inference.pipeline import backend_unavailable
+    assert backend_unavailable("analytic") is None
+    missing = backend_unavailable("compact", "texture", str(tmp_path))
+    assert missing and "no compact texture model" in missing and "\\n" not in missing
+    official = backend_unavailable("official", "texture", None)
+    assert official and "checkpoint folder" in official and "\\n" not in official
+    assert "no print model" in backend_unavailable("official", "print", str(tmp_path))
+    assert backend_unavailable("matfusion").startswith("unknown backend")
