@@ -37,13 +37,13 @@ def draw_environment_pane(app: FabricApp, ui: UiState, textures: ImageTextures) 
             app.set_view(environment=path.stem)
         if imgui.is_item_hovered():
             imgui.set_tooltip(path.stem)
-    changed, x = imgui.slider_float("Rotation (°)", float(v.rotation_deg), -180.0, 180.0, "%.0f")
+    changed, x = imgui.drag_float("Rotation (°)", float(v.rotation_deg), 0.5, -180.0, 180.0, "%.0f", imgui.SliderFlags_.always_clamp | imgui.SliderFlags_.wrap_around)
     if changed:
         app.set_view(rotation_deg=x)
-    changed, x = imgui.slider_float("Light (stops)", float(v.env_exposure), -4.0, 4.0, "%.2f")
+    changed, x = imgui.drag_float("Light (stops)", float(v.env_exposure), 0.01, -4.0, 4.0, "%.2f", imgui.SliderFlags_.always_clamp)
     if changed:
         app.set_view(env_exposure=x)
-    changed, x = imgui.slider_float("Exposure (stops)", float(v.exposure), -4.0, 4.0, "%.2f")
+    changed, x = imgui.drag_float("Exposure (stops)", float(v.exposure), 0.01, -4.0, 4.0, "%.2f", imgui.SliderFlags_.always_clamp)
     if changed:
         app.set_view(exposure=x)
     changed, k = imgui.combo("Background", BACKGROUNDS.index(v.background) if v.background in BACKGROUNDS else 1,

@@ -55,7 +55,7 @@ def _toolbar(app: FabricApp, ui: UiState) -> None:
     if ui.tool.startswith("paint"):
         imgui.same_line()
         imgui.set_next_item_width(80)
-        _, ui.brush_px = imgui.slider_float("brush", ui.brush_px, 2.0, 80.0, "%.0f px")
+        _, ui.brush_px = imgui.drag_float("brush", ui.brush_px, 0.25, 2.0, 80.0, "%.0f px", imgui.SliderFlags_.always_clamp)
         imgui.same_line()
         if imgui.button("Clear strokes"):
             app.clear_strokes()

@@ -72,7 +72,7 @@ def _tiling(app: FabricApp, name: str) -> None:
     if changed:
         app.set_tiling(name, merge_key=f"th:{name}", height_cm=v)
     imgui.set_next_item_width(110)
-    changed, v = imgui.slider_float("Angle (°)", float(t.angle_deg), -180.0, 180.0, "%.1f")
+    changed, v = imgui.drag_float("Angle (°)", float(t.angle_deg), 0.2, -180.0, 180.0, "%.1f", imgui.SliderFlags_.always_clamp | imgui.SliderFlags_.wrap_around)
     if changed:
         app.set_tiling(name, merge_key=f"ta:{name}", angle_deg=v)
     imgui.set_next_item_width(160)
@@ -111,11 +111,11 @@ def _prints(app: FabricApp, ui: UiState, name: str, print_captures) -> None:
             if changed:
                 app.edit_print(name, i, merge_key=f"pw:{name}:{i}", width_cm=float(v))
             imgui.set_next_item_width(110)
-            changed, v = imgui.slider_float("Angle (°)##p", float(p.angle_deg), -180.0, 180.0, "%.1f")
+            changed, v = imgui.drag_float("Angle (°)##p", float(p.angle_deg), 0.2, -180.0, 180.0, "%.1f", imgui.SliderFlags_.always_clamp | imgui.SliderFlags_.wrap_around)
             if changed:
                 app.edit_print(name, i, merge_key=f"pa:{name}:{i}", angle_deg=float(v))
             imgui.set_next_item_width(110)
-            changed, v = imgui.slider_float("Opacity", float(p.opacity), 0.0, 1.0, "%.2f")
+            changed, v = imgui.drag_float("Opacity", float(p.opacity), 0.005, 0.0, 1.0, "%.2f", imgui.SliderFlags_.always_clamp)
             if changed:
                 app.edit_print(name, i, merge_key=f"po:{name}:{i}", opacity=float(v))
             imgui.set_next_item_width(160)

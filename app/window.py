@@ -56,6 +56,9 @@ class AppWindow:
         imgui.create_context()
         io = imgui.get_io()
         io.config_flags |= imgui.ConfigFlags_.docking_enable | imgui.ConfigFlags_.nav_enable_keyboard
+        # A single click (without moving) on a numeric field types into it; dragging still changes it,
+        # with Alt for fine steps and Shift for coarse ones.
+        io.config_drag_click_to_input_text = True
         io.set_ini_filename(ini_path or "")
         imgui.style_colors_dark()
         style = imgui.get_style()
