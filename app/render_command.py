@@ -44,7 +44,8 @@ def add_parser(sub) -> None:
     p.add_argument("--env", action="append",
                    help="environment .hdr/.exr or bundled name; repeat for several; 'all' for every bundled one "
                         "(default: all)")
-    p.add_argument("--tile-cm", type=_pair, help="tile width,height in cm on the garment (default 8,8)")
+    p.add_argument("--tile-cm", type=_pair, help="tile width,height in cm on the garment (default: the size the maps "
+                                                 "folder records in extract's meta.json or a texture set's JSON, else 8,8)")
     p.add_argument("--angle", type=number(-3600, 3600), default=0.0, help="tile rotation in degrees, on top of the grain line")
     p.add_argument("--turntable", type=whole(1, 720), default=1, help="number of views around the garment (default 1)")
     p.add_argument("--size", type=_size, default=(1024, 1024), help="image size WxH (default 1024x1024)")
@@ -79,7 +80,7 @@ def run(args) -> int:
     material = load_texture_set(args.maps or DEFAULT_MATERIAL)
     if args.normal_dx:
         material.normal_convention = "directx"
-    tile = args.tile_cm or DEFAULT_TILE_CM
+    tile = args.tile_cm or (_recorded_tile_cm(args.maps) if args.maps else None) or DEFAULT_TILE_CM
     look = PanelLook(material, TilingTransform(tile[0], tile[1], args.angle))
 
     out = Path(args.out)
@@ -116,3 +117,25 @@ def run(args) -> int:
     where = out if single_file else out.resolve()
     print(f"wrote {len(written)} image{'s' * (len(written) != 1)} in {dt:.1f} s to {where}")
     return 0
+
+
+def _recorded_tile_cm(folder):
+    """The tile size in cm that a maps folder records: `extract`'s meta.json (tile_size_cm width/height) or
+    an exported texture set's *_material.json (tile_size_cm [w, h]); None when it records none."""
+    import json
+    from pathlib import Path
+    folder = Path(folder)
+    if not folder.is_dir():
+        return None
+    for path in [folder / "meta.json", *sorted(folder.glob("*_material.json"))]:
+        try:
+            size = json.loads(path.read_text(encoding="utf-8")).get("tile_size_cm") if path.is_file() else None
+        except (OSError, ValueError, AttributeError):
+            continue
+        if isinstance(size, dict):
+            size = [size.get("width"), size.get("height")]
+        if (isinstance(size, list) and len(size) == 2
+                and all(isinstance(v, (int, float)) and 0.1 <= v <= 500 for v in size)):
+            return float(size[0]), float(size[1])
+    return None
+

@@ -142,6 +142,9 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
     assert magic == 0x46546C67 and version == 2 and length == len(blob)
     ts = app.export_texture_set(tmp_path / "set", c.id, preset="unreal")
     assert ts is not None and any(p.name.endswith("_N.png") for p in (tmp_path / "set").iterdir())
+    sidecar = json.loads(next((tmp_path / "set").glob("*_material.json")).read_text())
+    front = app.doc.panel("front").tiling
+    assert sidecar["tile_size_cm"] == pytest.approx([front.width_cm, front.height_cm])   # the size it is worn at
 
     pixels = d.frame(capture=True)
     assert pixels.shape == (800, 1280, 3) and pixels.std() > 10

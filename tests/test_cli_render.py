@@ -28,3 +28,23 @@ def test_render_bad_input_is_one_clear_line(tmp_path, capsys):
     assert "no colour map found" in err and "Traceback" not in err
     assert main(["render", "--env", "nowhere", "--out", str(tmp_path / "x.png")]) == 2
     assert "bundled" in capsys.readouterr().err
+
+
+def test_render_takes_the_tile_size_a_maps_folder_records(tmp_path, capsys):
+    """`extract`'s meta.json (and a texture set's JSON) carry the tile size in cm; `render --maps` uses it when
+    no --tile-cm is given, and --tile-cm still wins."""
+    import json
+    import shutil
+    from renderer.assets import DEFAULT_MATERIAL
+    maps = tmp_path / "maps"
+    shutil.copytree(DEFAULT_MATERIAL, maps)
+    (maps / "meta.json").write_text(json.dumps({"tile_size_cm": {"width": 5.5, "height": 6.25, "sigma": 0.4}}))
+    args = ["render", "--size", "64x64", "--env", "studio_small_03", "--maps", str(maps)]
+    assert main(args + ["--out", str(tmp_path / "a.png")]) == 0
+    assert "tiles 5.5x6.25 cm" in capsys.readouterr().out
+    assert main(args + ["--tile-cm", "3,3", "--out", str(tmp_path / "b.png")]) == 0
+    assert "tiles 3x3 cm" in capsys.readouterr().out
+    (maps / "meta.json").unlink()
+    (maps / "x_material.json").write_text(json.dumps({"tile_size_cm": [7.0, 7.5]}))
+    assert main(args + ["--out", str(tmp_path / "c.png")]) == 0
+    assert "tiles 7x7.5 cm" in capsys.readouterr().out
