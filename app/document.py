@@ -84,6 +84,7 @@ class ViewState:
     exposure: float = 0.0
     background: str = "blurred"                       # one of BACKGROUNDS
     turntable: bool = False
+    tone_mapper: str = "neutral"                      # renderer TONE_MAPPERS; "none" is a camera's Standard view
 
 
 @dataclass

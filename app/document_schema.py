@@ -22,6 +22,7 @@ MAX_TEXT = 1024                      # names, messages, file names
 MAX_COORD = 1e6                      # photo pixels and centimetres
 CAPTURE_STATUSES = ("new", "queued", "running", "done", "failed", "cancelled")
 BACKGROUNDS = ("environment", "blurred", "color")          # the renderer's modes: sharp / blurred / solid
+TONE_MAPPERS = ("neutral", "none", "aces")                 # renderer.render_settings.TONE_MAPPERS
 
 
 class DocumentError(ValueError):
@@ -56,6 +57,7 @@ def check_document(d) -> None:
         _number(view, "env_exposure", -30.0, 30.0, "view.")
         _number(view, "exposure", -30.0, 30.0, "view.")
         _choice(view, "background", BACKGROUNDS, "view.")
+        _choice(view, "tone_mapper", TONE_MAPPERS, "view.")
         _boolean(view, "turntable", "view.")
     strokes = d.get("strokes")
     if strokes is not None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Optional
 
@@ -20,7 +20,7 @@ from inference.region import Region
 from renderer.assets import ASSETS_DIR, DEFAULT_GARMENT, DEFAULT_MATERIAL, DEFAULT_TILE_CM, bundled_environments
 from renderer.environment import load_environment
 from renderer.garment import SUPPORTED_SUFFIXES, Garment, load_garment
-from renderer.render_settings import RenderSettings
+from renderer.render_settings import TONE_MAPPERS, RenderSettings
 from renderer.scene_renderer import GarmentRenderer
 from renderer.texture_set import load_texture_set
 
@@ -674,8 +674,53 @@ class FabricApp:
     def render_settings(self) -> RenderSettings:
         v = self.doc.view
         background = v.background if v.background in BACKGROUNDS else "blurred"
+        tone = v.tone_mapper if v.tone_mapper in TONE_MAPPERS else "neutral"
         return RenderSettings(exposure=float(v.exposure), env_rotation_deg=float(v.rotation_deg),
-                              env_exposure=float(v.env_exposure), background=background)
+                              env_exposure=float(v.env_exposure), background=background, tone_mapper=tone)
+
+    def _garment_mean_linear(self, settings: RenderSettings) -> Optional[np.ndarray]:
+        """Mean linear RGB of the garment's pixels in the current view (main thread: GL), or None when the
+        garment does not show. The garment's pixels are those that do not change with the background."""
+        from common.image_io import srgb_to_linear
+        shots = [self.renderer.render_image_u8(self.camera(), replace(settings, background="color",
+                                                                       background_color=bg)).astype(np.float32)
+                 for bg in ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))]
+        garment = np.abs(shots[0] - shots[1]).sum(axis=2) < 1.5
+        if garment.sum() < 50:
+            return None
+        return srgb_to_linear(shots[0][garment] / 255.0).mean(axis=0)
+
+    def match_photo(self) -> Optional[float]:
+        """Show the garment as the photo does: the Standard display (no tone mapping, as a camera's or
+        Blender's default view) and the exposure at which the garment's mean luminance in the viewport equals
+        its mean in the photo (over the garment mask). Returns the mean-colour ΔE (CIELAB) left between the
+        two, which is what lighting and colour, not exposure, still differ by; None when there is nothing to
+        match (no photo, no garment mask yet, or the garment out of view)."""
+        from common.image_io import linear_to_srgb, srgb_to_linear
+        from inference.evaluation.metrics import mean_colour_delta_e
+        if self.photo is None or self.mask is None or not self.mask.any():
+            self.say("Match photo needs a photo and its garment mask (open a photo and wait for the mask).",
+                     "warning")
+            return None
+        photo = srgb_to_linear(self.photo[self.mask]).mean(axis=0)
+        luma = np.array([0.2126, 0.7152, 0.0722])
+        view = self.doc.view
+        exposure = float(view.exposure)
+        for _ in range(3):                   # clipping at 1 bends the response: a few steps settle it
+            settings = replace(self.render_settings(), tone_mapper="none", exposure=exposure)
+            shown = self._garment_mean_linear(settings)
+            if shown is None:
+                self.say("Match photo: the garment is not in view.", "warning")
+                return None
+            exposure = float(np.clip(exposure + np.log2(max(photo @ luma, 1e-6) / max(shown @ luma, 1e-6)),
+                                     -10.0, 10.0))
+        view.tone_mapper, view.exposure = "none", round(exposure, 3)
+        shown = self._garment_mean_linear(self.render_settings())
+        de = mean_colour_delta_e(linear_to_srgb(shown)[None, None], linear_to_srgb(photo)[None, None])
+        self.commit("Match photo")
+        self.say(f"Matched the photo: Standard view, exposure {exposure:+.2f} stops; the garment's mean colour "
+                 f"is {de:.1f} ΔE from the photo's")
+        return float(de)
 
     def camera(self):
         return self.view.camera(*self.garment.bounds)
@@ -691,7 +736,7 @@ class FabricApp:
         self.renderer.resize(width, height)
         v = self.doc.view
         signature = (self.view.signature(), (width, height), self._loaded_env, v.rotation_deg, v.env_exposure,
-                     v.exposure, v.background, id(self.garment),
+                     v.exposure, v.background, v.tone_mapper, id(self.garment),
                      tuple((lk.material.uid, lk.material.normal_scale, lk.tiling.tile_width_cm, lk.tiling.tile_height_cm,
                             lk.tiling.rotation_deg, lk.tiling.offset_cm,
                             tuple((d.uid, d.center_cm, d.size_cm, d.rotation_deg, d.opacity) for d in lk.prints))

@@ -37,15 +37,27 @@ def draw_environment_pane(app: FabricApp, ui: UiState, textures: ImageTextures) 
             app.set_view(environment=path.stem)
         if imgui.is_item_hovered():
             imgui.set_tooltip(path.stem)
-    changed, x = imgui.drag_float("Rotation (°)", float(v.rotation_deg), 0.5, -180.0, 180.0, "%.0f", imgui.SliderFlags_.always_clamp | imgui.SliderFlags_.wrap_around)
+    clamp = imgui.SliderFlags_.always_clamp
+    changed, x = imgui.drag_float("Rotation (°)", float(v.rotation_deg), 0.5, -180.0, 180.0, "%.0f",
+                                  clamp | imgui.SliderFlags_.wrap_around)
     if changed:
         app.set_view(rotation_deg=x)
-    changed, x = imgui.drag_float("Light (stops)", float(v.env_exposure), 0.01, -4.0, 4.0, "%.2f", imgui.SliderFlags_.always_clamp)
+    changed, x = imgui.drag_float("Light (stops)", float(v.env_exposure), 0.01, -4.0, 4.0, "%.2f", clamp)
     if changed:
         app.set_view(env_exposure=x)
-    changed, x = imgui.drag_float("Exposure (stops)", float(v.exposure), 0.01, -4.0, 4.0, "%.2f", imgui.SliderFlags_.always_clamp)
+    changed, x = imgui.drag_float("Exposure (stops)", float(v.exposure), 0.01, -10.0, 10.0, "%.2f", clamp)
     if changed:
         app.set_view(exposure=x)
+    tones = ("neutral", "none", "aces")
+    changed, k = imgui.combo("Display", tones.index(v.tone_mapper) if v.tone_mapper in tones else 0,
+                             ["Khronos PBR Neutral", "Standard (as a camera)", "ACES filmic"])
+    if changed:
+        app.set_view(tone_mapper=tones[k])
+    if imgui.button("Match photo"):
+        app.match_photo()
+    if imgui.is_item_hovered():
+        imgui.set_tooltip("Standard display and the exposure at which the garment looks as bright as in the photo;\n"
+                          "the status bar says how far its colour still is from the photo's (ΔE).")
     changed, k = imgui.combo("Background", BACKGROUNDS.index(v.background) if v.background in BACKGROUNDS else 1,
                              ["sharp", "blurred", "solid"])
     if changed:

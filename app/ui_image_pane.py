@@ -10,6 +10,8 @@ from .fabric_app import FabricApp
 from .gl_images import ImageTextures
 from .ui_state import TOOL_LABELS, TOOLS, UiState
 
+_CLAMP = imgui.SliderFlags_.always_clamp          # a drag never leaves its range
+
 HANDLE_PX = 6.0
 COLOURS = {"texture": (90, 200, 255), "print": (255, 170, 60)}
 
@@ -55,7 +57,7 @@ def _toolbar(app: FabricApp, ui: UiState) -> None:
     if ui.tool.startswith("paint"):
         imgui.same_line()
         imgui.set_next_item_width(80)
-        _, ui.brush_px = imgui.drag_float("brush", ui.brush_px, 0.25, 2.0, 80.0, "%.0f px", imgui.SliderFlags_.always_clamp)
+        _, ui.brush_px = imgui.drag_float("brush", ui.brush_px, 0.25, 2.0, 80.0, "%.0f px", _CLAMP)
         imgui.same_line()
         if imgui.button("Clear strokes"):
             app.clear_strokes()

@@ -14,6 +14,8 @@ from .gl_images import ImageTextures, fit
 from .ui_state import UiState
 from .ui_viewport_pane import CAPTURE_PAYLOAD, capture_payload_id
 
+_CLAMP = imgui.SliderFlags_.always_clamp          # a drag never leaves its range
+
 THUMB = 56
 
 
@@ -132,7 +134,7 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
         if changed:
             app.edit_capture(c.id, merge_key=f"steps:{c.id}", steps=int(v))
         imgui.set_next_item_width(120)
-        changed, v = imgui.drag_float("Guidance", float(s.guidance), 0.01, 0.0, 8.0, "%.2f", imgui.SliderFlags_.always_clamp)
+        changed, v = imgui.drag_float("Guidance", float(s.guidance), 0.01, 0.0, 8.0, "%.2f", _CLAMP)
         if changed:
             app.edit_capture(c.id, merge_key=f"guidance:{c.id}", guidance=float(v))
     busy = c.status in ("queued", "running")
@@ -194,11 +196,11 @@ def _pbr_and_tiling_preview(app: FabricApp, textures: ImageTextures, c, result) 
             if imgui.is_item_hovered():
                 imgui.set_tooltip(name)
         imgui.set_next_item_width(160)
-        changed, v = imgui.drag_float("Normal strength", float(c.normal_strength), 0.005, 0.0, 3.0, "%.2f", imgui.SliderFlags_.always_clamp)
+        changed, v = imgui.drag_float("Normal strength", float(c.normal_strength), 0.005, 0.0, 3.0, "%.2f", _CLAMP)
         if changed:
             app.edit_capture(c.id, merge_key=f"normal:{c.id}", normal_strength=float(v))
         imgui.set_next_item_width(160)
-        changed, v = imgui.drag_float("Roughness offset", float(c.roughness_offset), 0.002, -0.5, 0.5, "%+.2f", imgui.SliderFlags_.always_clamp)
+        changed, v = imgui.drag_float("Roughness offset", float(c.roughness_offset), 0.002, -0.5, 0.5, "%+.2f", _CLAMP)
         if changed:
             app.edit_capture(c.id, merge_key=f"rough:{c.id}", roughness_offset=float(v))
     imgui.text("Tiled 3x3 (seams show here):")

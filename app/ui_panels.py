@@ -10,6 +10,9 @@ from .panel_labels import panel_label
 from .ui_state import UiState
 from .ui_viewport_pane import CAPTURE_PAYLOAD
 
+_CLAMP = imgui.SliderFlags_.always_clamp          # a drag never leaves its range
+_TURN = _CLAMP | imgui.SliderFlags_.wrap_around   # an angle dragged past 180 comes round to -180
+
 
 def draw_panels_pane(app: FabricApp, ui: UiState) -> None:
     imgui.begin("Panels")
@@ -72,7 +75,7 @@ def _tiling(app: FabricApp, name: str) -> None:
     if changed:
         app.set_tiling(name, merge_key=f"th:{name}", height_cm=v)
     imgui.set_next_item_width(110)
-    changed, v = imgui.drag_float("Angle (°)", float(t.angle_deg), 0.2, -180.0, 180.0, "%.1f", imgui.SliderFlags_.always_clamp | imgui.SliderFlags_.wrap_around)
+    changed, v = imgui.drag_float("Angle (°)", float(t.angle_deg), 0.2, -180.0, 180.0, "%.1f", _TURN)
     if changed:
         app.set_tiling(name, merge_key=f"ta:{name}", angle_deg=v)
     imgui.set_next_item_width(160)
@@ -111,11 +114,11 @@ def _prints(app: FabricApp, ui: UiState, name: str, print_captures) -> None:
             if changed:
                 app.edit_print(name, i, merge_key=f"pw:{name}:{i}", width_cm=float(v))
             imgui.set_next_item_width(110)
-            changed, v = imgui.drag_float("Angle (°)##p", float(p.angle_deg), 0.2, -180.0, 180.0, "%.1f", imgui.SliderFlags_.always_clamp | imgui.SliderFlags_.wrap_around)
+            changed, v = imgui.drag_float("Angle (°)##p", float(p.angle_deg), 0.2, -180.0, 180.0, "%.1f", _TURN)
             if changed:
                 app.edit_print(name, i, merge_key=f"pa:{name}:{i}", angle_deg=float(v))
             imgui.set_next_item_width(110)
-            changed, v = imgui.drag_float("Opacity", float(p.opacity), 0.005, 0.0, 1.0, "%.2f", imgui.SliderFlags_.always_clamp)
+            changed, v = imgui.drag_float("Opacity", float(p.opacity), 0.005, 0.0, 1.0, "%.2f", _CLAMP)
             if changed:
                 app.edit_print(name, i, merge_key=f"po:{name}:{i}", opacity=float(v))
             imgui.set_next_item_width(160)
