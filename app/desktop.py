@@ -197,6 +197,7 @@ class DesktopApp:
                 _, self.ui.export_preset = self._choice("Texture names", self.ui.export_preset,
                                                         ("blender", "unreal", "unity"))
                 _, self.ui.export_bits = self._choice("PNG bits", self.ui.export_bits, (8, 16))
+                _, self.ui.export_size = self._choice("Map size", self.ui.export_size, (512, 1024, 2048, 4096))
                 _, self.ui.export_format = self._choice("Format", self.ui.export_format, ("png", "exr"))
                 _, self.ui.export_directx = imgui.menu_item("DirectX normals", "", self.ui.export_directx)
                 if imgui.menu_item_simple("Texture set of the selected material...", "", False,
@@ -279,7 +280,8 @@ class DesktopApp:
             app.export_glb(path, mode=ui.export_mode, bake_size=int(ui.export_bake))
         elif purpose == "texture_set":
             app.export_texture_set(path, app.selection.capture, preset=ui.export_preset, bits=int(ui.export_bits),
-                                   fmt=ui.export_format, normal_convention="directx" if ui.export_directx else None)
+                                   fmt=ui.export_format, normal_convention="directx" if ui.export_directx else None,
+                                   size=int(ui.export_size) or None)
 
     def _status_bar(self) -> None:
         vp = imgui.get_main_viewport()

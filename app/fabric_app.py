@@ -867,7 +867,7 @@ class FabricApp:
         return report
 
     def export_texture_set(self, folder: str | Path, capture_id: str, preset: str = "blender", bits: int = 8,
-                           fmt: str = "png", normal_convention: str | None = None):
+                           fmt: str = "png", normal_convention: str | None = None, size: int | None = 1024):
         from .export import ExportError, export_texture_set
         c = self.doc.capture(capture_id)
         material = self.looks.material(self.doc, self.store, capture_id) if c else None
@@ -880,7 +880,8 @@ class FabricApp:
                    else (c.scale_cm[0], c.scale_cm[1]) if c.scale_cm else None)
         try:
             report = export_texture_set(folder, c.name.replace(" ", "_"), material, preset=preset, bits=bits,
-                                        fmt=fmt, normal_convention=normal_convention, tile_size_cm=tile_cm)
+                                        fmt=fmt, normal_convention=normal_convention, tile_size_cm=tile_cm,
+                                        size=size)
         except (ExportError, OSError) as exc:
             self.say(f"Export failed: {exc}", "error")
             return None

@@ -58,6 +58,7 @@ class UiState:
     export_bake: int = 2048
     export_preset: str = "blender"
     export_bits: int = 8
+    export_size: int = 1024                          # texture-set map size (0: the maps' own)
     export_format: str = "png"
     export_directx: bool = False
     show_demo: bool = False

@@ -487,6 +487,35 @@ def test_missing_maps_get_defaults(tmp_path):
     assert json.loads((tmp_path / "P_material.json").read_text())["tile_size_cm"] == [8.0, 6.0]
 
 
+def test_texture_sets_at_a_power_of_two_size_still_tile(tmp_path):
+    """size=1024: every map 1024², resampled with wrap-around filtering (a tile of 128x132 px stays a tile:
+    its wrap seam is about as large as its interior steps), normals unit length, the JSON saying the size and
+    the source pixels behind it."""
+    from inference.tileability import wrap_seam_ratio
+    rng = np.random.default_rng(2)
+    h, w = 132, 128
+    yy, xx = np.mgrid[0:h, 0:w]
+    pattern = 0.5 + 0.3 * np.sin(2 * np.pi * xx / w * 3) * np.cos(2 * np.pi * yy / h * 2)
+    albedo = np.dstack([pattern, pattern * 0.8, 0.3 + 0 * pattern]).astype(np.float32)
+    tilt = 0.3 * np.sin(2 * np.pi * xx / w * 5)
+    normal = np.dstack([tilt, 0 * tilt, np.ones_like(tilt)])
+    normal = (normal / np.linalg.norm(normal, axis=2, keepdims=True) * 0.5 + 0.5).astype(np.float32)
+    m = Material("t", albedo, normal=normal, roughness=np.clip(pattern, 0, 1), metallic=np.zeros((h, w)))
+    export_texture_set(tmp_path, "F", m, size=1024)
+    info = json.loads((tmp_path / "F_material.json").read_text())
+    assert info["size_px"] == [1024, 1024] and info["source_px"] == [128, 132]
+    for name in ("F_BaseColor.png", "F_Normal.png", "F_Roughness.png"):
+        img = read_image(tmp_path / name)
+        assert img.shape[:2] == (1024, 1024)
+        # a smooth tile magnified 8x has interior steps near 8-bit quantisation (1.13 here, measured); a resize
+        # that does not wrap puts a seam of about 6 into it
+        assert wrap_seam_ratio(img) < 1.25, name
+    n = read_image(tmp_path / "F_Normal.png") * 2 - 1
+    np.testing.assert_allclose(np.linalg.norm(n, axis=2), 1.0, atol=0.02)
+    export_texture_set(tmp_path / "native", "F", m)
+    assert json.loads((tmp_path / "native" / "F_material.json").read_text())["size_px"] == [128, 132]
+
+
 @pytest.mark.parametrize("kwargs,message", [
     ({"preset": "maya"}, "preset must be one of"),
     ({"bits": 12}, "bits must be 8 or 16"),
@@ -495,6 +524,8 @@ def test_missing_maps_get_defaults(tmp_path):
     ({"name": ""}, "texture set name"),
     ({"normal_convention": "dx"}, "normal_convention"),
     ({"tile_size_cm": (0, 5)}, "tile_size_cm"),
+    ({"size": 1000}, "size must be one of"),
+    ({"size": True}, "size must be one of"),
 ])
 def test_texture_set_bad_arguments(tmp_path, kwargs, message):
     args = {"name": "F", **kwargs}

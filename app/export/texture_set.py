@@ -20,6 +20,7 @@ from .report import ExportError, ExportReport
 from .sampling import decode_normal, encode_normal, normalize
 
 PRESETS = ("blender", "unreal", "unity")
+SIZES = (512, 1024, 2048, 4096)           # power-of-two map sizes a texture set can be written at
 _TEMPORARY = re.compile(r"\.(.+)\.(tmp|old)-\d+-[0-9a-f]+")     # common.atomic_files' leftovers
 MAX_FOLDER_FILES = 1000
 
@@ -40,7 +41,7 @@ _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.\-]{0,99}$")
 
 def export_texture_set(folder, name: str, material: Material, preset: str = "blender", bits: int = 8,
                        fmt: str = "png", normal_convention: str | None = None,
-                       tile_size_cm: tuple[float, float] | None = None) -> ExportReport:
+                       tile_size_cm: tuple[float, float] | None = None, size: int | None = None) -> ExportReport:
     """Write one material's flat tileable maps, named for a tool, plus <name>_material.json.
 
     blender: <name>_BaseColor, _Normal (OpenGL, +Y up), _Roughness, _Metallic (grey).
@@ -53,7 +54,9 @@ def export_texture_set(folder, name: str, material: Material, preset: str = "ble
     every format, normals encoded n * 0.5 + 0.5. The material's roughness/metallic factors and normal_scale
     are applied to the maps, so the files look as the viewer shows the material; missing maps get their
     defaults (flat normal, material.default_roughness, metallic 0). tile_size_cm goes into the JSON as the
-    size one tile should have on the cloth. The set is written to a hidden folder first and moved in only
+    size one tile should have on the cloth. size (512, 1024, 2048 or 4096) resamples every map to size x size
+    with wrap-around filtering, so it still tiles exactly and engines get a power-of-two texture with mipmaps;
+    the JSON records the source pixels behind it (None keeps the maps' own size). The set is written to a hidden folder first and moved in only
     when complete, so an existing set is never half-replaced.
     """
     folder = Path(folder)
@@ -79,9 +82,14 @@ def export_texture_set(folder, name: str, material: Material, preset: str = "ble
         tile_size_cm = tuple(float(v) for v in tile_size_cm)
         if len(tile_size_cm) != 2 or not all(np.isfinite(v) and v > 0 for v in tile_size_cm):
             raise ExportError(f"tile_size_cm must be two positive centimetre values, not {tile_size_cm!r}")
+    if size is not None and (isinstance(size, bool) or size not in SIZES):
+        raise ExportError(f"size must be one of {', '.join(map(str, SIZES))} (or none for the maps' own), not {size!r}")
     default_convention, names = _PRESET_FILES[preset]
     convention = normal_convention or default_convention
     maps = _texture_set_maps(material, preset, convention, linear_color=(fmt == "exr"))
+    source_px = [int(material.albedo.shape[1]), int(material.albedo.shape[0])]
+    if size is not None:
+        maps = {role: _resampled(role, image, size) for role, image in maps.items()}
     files = {role: f"{pattern.format(name=name)}.{fmt}" for role, pattern in names.items()}
     info = {"name": name, "source": material.name, "preset": preset, "format": fmt,
             "bits": 16 if fmt == "exr" else bits, "sample_format": "half float" if fmt == "exr" else f"uint{bits}",
@@ -89,6 +97,7 @@ def export_texture_set(folder, name: str, material: Material, preset: str = "ble
             "color_space": {role: ("linear" if role != "base_color" or fmt == "exr" else "sRGB") for role in files},
             "channels": {files[r]: _CHANNELS[r] for r in files if r in _CHANNELS},
             "tile_size_cm": list(tile_size_cm) if tile_size_cm else None,
+            "size_px": [int(maps["base_color"].shape[1]), int(maps["base_color"].shape[0])], "source_px": source_px,
             "applied": {"roughness_factor": float(material.roughness_factor),
                         "metallic_factor": float(material.metallic_factor),
                         "normal_scale": float(material.normal_scale)},
@@ -98,6 +107,16 @@ def export_texture_set(folder, name: str, material: Material, preset: str = "ble
                           (json_name, json.dumps(info, indent=2, allow_nan=False) + "\n"))
     total = sum(p.stat().st_size for p in written)
     return ExportReport(folder, preset, 0, total, [], written)
+
+
+def _resampled(role: str, image: np.ndarray, size: int) -> np.ndarray:
+    """A map at size x size, resampled with wrap-around filtering (inference.lattice.resize_periodic) so the
+    tile stays a tile; normals renormalised after it."""
+    from inference.lattice import resize_periodic
+    out = np.clip(resize_periodic(np.asarray(image, np.float32), (size, size)), 0.0, 1.0)
+    if role == "normal":
+        out = np.clip(encode_normal(normalize(decode_normal(out.astype(np.float64)))), 0, 1).astype(np.float32)
+    return out.astype(np.float32)
 
 
 def _texture_set_maps(material: Material, preset: str, convention: str, linear_color: bool) -> dict:
