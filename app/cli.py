@@ -8,7 +8,7 @@ import sys
 
 from renderer.context import RendererError
 
-from . import app_command, eval_command, extract_command, render_command, synth_command, train_command
+from . import app_command, eval_command, export_command, extract_command, render_command, synth_command, train_command
 
 
 class CommandError(Exception):
@@ -23,6 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     synth_command.add_parser(sub)
     extract_command.add_parser(sub)
     eval_command.add_parser(sub)
+    export_command.add_parser(sub)
     train_command.add_parser(sub)
     return parser
 

@@ -874,10 +874,8 @@ class FabricApp:
         if c is None or material is self.looks.default_material:
             self.say("Pick a fabric capture that has finished to export its texture set.", "warning")
             return None
-        # The tile's size in cm goes with the maps: as a panel wearing it shows it, else the photo's estimate.
-        worn = [p.tiling for p in self.doc.panels.values() if p.material == capture_id]
-        tile_cm = ((worn[0].width_cm, worn[0].height_cm) if worn
-                   else (c.scale_cm[0], c.scale_cm[1]) if c.scale_cm else None)
+        from .scene_looks import worn_tile_cm
+        tile_cm = worn_tile_cm(self.doc, capture_id)      # the tile's size in cm goes with the maps
         try:
             report = export_texture_set(folder, c.name.replace(" ", "_"), material, preset=preset, bits=bits,
                                         fmt=fmt, normal_convention=normal_convention, tile_size_cm=tile_cm,

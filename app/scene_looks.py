@@ -35,6 +35,18 @@ def print_rgba_for_capture(capture: Capture, store: ResultStore) -> Optional[np.
     return result.print_for(int(np.clip(capture.chosen, 0, len(result.candidates) - 1)))
 
 
+def worn_tile_cm(doc: Document, capture_id: str) -> Optional[tuple[float, float]]:
+    """The size in cm a material's tile is worn at: the first panel wearing it, else the photo's estimate
+    for the capture, else None (what a texture set records beside its maps)."""
+    for state in doc.panels.values():
+        if state.material == capture_id:
+            return float(state.tiling.width_cm), float(state.tiling.height_cm)
+    c = doc.capture(capture_id)
+    if c is not None and c.scale_cm:
+        return float(c.scale_cm[0]), float(c.scale_cm[1])
+    return None
+
+
 def tiling_transform(tiling) -> TilingTransform:
     return TilingTransform(max(float(tiling.width_cm), 0.05), max(float(tiling.height_cm), 0.05),
                            float(tiling.angle_deg), (float(tiling.offset_cm[0]), float(tiling.offset_cm[1])))

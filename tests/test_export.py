@@ -568,3 +568,39 @@ def test_failed_set_into_new_folder_removes_it(tmp_path, monkeypatch):
     with pytest.raises(ExportError, match="disk full"):
         export_texture_set(tmp_path / "a" / "b", "F", set_material())
     assert list(tmp_path.iterdir()) == []
+
+
+def test_export_command_writes_a_saved_projects_glb_and_texture_sets(tmp_path, capsys):
+    """`fabricdiffusion export PROJECT --glb --texture-set`: no window; the GLB holds the garment with its
+    material, the texture set is at the asked size and records the size the fabric is worn at."""
+    from app.cli import main
+    from app.document import Document
+    from app.project_files import save_project
+    from app.results import ResultStore, RunResult
+    from inference.extraction import PBRMaps
+    rng = np.random.default_rng(0)
+    tex = rng.random((64, 64, 3)).astype(np.float32)
+    maps = PBRMaps(tex, np.tile(np.float32([0.5, 0.5, 1.0]), (64, 64, 1)), np.full((64, 64), 0.6, np.float32),
+                   np.zeros((64, 64), np.float32))
+    doc, store = Document(), ResultStore()
+    c = doc.new_capture("texture", [[0, 0], [10, 0], [10, 10], [0, 10]], False)
+    c.run, c.status, c.scale_cm = 1, "done", [5.0, 5.0, 0.5]
+    doc.next_run = 2
+    store.put(1, RunResult("texture", [tex], pbr={0: maps}))
+    doc.panel("front").material = c.id
+    doc.panel("front").tiling.width_cm = doc.panel("front").tiling.height_cm = 6.5
+    project = tmp_path / "project"
+    save_project(project, doc, store)
+    glb, sets = tmp_path / "tee.glb", tmp_path / "sets"
+    assert main(["export", str(project), "--glb", str(glb), "--texture-set", str(sets), "--size", "512",
+                 "--preset", "unreal"]) == 0
+    blob = glb.read_bytes()
+    magic, version, length = struct.unpack_from("<III", blob)
+    assert magic == 0x46546C67 and version == 2 and length == len(blob)
+    info = json.loads((sets / "Fabric_1_material.json").read_text())
+    assert info["tile_size_cm"] == [6.5, 6.5] and info["size_px"] == [512, 512] and info["preset"] == "unreal"
+    assert read_image(next(sets.glob("*_BC.png"))).shape[:2] == (512, 512)
+    assert main(["export", str(project)]) == 2
+    assert "nothing to export" in capsys.readouterr().err
+    assert main(["export", str(project), "--texture-set", str(sets), "--capture", "Fabric 9"]) == 2
+    assert "no finished fabric capture named 'Fabric 9'" in capsys.readouterr().err
