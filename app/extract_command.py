@@ -34,6 +34,9 @@ def add_parser(sub) -> None:
     p.add_argument("--garment", type=path,
                    help="the 3D garment in the photo (.obj, .glb, ...): the tile size then comes from matching its "
                         "silhouette to the photo's, with no width assumed")
+    p.add_argument("--glb", type=path,
+                   help="also write the garment (--garment, else the bundled tee) wearing the texture at its tile "
+                        "size on every panel as this .glb (textures only)")
     p.add_argument("--no-scale", action="store_true", help="skip the tile-size estimate (no segmentation)")
     p.add_argument("--bits", type=int, choices=(8, 16), default=8)
     p.add_argument("-o", "--out", type=path, required=True,
@@ -58,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(f"\r{stage}: {done}/{total}   ")
             sys.stderr.flush()
 
+    if args.glb and args.kind != "texture":
+        raise ValueError("--glb dresses the garment in a fabric: use it with --kind texture")
     profile = None
     if args.garment and not args.no_scale:
         from inference.garment_profile import garment_profile
@@ -74,7 +79,28 @@ def run(args: argparse.Namespace) -> int:
     size = f"; tile {scale.width_cm:.3g} x {scale.height_cm:.3g} cm (±{scale.sigma_cm:.2g})" if scale else ""
     if result.info.get("tile_scale_skipped"):
         size = f"; no tile size: {result.info['tile_scale_skipped']}"
+    if args.glb:
+        size += f"; {_write_glb(args, result)}"
     if isinstance(result.info.get("garment_fit"), str):
         size += f"; {result.info['garment_fit']}"
     print(f"{len(files)} files in {args.out} ({options.backend}, confidence {result.confidence:.2f}{size})")
     return 0
+
+
+def _write_glb(args, result) -> str:
+    """The garment wearing the extracted texture (its PBR maps, at its tile size) on every panel, as a GLB."""
+    from renderer.assets import DEFAULT_GARMENT, DEFAULT_TILE_CM
+    from renderer.garment import load_garment
+    from renderer.material import Material, PanelLook, TilingTransform
+
+    from .export import export_glb
+    garment = load_garment(args.garment or DEFAULT_GARMENT)
+    maps = result.pbr
+    material = (Material("extracted", maps.albedo, normal=maps.normal, roughness=maps.roughness,
+                         metallic=maps.metallic) if maps is not None else Material("extracted", result.texture))
+    scale = result.tile_scale
+    width, height = (scale.width_cm, scale.height_cm) if scale is not None else DEFAULT_TILE_CM
+    look = PanelLook(material, TilingTransform(float(width), float(height)))
+    report = export_glb(args.glb, garment, [look] * len(garment.panels), mode="auto")
+    return f"{report.path} ({report.mode})"
+

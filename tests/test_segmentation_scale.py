@@ -452,7 +452,8 @@ def test_the_apps_default_sample_is_measured_with_its_garment(tmp_path):
     x, y, w, h = meta["crop_box_xywh"]
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "app.cli", "extract", str(PHOTOS / "sample_tee_check.png"),
-                        "--box", f"{x},{y},{w},{h}", "--garment", str(TEE_MESH), "--samples", "3", "-o", str(out)],
+                        "--box", f"{x},{y},{w},{h}", "--garment", str(TEE_MESH), "--samples", "3", "-o", str(out),
+                        "--glb", str(tmp_path / "tee.glb")],
                        capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr
     info = json.loads((out / "meta.json").read_text())
@@ -466,3 +467,9 @@ def test_the_apps_default_sample_is_measured_with_its_garment(tmp_path):
     crop_cm = w * meta["tile_cm"] / meta["crop_tile_px_at_centre"]
     assert info["info"]["candidates"][2]["method"] == "periodic"
     assert abs(sizes[2][0] / crop_cm - 1) < 0.10, (sizes, crop_cm)
+    # --glb: the garment wearing the texture at that size, in one go
+    blob = (tmp_path / "tee.glb").read_bytes()
+    assert blob[:4] == b"glTF" and len(blob) > 10_000
+    tile = info["tile_size_cm"]["width"]
+    gltf = json.loads(blob[20:20 + int.from_bytes(blob[12:16], "little")])
+    assert any(abs(m.get("extras", {}).get("tile_cm", [0])[0] - tile) < 1e-3 for m in gltf["materials"])
