@@ -263,25 +263,17 @@ def _snap(f, size: tuple[int, int]) -> tuple[tuple[float, float], float]:
 
 
 def tile_size(stripes: Stripes, crop_shape, max_px: int = 1024) -> tuple[int, int]:
-    """(W, H) near the crop's size (0.75-2x, within max_px) where snapping the wave vector changes it least."""
+    """(W, H) near the crop's size (0.75-2x, within max_px) where snapping the wave vector to whole cycles
+    changes it least; W and H are chosen apart (each component snaps on its own side), ties to the size
+    nearest the crop's."""
     h, w = crop_shape[:2]
-    best = None
-    for W in range(max(8, int(0.75 * w)), min(max_px, int(2 * w)) + 1):
-        kx = round(stripes.frequency[0] * W)
-        ex = abs(kx / W - stripes.frequency[0])
-        for H in _candidates(h, max_px):
-            ey = abs(round(stripes.frequency[1] * H) / H - stripes.frequency[1])
-            err = math.hypot(ex, ey) / math.hypot(*stripes.frequency)
-            cost = err + 1e-5 * abs(W * H - w * h) / (w * h)
-            if best is None or cost < best[0]:
-                best = (cost, W, H)
-            if ey == 0.0:
-                break
-    return best[1], best[2]
 
+    def side(n: int, freq: float) -> int:
+        sizes = np.arange(max(8, int(0.75 * n)), max(max(8, int(0.75 * n)) + 1, min(max_px, int(2 * n)) + 1))
+        error = np.abs(np.round(freq * sizes) / sizes - freq)
+        return int(sizes[np.argmin(error + 1e-9 * np.abs(sizes - n))])
 
-def _candidates(h: int, max_px: int):
-    return range(max(8, int(0.75 * h)), min(max_px, int(2 * h)) + 1)
+    return side(w, stripes.frequency[0]), side(h, stripes.frequency[1])
 
 
 def stripe_tile(image: np.ndarray, stripes: Stripes, size: Optional[tuple[int, int]] = None) -> tuple[np.ndarray, dict]:
