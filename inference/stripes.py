@@ -7,7 +7,8 @@ and seam-cut quilting breaks the stripes into wedges. Here a stripe pattern is m
 
 find_stripes decides by the coherence of the crop's structure tensor: stripes and ribs have gradients of one
 orientation (coherence near 1, even where folds bend them), checks and plaids two crossing ones, prints and
-pile none (on the Cycles dev set: stripes and corduroy 0.89-0.98, everything else at most 0.72). The
+pile none (on the Cycles dev set, at blurs of 0.7 and 1.5 px: stripes and corduroy 0.86-0.99, everything
+else at most 0.72). The
 dominant gradient direction is the stripes' normal; the period is the shortest strong peak of the
 autocorrelation of the crop averaged along the stripes; angle and period are then refined by maximising the
 share of the luminance variance a binned 1-D profile explains (R²).
