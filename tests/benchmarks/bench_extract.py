@@ -63,7 +63,7 @@ def main() -> None:
         shared = ConditionalDenoiser.condition_share
         ConditionalDenoiser.condition_share = lambda self, c: None      # the first convolution reads c every step
         try:
-            rows.append(("  the same, the condition's share recomputed every step (before session 10)",
+            rows.append(("  the same, the condition's share recomputed every step (the earlier way)",
                          best_of(lambda: compact.flatten(crop256, kind="texture", samples=1, seed=0, steps=20,
                                                          guidance=1.5, progress=no_progress,
                                                          cancel=CancelToken()), 3), None))

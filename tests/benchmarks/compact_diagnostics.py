@@ -7,13 +7,13 @@
     PYTHONPATH=. .venv/bin/python tests/benchmarks/compact_diagnostics.py texture --model out/runs/texture_shift \
         --data out/data/texture_train --limit 6    # a texture model against its own base, on the pairs it trained on
     PYTHONPATH=. .venv/bin/python tests/benchmarks/compact_diagnostics.py per-step --model out/runs/texture_shift \
-        --data out/data/texture_train --limit 16   # a residual-shift model's z0 estimate at every step (session 6)
+        --data out/data/texture_train --limit 16   # a residual-shift model's z0 estimate at every step
     PYTHONPATH=. .venv/bin/python tests/benchmarks/compact_diagnostics.py sheet --models out/runs/a,out/runs/b \
         --data out/data/texture_test --skip 128 --limit 134 --out out/sheet.png --at-tile-extent
-        # rows: crop | analytic | each model (20 steps, guidance 1) | x0, as eval scores them (session 8)
+        # rows: crop | analytic | each model (20 steps, guidance 1) | x0, as eval scores them
     PYTHONPATH=. .venv/bin/python tests/benchmarks/compact_diagnostics.py brightness --models out/runs/texture_extent \
         --train out/data/texture_train --data out/data/texture_test --limit 128
-        # how far each output's mean colour is from x0's, and how much of it a CNN regressor predicts (session 10)
+        # how far each output's mean colour is from x0's, and how much of it a CNN regressor predicts
 """
 
 from __future__ import annotations
