@@ -675,14 +675,17 @@ class FabricApp:
         v = self.doc.view
         background = v.background if v.background in BACKGROUNDS else "blurred"
         tone = v.tone_mapper if v.tone_mapper in TONE_MAPPERS else "neutral"
+        names = self.panel_names
+        highlight = names.index(self.selection.panel) if self.selection.panel in names else -1
         return RenderSettings(exposure=float(v.exposure), env_rotation_deg=float(v.rotation_deg),
-                              env_exposure=float(v.env_exposure), background=background, tone_mapper=tone)
+                              env_exposure=float(v.env_exposure), background=background, tone_mapper=tone,
+                              highlight_panel=highlight)
 
     def _garment_mean_linear(self, settings: RenderSettings) -> Optional[np.ndarray]:
         """Mean linear RGB of the garment's pixels in the current view (main thread: GL), or None when the
         garment does not show. The garment's pixels are those that do not change with the background."""
         from common.image_io import srgb_to_linear
-        shots = [self.renderer.render_image_u8(self.camera(), replace(settings, background="color",
+        shots = [self.renderer.render_image_u8(self.camera(), replace(settings, background="color", highlight_panel=-1,
                                                                        background_color=bg)).astype(np.float32)
                  for bg in ((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))]
         garment = np.abs(shots[0] - shots[1]).sum(axis=2) < 1.5
@@ -736,7 +739,7 @@ class FabricApp:
         self.renderer.resize(width, height)
         v = self.doc.view
         signature = (self.view.signature(), (width, height), self._loaded_env, v.rotation_deg, v.env_exposure,
-                     v.exposure, v.background, v.tone_mapper, id(self.garment),
+                     v.exposure, v.background, v.tone_mapper, self.selection.panel, id(self.garment),
                      tuple((lk.material.uid, lk.material.normal_scale, lk.tiling.tile_width_cm, lk.tiling.tile_height_cm,
                             lk.tiling.rotation_deg, lk.tiling.offset_cm,
                             tuple((d.uid, d.center_cm, d.size_cm, d.rotation_deg, d.opacity) for d in lk.prints))

@@ -34,6 +34,7 @@ class RenderSettings:
     background_color: tuple[float, float, float] = (0.18, 0.18, 0.18)   # linear
     light: PunctualLight = field(default_factory=PunctualLight)
     debug_view: str = "lit"
+    highlight_panel: int = -1                   # the panel drawn outlined (the app's picked one), -1 for none
 
     def __post_init__(self):
         for name, table in (("tone_mapper", TONE_MAPPERS), ("background", BACKGROUNDS),

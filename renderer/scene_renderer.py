@@ -300,6 +300,7 @@ class GarmentRenderer:
                 self._frame_uniforms(p, camera, view_projection, settings)
                 prepared.add(p.glo)
             self._panel_uniforms(p, panel, look)
+            _set(p, "u_highlight", 1.0 if i == settings.highlight_panel else 0.0)
             self._pbr_vao(p).render(first=panel.face_start * 3, vertices=panel.face_count * 3)
 
     def _background_vao(self, program):

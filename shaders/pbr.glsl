@@ -94,6 +94,8 @@ uniform vec3 u_lightPosition;
 uniform vec3 u_lightColor;         // colour * intensity (irradiance at 1 m for a point light)
 
 // Output
+uniform float u_highlight;         // 1 on the picked panel
+const vec3 HIGHLIGHT_COLOR = vec3(1.0, 0.62, 0.18);
 uniform float u_exposure;          // stops
 // DEBUG_VIEW: 0 lit, 1 albedo, 2 normal, 3 roughness, 4 metallic, 5 tile coordinates
 
@@ -214,6 +216,10 @@ void main() {
 #endif
     fragColor = vec4(displayTransform(color, u_exposure), 1.0);
 #endif
+    // The picked panel (u_highlight = 1): its silhouette and grazing parts glow in the selection colour and
+    // the rest is tinted a little, after the display transform so exposure does not change how it looks.
+    float rim = smoothstep(0.45, 0.9, 1.0 - abs(dot(ng, v)));
+    fragColor.rgb = mix(fragColor.rgb, HIGHLIGHT_COLOR, u_highlight * (0.08 + 0.62 * rim));
 }
 
 #endif

@@ -133,7 +133,8 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
     print(f"match photo: exposure {app.doc.view.exposure:+.2f} stops, mean colour dE {de:.2f}")
     assert app.doc.view.tone_mapper == "none" and de is not None and de <= 6.0, de
     app.undo()
-    assert app.doc.view.tone_mapper == "neutral"
+    app.undo()                                     # and the photo's light: the view as it was
+    assert app.doc.view.tone_mapper == "neutral" and app.doc.view.env_exposure == 0.0
 
     app.set_view(environment="venice_sunset")
     frames(d, 2)

@@ -162,3 +162,26 @@ def test_a_print_at_angle_zero_reads_upright_on_every_panel():
             angle = math.degrees(math.atan2(np.cross(up, print_up) @ outward, up @ print_up))
             assert np.cross(print_right, print_up) @ outward > 0, (panel.name, "mirrored")
             assert abs(angle - rotation) < 8.0, (panel.name, rotation, angle)   # the grain is a least-squares fit
+
+
+def test_the_picked_panel_is_outlined(renderer):
+    """highlight_panel draws that panel with a rim in the selection colour: its pixels change, strongest at
+    its silhouette, and every other panel's stay as they were."""
+    from renderer.assets import DEFAULT_GARMENT
+    from renderer.camera import orbit_camera
+    garment = load_garment(DEFAULT_GARMENT)
+    renderer.resize(256, 320)
+    renderer.set_garment(garment)
+    renderer.set_look_all(PanelLook(Material("grey", np.full((4, 4, 3), 0.5, np.float32)), TilingTransform(8, 8)))
+    camera = orbit_camera(*garment.bounds)
+    front = [p.name for p in garment.panels].index("front")
+    plain = renderer.render_image(camera, RenderSettings(background="color"))
+    picked = renderer.render_image(camera, RenderSettings(background="color", highlight_panel=front))
+    changed = np.abs(picked - plain).max(axis=2) > 1e-3
+    assert changed.mean() > 0.05                                         # the front covers much of the view
+    warmer = (picked[..., 0] - picked[..., 2]) - (plain[..., 0] - plain[..., 2])
+    assert warmer[changed].mean() > 0.05                                 # towards the orange selection colour
+    back = [p.name for p in garment.panels].index("back")                # hidden behind the front from here
+    behind = renderer.render_image(camera, RenderSettings(background="color", highlight_panel=back))
+    assert (np.abs(behind - plain).max(axis=2) > 1e-3).mean() < 0.2 * changed.mean()
+    np.testing.assert_array_equal(renderer.render_image(camera, RenderSettings(background="color")), plain)
