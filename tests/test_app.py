@@ -287,6 +287,28 @@ def test_menus_and_file_dialog_draw(desk, tmp_path):
     d.ui.dialog.open = False
     frames(d, 2)
 
+    def press_enter():
+        io.add_key_event(imgui.Key.enter, True)
+        d.frame()
+        io.add_key_event(imgui.Key.enter, False)
+        frames(d, 2)
+
+    # Enter confirms; a destination that cannot work keeps the dialog open with the reason
+    open_dialog(d.ui.dialog, "glb", "Export GLB", (".glb",), folder=str(tmp_path / "missing"), name="g.glb")
+    frames(d, 2)
+    press_enter()
+    assert d.ui.dialog.open and "does not exist" in d.ui.dialog.error
+    d.ui.dialog.folder = str(tmp_path)
+    frames(d, 1)
+    press_enter()
+    assert not d.ui.dialog.open and (tmp_path / "g.glb").is_file()        # exported on Enter
+    open_dialog(d.ui.dialog, "photo", "Open photo", (".png",), folder=str(tmp_path), name="nothere.png")
+    frames(d, 2)
+    press_enter()
+    assert d.ui.dialog.open and "no file nothere.png" in d.ui.dialog.error
+    d.ui.dialog.open = False
+    frames(d, 2)
+
 
 def _large_project(folder: Path, captures: int, runs: int) -> Path:
     """A project of `captures` captures over `runs` runs of small images. One run is saved; the others link
