@@ -308,9 +308,11 @@ class DesktopApp:
             m = msgs[-1]
             colour = {"error": imgui.ImVec4(1, 0.45, 0.45, 1), "warning": imgui.ImVec4(1, 0.8, 0.4, 1)}.get(
                 m.level, imgui.ImVec4(0.8, 0.8, 0.8, 1))
-            imgui.text_colored(colour, m.text.splitlines()[0][:160])
-            if imgui.is_item_hovered():
-                imgui.set_tooltip("\n".join(f"[{x.level}] {x.text.splitlines()[0]}" for x in msgs[-12:]))
+            line = m.text.splitlines()[0] if m.text else ""
+            imgui.text_colored(colour, line if len(line) <= 160 else line[:157] + "...")
+            if imgui.is_item_hovered():       # the last messages, the latest whole where the bar cuts it
+                earlier = [f"[{x.level}] {x.text.splitlines()[0]}" for x in msgs[-12:-1]]
+                imgui.set_tooltip("\n".join(earlier + [f"[{m.level}] {m.text}"]))
             imgui.same_line()
         imgui.set_cursor_pos_x(max(imgui.get_cursor_pos_x(), vp.size.x - 120))
         imgui.text_disabled(f"{self.ui.fps:5.1f} fps")

@@ -72,9 +72,10 @@ def draw_materials_pane(app: FabricApp, ui: UiState, textures: ImageTextures) ->
             if imgui.small_button("Cancel"):
                 app.cancel_capture(c.id)
         elif status == "failed":
-            imgui.text_colored(imgui.ImVec4(1, 0.4, 0.4, 1), "failed: " + (c.message.splitlines()[0][:60] if c.message else ""))
-            if imgui.is_item_hovered() and c.message:
-                imgui.set_tooltip(c.message)
+            # the whole message, wrapped to the pane: the reason is what the user needs to go on
+            imgui.push_text_wrap_pos(0.0)
+            imgui.text_colored(imgui.ImVec4(1, 0.4, 0.4, 1), "failed: " + (c.message or ""))
+            imgui.pop_text_wrap_pos()
         elif status == "done" and c.scale_cm:
             imgui.text_disabled(f"tile ~ {c.scale_cm[0]:.1f} × {c.scale_cm[1]:.1f} cm ± {c.scale_cm[2]:.1f}")
         else:
