@@ -124,6 +124,19 @@ class ProjectOpening:
             self.done.set()
 
 
+PREVIEW_CROP_PX = 160        # the live preview flattens the dragged region at most this large
+
+
+@dataclass
+class LivePreview:
+    """The analytic flatten of the region being dragged, at reduced resolution."""
+    texture: np.ndarray
+    method: str
+    seconds: float
+    arrived: float           # time.monotonic() when it arrived
+    version: int
+
+
 class FabricApp:
     def __init__(self, ctx, viewport_size=(800, 640), samples: int = 4, state_dir: Path | None = None):
         self.ctx = ctx
@@ -158,6 +171,8 @@ class FabricApp:
         self._last_multisampled = True
         self.opening: Optional[ProjectOpening] = None    # a project being read in the background
         self._backend_reasons: dict = {}                 # (backend, kind, checkpoint) -> why it cannot run
+        self.preview: Optional[LivePreview] = None      # the flatten of the region being dragged
+        self._preview_signature = None
         self.set_garment_file("")
 
     # ---- messages and history ----------------------------------------------------------------------------
@@ -372,6 +387,31 @@ class FabricApp:
             self._backend_reasons[key] = backend_unavailable(name, kind, checkpoint or None)
         return self._backend_reasons[key]
 
+    def preview_region(self, corners, quad: bool = False) -> None:
+        """While a box or a corner is dragged: a reduced-resolution analytic flatten of the region, run on the
+        worker only when it is idle (a preview never delays a capture); the newest arrives as self.preview."""
+        if self.photo is None or self.worker.busy:
+            return
+        signature = (tuple(tuple(round(float(v), 1) for v in q) for q in corners), bool(quad), self.photo_version)
+        if signature == self._preview_signature:
+            return
+        try:
+            region = self._region(corners, quad)
+            region.validate(self.photo.shape[1], self.photo.shape[0])
+        except ExtractionError:
+            return
+        self._preview_signature = signature
+        photo = self.photo
+        options = ExtractOptions(backend="analytic", samples=1, pbr=False, max_crop_px=PREVIEW_CROP_PX)
+
+        def work(progress, cancel):
+            from inference.pipeline import extract
+            t = time.perf_counter()
+            r = extract(photo, region, options, cancel=cancel, estimate_scale=False)
+            return r.texture, str(r.info.get("method", "")), time.perf_counter() - t
+
+        self.worker.submit(Job("preview", "Live preview", work, key={"epoch": self.epoch}))
+
     def choose_candidate(self, capture_id: str, index: int) -> None:
         c = self.doc.capture(capture_id)
         result = self.store.get(c.run) if c and c.run else None
@@ -410,6 +450,11 @@ class FabricApp:
                 self._mask_arrived(o)
             elif o.job.kind == "extract":
                 self._extraction_arrived(o)
+            elif o.job.kind == "preview":
+                if o.status == "done":
+                    texture, method, seconds = o.result
+                    self.preview = LivePreview(texture, method, seconds, time.monotonic(),
+                                               (self.preview.version + 1) if self.preview else 1)
             elif o.job.kind == "pbr":
                 if o.status == "done":
                     self.store.add_pbr(o.job.key["run"], o.job.key["index"], o.result)

@@ -196,10 +196,16 @@ def _handle_mouse(app: FabricApp, ui: UiState, origin, hovered: bool, photo_wh) 
             drag.kind = ""
         elif imgui.is_mouse_down(0):
             drag.corners = _moved_corners(drag.corners, drag.corner, p, c.quad)
+            app.preview_region(drag.corners, c.quad)
         else:
             if drag.corners != c.corners:
                 app.move_capture(c.id, drag.corners)
             drag.kind, drag.corners = "", None
+    elif drag.kind == "box" and imgui.is_mouse_down(0):
+        x0, y0 = drag.start
+        xa, xb, ya, yb = min(x0, p[0]), max(x0, p[0]), min(y0, p[1]), max(y0, p[1])
+        if (xb - xa) * ui.image.zoom >= 6 and (yb - ya) * ui.image.zoom >= 6:
+            app.preview_region([[xa, ya], [xb, ya], [xb, yb], [xa, yb]])
     elif drag.kind == "box" and not imgui.is_mouse_down(0):
         x0, y0 = drag.start
         x1, y1 = p

@@ -4,6 +4,8 @@ with normal strength and roughness offset, a 3x3 tiled preview to judge seams, a
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from imgui_bundle import imgui
 
@@ -37,8 +39,25 @@ def _thumbnail(app: FabricApp, textures: ImageTextures, c, size: float):
     return tex
 
 
+PREVIEW_HOLD_S = 2.0        # the live preview stays this long after the drag ends (its capture then runs)
+
+
+def _live_preview(app: FabricApp, ui: UiState, textures: ImageTextures) -> None:
+    """While a box or a corner is dragged (and briefly after), the analytic flatten of the region tiled 2x2,
+    so the tiling shows before the capture is made."""
+    p = app.preview
+    dragging = ui.drag.kind in ("box", "corner")
+    if p is None or not (dragging or time.monotonic() - p.arrived < PREVIEW_HOLD_S):
+        return
+    tex, _ = textures.get(("preview", p.version), lambda t=p.texture: np.tile(t, (2, 2, 1)), max_side=256)
+    imgui.text_wrapped(f"Live preview ({p.method}, {p.seconds * 1000:.0f} ms), tiled 2x2:")
+    imgui.image(imgui.ImTextureRef(tex), imgui.ImVec2(128, 128))
+    imgui.separator()
+
+
 def draw_materials_pane(app: FabricApp, ui: UiState, textures: ImageTextures) -> None:
     imgui.begin("Materials")
+    _live_preview(app, ui, textures)
     if not app.doc.captures:
         imgui.text_wrapped("No captures yet. Drag a box over fabric in the photo (tool: Box), or click four "
                            "corners (tool: 4 corners) for a perspective capture.")

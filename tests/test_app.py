@@ -48,7 +48,9 @@ def viewport_pixels(d) -> np.ndarray:
     return np.frombuffer(tex.read(), np.float32).reshape(h, w, 4)[::-1, :, :3].copy()
 
 
-def drag_in_photo(d, a_px, b_px):
+def drag_in_photo(d, a_px, b_px, hold=None):
+    """A left-button drag in the photo from a_px to b_px (photo pixels); hold(d) runs while the button is
+    still down at b_px."""
     from imgui_bundle import imgui
     im = d.ui.image
     screen = lambda p: (im.origin[0] + im.pan[0] + p[0] * im.zoom, im.origin[1] + im.pan[1] + p[1] * im.zoom)
@@ -61,6 +63,8 @@ def drag_in_photo(d, a_px, b_px):
     for t in (0.25, 0.5, 0.75, 1.0):
         io.add_mouse_pos_event(a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t)
         d.frame()
+    if hold is not None:
+        hold(d)
     io.add_mouse_button_event(0, False)
     d.frame()
 
@@ -84,7 +88,20 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
     meta = json.loads(SAMPLE.with_suffix(".json").read_text())
     x, y, w, h = meta["crop_box_xywh"]
     d.ui.tool, d.ui.capture_kind = "box", "texture"
-    drag_in_photo(d, (x, y), (x + w, y + h))          # the user's drag, through imgui's input
+    app.worker.wait_idle(60)                           # the garment mask
+
+    def live_preview(d):
+        """While the button is still down the region's flatten arrives and shows, tiled, before any capture."""
+        for _ in range(200):
+            frames(d, 1)
+            if app.preview is not None:
+                break
+        assert app.preview is not None and not app.doc.captures
+        assert max(app.preview.texture.shape[:2]) <= 256 and app.preview.method
+        frames(d, 2)
+
+    drag_in_photo(d, (x, y), (x + w, y + h), hold=live_preview)   # the user's drag, through imgui's input
+    print(f"live preview: {app.preview.method}, {app.preview.seconds * 1000:.0f} ms")
     assert len(app.doc.captures) == 1
     c = app.doc.captures[0]
     assert abs(c.box()[2] - w) < 4 and abs(c.box()[3] - h) < 4
