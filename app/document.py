@@ -42,6 +42,7 @@ class Capture:
     roughness_offset: float = 0.0
     scale_cm: Optional[list] = None                  # [width, height, sigma] suggested from the photo
     scale_method: str = ""
+    photo_id: str = ""                               # the photo it was drawn on (Document.photo_id; '' = any)
 
     def box(self) -> tuple[float, float, float, float]:
         xs = [p[0] for p in self.corners]
@@ -96,6 +97,7 @@ class MaskStrokes:
 @dataclass
 class Document:
     photo: str = ""                                   # file name inside the project (or an absolute path)
+    photo_id: str = ""                                # the photo's content hash: which captures were made on it
     garment: str = ""                                 # '' = the bundled default
     garment_width_cm: float = 0.0                     # 0 = the default (inference.tile_scale)
     captures: list = field(default_factory=list)      # [Capture]
@@ -113,6 +115,11 @@ class Document:
                 return c
         return None
 
+    def on_current_photo(self, c: Capture) -> bool:
+        """Whether the capture was drawn on the photo now open (captures from before photos were told apart
+        count as on it)."""
+        return not c.photo_id or not self.photo_id or c.photo_id == self.photo_id
+
     def panel(self, name: str) -> PanelState:
         if name not in self.panels:
             self.panels[name] = PanelState()
@@ -125,7 +132,7 @@ class Document:
         self.next_capture += 1
         c = Capture(id=f"c{n}", name=f"{'Fabric' if kind == 'texture' else 'Print'} {n}", kind=kind,
                     corners=[[float(x), float(y)] for x, y in corners], quad=quad,
-                    settings=copy.deepcopy(settings) if settings else CaptureSettings())
+                    settings=copy.deepcopy(settings) if settings else CaptureSettings(), photo_id=self.photo_id)
         self.captures.append(c)
         return c
 

@@ -33,6 +33,7 @@ def check_document(d) -> None:
     """Raise DocumentError at the first value that is not what the document allows."""
     _object(d, "document")
     _text(d, "photo")
+    _text(d, "photo_id")
     _text(d, "garment")
     _number(d, "garment_width_cm", 0.0, 1000.0)
     _integer(d, "next_capture", 1, 10 ** 9)
@@ -80,7 +81,7 @@ def check_document(d) -> None:
 def _check_capture(c, where: str) -> None:
     _object(c, where)
     p = where + "."
-    for key in ("id", "name", "message", "scale_method"):
+    for key in ("id", "name", "message", "scale_method", "photo_id"):
         _text(c, key, p)
     _choice(c, "kind", CAPTURE_KINDS, p)
     _choice(c, "status", CAPTURE_STATUSES, p)

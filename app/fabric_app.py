@@ -124,6 +124,16 @@ class ProjectOpening:
             self.done.set()
 
 
+def photo_identity(path) -> str:
+    """A photo's content hash (hex), the same for the file and its copy in a saved project."""
+    import hashlib
+    digest = hashlib.sha1()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 PREVIEW_CROP_PX = 160        # the live preview flattens the dragged region at most this large
 
 
@@ -215,6 +225,7 @@ class FabricApp:
         if not self._load_photo_pixels(str(path)):
             return False
         self.doc.photo = str(path)
+        self.doc.photo_id = photo_identity(path)
         self.doc.strokes.strokes = []
         self.commit(f"Open photo {path.name}")
         return True
@@ -349,6 +360,9 @@ class FabricApp:
             self.say("Cancelling...")
 
     def _queue_extraction(self, c: Capture) -> None:
+        if not self.doc.on_current_photo(c):
+            self.say(f"{c.name} was drawn on another photo: open that photo to run it again.", "warning")
+            return
         self.worker.cancel(lambda j: j.kind == "extract" and j.key.get("capture") == c.id)
         try:
             options = ExtractOptions(backend=c.settings.backend, kind=c.kind, samples=int(c.settings.samples),

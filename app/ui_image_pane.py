@@ -109,6 +109,8 @@ def draw_image_pane(app: FabricApp, ui: UiState, textures: ImageTextures) -> Non
 
 def _draw_captures(app: FabricApp, ui: UiState, dl, origin) -> None:
     for c in app.doc.captures:
+        if not app.doc.on_current_photo(c):
+            continue                      # drawn on another photo: its box means nothing on this one
         corners = c.corners
         if ui.drag.kind == "corner" and ui.drag.corners is not None and c.id == app.selection.capture:
             corners = ui.drag.corners
@@ -136,7 +138,7 @@ def _draw_captures(app: FabricApp, ui: UiState, dl, origin) -> None:
 
 def _hit_corner(app: FabricApp, ui: UiState, origin, mouse) -> int:
     c = app.doc.capture(app.selection.capture)
-    if c is None:
+    if c is None or not app.doc.on_current_photo(c):
         return -1
     for i, p in enumerate(c.corners):
         s = photo_to_screen(ui, origin, p)
@@ -187,7 +189,7 @@ def _handle_mouse(app: FabricApp, ui: UiState, origin, hovered: bool, photo_wh) 
         elif ui.tool.startswith("paint"):
             drag.kind, drag.points = "stroke", [[p[0], p[1]]]
         else:                                                   # select the capture under the cursor
-            hits = [c for c in app.doc.captures if _inside(c.corners, p)]
+            hits = [c for c in app.doc.captures if app.doc.on_current_photo(c) and _inside(c.corners, p)]
             app.selection.capture = hits[-1].id if hits else ""
 
     if drag.kind == "corner":

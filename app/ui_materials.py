@@ -81,6 +81,8 @@ def draw_materials_pane(app: FabricApp, ui: UiState, textures: ImageTextures) ->
         if imgui.selectable(f"{c.name}  [{'fabric' if c.kind == 'texture' else 'print'}]", selected)[0]:
             app.selection.capture = c.id
         status = c.status
+        if not app.doc.on_current_photo(c):
+            imgui.text_disabled("drawn on another photo")
         if status in ("queued", "running"):
             if progress is not None and progress.label.startswith(f"{c.name}:"):
                 frac = progress.done / progress.total if progress.total else 0.0

@@ -191,8 +191,19 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
 
 def test_print_dropped_on_the_garment(desk):
     d, app = desk, desk.app
+    fabric = next(c for c in app.doc.captures if c.kind == "texture")         # drawn on the check tee
+    run_before = fabric.run
     assert app.open_photo(PRINT_SAMPLE)
     frames(d, 2)
+    # a capture belongs to the photo it was drawn on: hidden over another, and never re-run from it
+    assert fabric.photo_id and fabric.photo_id != app.doc.photo_id and not app.doc.on_current_photo(fabric)
+    app.run_capture(fabric.id)
+    frames(d, 2)
+    assert fabric.run == run_before and "another photo" in app.messages[-1].text
+    assert not any(j.key.get("capture") == fabric.id for j in app.worker.queued())
+    assert app.doc.on_current_photo(app.add_capture("texture", [[400, 900], [600, 900], [600, 1060],
+                                                                [400, 1060]], run=False))
+    app.undo()
     meta = json.loads(PRINT_SAMPLE.with_suffix(".json").read_text())
     x, y, w, h = meta["print"]["bbox_xywh"]
     c = app.add_capture("print", [[x - 12, y - 12], [x + w + 12, y - 12], [x + w + 12, y + h + 12], [x - 12, y + h + 12]])
