@@ -127,9 +127,10 @@ def _recorded_tile_cm(folder):
     folder = Path(folder)
     if not folder.is_dir():
         return None
-    for path in [folder / "meta.json", *sorted(folder.glob("*_material.json"))]:
+    for sidecar in [folder / "meta.json", *sorted(folder.glob("*_material.json"))]:
         try:
-            size = json.loads(path.read_text(encoding="utf-8")).get("tile_size_cm") if path.is_file() else None
+            size = (json.loads(sidecar.read_text(encoding="utf-8")).get("tile_size_cm") if sidecar.is_file()
+                    else None)
         except (OSError, ValueError, AttributeError):
             continue
         if isinstance(size, dict):

@@ -310,7 +310,7 @@ def evaluate_photo_set(data, methods=("identity", "analytic"), pbr_estimators=("
     if pbr_estimators:
         report.pbr = _score_pbr(cases, flats, pbr_estimators, options)
     if sheet and rows:
-        _write_sheet(sheet, rows, methods[-1])
+        _write_sheet(sheet, rows)
     return report
 
 
@@ -366,7 +366,7 @@ def _sheet_row(photo, case: PhotoCase, tile_and_fraction, flat, options: Extract
             for c in cells]
 
 
-def _write_sheet(path, rows, method: str) -> None:
+def _write_sheet(path, rows) -> None:
     """One row per case: crop | output tiled 2×2 | truth at extent | output at extent | albedo | normal |
     roughness."""
     from common.image_io import write_image
