@@ -56,10 +56,15 @@ def build_shard(renderer, kind: str, split: str, seed: int, shard: int, count: i
     return writer
 
 
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def _worker(task_queue, result_queue, out: str, kind: str, split: str, seed: int, data_root, config_dict,
             lp_threads):
     if lp_threads:
         os.environ["LP_NUM_THREADS"] = str(lp_threads)     # llvmpipe threads, before the context exists
+        import cv2
+        cv2.setNumThreads(int(lp_threads))                 # OpenCV's pool: the worker's share of the cores
     try:
         renderer = _make_renderer(split, data_root, config_dict)
     except Exception as exc:  # report start-up failures instead of hanging the parent
@@ -159,8 +164,19 @@ def build(out: str | Path, pairs: int, kind: str = "texture", split: str = "trai
                                                          str(data_root) if data_root else None, config_dict,
                                                          lp_threads), daemon=True)
                  for _ in range(n_workers)]
-        for p in procs:
-            p.start()
+        # Each worker gets its share of the cores: numeric libraries read these when a spawned worker
+        # imports them, and threads of their own beside llvmpipe's only contend for the same cores.
+        saved = {k: os.environ.get(k) for k in _THREAD_VARIABLES}
+        os.environ.update({k: str(lp_threads) for k in _THREAD_VARIABLES})
+        try:
+            for p in procs:
+                p.start()
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
         for task in todo:
             tasks.put(task)
         for _ in procs:
