@@ -200,7 +200,7 @@ class DesktopApp:
                 _, self.ui.export_size = self._choice("Map size", self.ui.export_size, (512, 1024, 2048, 4096))
                 _, self.ui.export_format = self._choice("Format", self.ui.export_format, ("png", "exr"))
                 _, self.ui.export_directx = imgui.menu_item("DirectX normals", "", self.ui.export_directx)
-                if imgui.menu_item_simple("Texture set of the selected material...", "", False,
+                if imgui.menu_item_simple("Texture set (or print decal) of the selected capture...", "", False,
                                           bool(self.app.selection.capture)):
                     open_dialog(d, "texture_set", "Export texture set", (), pick_folder=True)
                 imgui.end_menu()

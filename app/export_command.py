@@ -18,7 +18,8 @@ def add_parser(sub) -> None:
                    help="GLB tiling: KHR_texture_transform per panel, one baked atlas, or auto (transform where "
                         "it is exact)")
     p.add_argument("--bake-size", type=int, choices=(1024, 2048, 4096), default=2048)
-    p.add_argument("--texture-set", type=path, help="write every finished fabric as a texture set in this folder")
+    p.add_argument("--texture-set", type=path, help="write every finished fabric as a texture set, and every print "
+                                                    "as a decal (RGBA and its size in cm), in this folder")
     p.add_argument("--capture", help="only this fabric (its name in the app, e.g. 'Fabric 1')")
     p.add_argument("--preset", choices=("blender", "unreal", "unity"), default="blender")
     p.add_argument("--size", type=int, choices=(0, 512, 1024, 2048, 4096), default=1024,
@@ -36,9 +37,9 @@ def run(args: argparse.Namespace) -> int:
     from renderer.garment import load_garment
     from renderer.texture_set import load_texture_set
 
-    from .export import export_glb, export_texture_set
+    from .export import export_glb, export_print_decal, export_texture_set
     from .project_files import contained_file, read_project
-    from .scene_looks import SceneLooks, worn_tile_cm
+    from .scene_looks import SceneLooks, print_rgba_for_capture, print_width_cm, worn_tile_cm
 
     if not args.glb and not args.texture_set:
         raise ValueError("nothing to export: give --glb OUT.glb and/or --texture-set FOLDER")
@@ -57,9 +58,15 @@ def run(args: argparse.Namespace) -> int:
     if args.texture_set:
         fabrics = [c for c in doc.captures if c.kind == "texture" and (args.capture is None or c.name == args.capture)]
         ready = [c for c in fabrics if looks.material(doc, store, c.id) is not looks.default_material]
-        if not ready:
+        prints = [(c, print_rgba_for_capture(c, store)) for c in doc.captures
+                  if c.kind == "print" and (args.capture is None or c.name == args.capture)]
+        prints = [(c, rgba) for c, rgba in prints if rgba is not None]
+        if not ready and not prints:
             which = f"named '{args.capture}'" if args.capture else "in the project"
-            raise ValueError(f"no finished fabric capture {which} to export")
+            raise ValueError(f"no finished fabric or print capture {which} to export")
+        for c, rgba in prints:
+            report = export_print_decal(args.texture_set, c.name.replace(" ", "_"), rgba, print_width_cm(doc, c.id))
+            print(f"{c.name}: print decal in {report.path}")
         for c in ready:
             report = export_texture_set(args.texture_set, c.name.replace(" ", "_"), looks.material(doc, store, c.id),
                                         preset=args.preset, bits=args.bits, fmt=args.format,

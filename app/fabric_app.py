@@ -930,8 +930,10 @@ class FabricApp:
 
     def export_texture_set(self, folder: str | Path, capture_id: str, preset: str = "blender", bits: int = 8,
                            fmt: str = "png", normal_convention: str | None = None, size: int | None = 1024):
-        from .export import ExportError, export_texture_set
+        from .export import ExportError, export_print_decal, export_texture_set
         c = self.doc.capture(capture_id)
+        if c is not None and c.kind == "print":
+            return self._export_print_decal(folder, c, export_print_decal, ExportError)
         material = self.looks.material(self.doc, self.store, capture_id) if c else None
         if c is None or material is self.looks.default_material:
             self.say("Pick a fabric capture that has finished to export its texture set.", "warning")
@@ -946,6 +948,22 @@ class FabricApp:
             self.say(f"Export failed: {exc}", "error")
             return None
         self.say(f"Exported {c.name} to {report.path} ({preset})")
+        return report
+
+    def _export_print_decal(self, folder, c: Capture, export_print_decal, ExportError):
+        """A print capture as its decal set: RGBA and its size in cm (as placed, else the photo's estimate)."""
+        from .scene_looks import print_rgba_for_capture, print_width_cm
+        rgba = print_rgba_for_capture(c, self.store)
+        if rgba is None:
+            self.say("Pick a print capture that has finished to export its decal.", "warning")
+            return None
+        try:
+            report = export_print_decal(folder, c.name.replace(" ", "_"), rgba,
+                                        print_width_cm(self.doc, c.id, DEFAULT_PRINT_WIDTH_CM))
+        except (ExportError, OSError) as exc:
+            self.say(f"Export failed: {exc}", "error")
+            return None
+        self.say(f"Exported the print {c.name} to {report.path}")
         return report
 
     def open_any(self, path: str | Path, wait: bool = True, on_opened: Optional[Callable[[], None]] = None) -> bool:

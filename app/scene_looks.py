@@ -47,6 +47,16 @@ def worn_tile_cm(doc: Document, capture_id: str) -> Optional[tuple[float, float]
     return None
 
 
+def print_width_cm(doc: Document, capture_id: str, default: float = 12.0) -> float:
+    """The width in cm a print is placed at (its first placement), else the photo's estimate, else default."""
+    for state in doc.panels.values():
+        for placement in state.prints:
+            if placement.capture_id == capture_id:
+                return float(placement.width_cm)
+    c = doc.capture(capture_id)
+    return float(c.scale_cm[0]) if c is not None and c.scale_cm else float(default)
+
+
 def tiling_transform(tiling) -> TilingTransform:
     return TilingTransform(max(float(tiling.width_cm), 0.05), max(float(tiling.height_cm), 0.05),
                            float(tiling.angle_deg), (float(tiling.offset_cm[0]), float(tiling.offset_cm[1])))

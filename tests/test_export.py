@@ -600,7 +600,23 @@ def test_export_command_writes_a_saved_projects_glb_and_texture_sets(tmp_path, c
     info = json.loads((sets / "Fabric_1_material.json").read_text())
     assert info["tile_size_cm"] == [6.5, 6.5] and info["size_px"] == [512, 512] and info["preset"] == "unreal"
     assert read_image(next(sets.glob("*_BC.png"))).shape[:2] == (512, 512)
+    # a print capture comes out as a decal: RGBA and its size in cm
+    from app.document import PrintPlacement
+    rgba = np.zeros((40, 80, 4), np.float32)
+    rgba[10:30, 20:60] = (0.9, 0.2, 0.1, 1.0)
+    p = doc.new_capture("print", [[0, 0], [10, 0], [10, 10], [0, 10]], False)
+    p.run, p.status = 2, "done"
+    doc.next_run = 3
+    store.put(2, RunResult("print", [rgba[..., :3]], prints={0: rgba}))
+    doc.panel("front").prints.append(PrintPlacement(p.id, [20.0, 30.0], 18.0))
+    save_project(project, doc, store)
+    assert main(["export", str(project), "--texture-set", str(sets), "--capture", "Print 2"]) == 0
+    decal = json.loads((sets / "Print_2_decal.json").read_text())
+    assert decal["size_cm"] == [18.0, 9.0] and decal["alpha"] == "straight"
+    back = read_image(sets / "Print_2_Decal.png")
+    assert back.shape == (40, 80, 4) and back[20, 40, 3] == 1.0 and back[0, 0, 3] == 0.0
+    assert (sets / "Fabric_1_material.json").is_file()                 # the fabric's set is still there
     assert main(["export", str(project)]) == 2
     assert "nothing to export" in capsys.readouterr().err
     assert main(["export", str(project), "--texture-set", str(sets), "--capture", "Fabric 9"]) == 2
-    assert "no finished fabric capture named 'Fabric 9'" in capsys.readouterr().err
+    assert "no finished fabric or print capture named 'Fabric 9'" in capsys.readouterr().err

@@ -12,7 +12,7 @@ writes the texture sets; sampling.py samples textures as the GPU does, for both.
 
 from .glb import MODES, export_glb, khr_texture_transform
 from .report import ExportError, ExportReport
-from .texture_set import PRESETS, export_texture_set
+from .texture_set import PRESETS, export_print_decal, export_texture_set
 
-__all__ = ["MODES", "PRESETS", "ExportError", "ExportReport", "export_glb", "export_texture_set",
-           "khr_texture_transform"]
+__all__ = ["MODES", "PRESETS", "ExportError", "ExportReport", "export_glb", "export_print_decal",
+           "export_texture_set", "khr_texture_transform"]

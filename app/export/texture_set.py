@@ -109,6 +109,30 @@ def export_texture_set(folder, name: str, material: Material, preset: str = "ble
     return ExportReport(folder, preset, 0, total, [], written)
 
 
+def export_print_decal(folder, name: str, rgba: np.ndarray, width_cm: float) -> ExportReport:
+    """A print as its own decal set: <name>_Decal.png (sRGB colour, straight alpha) and <name>_decal.json with
+    its size in cm on the garment, so a print can be placed in another tool at the size the app gives it.
+    Written into the folder as a whole, like a texture set."""
+    folder = Path(folder)
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise ExportError(f"decal name {name!r}: use letters, digits, spaces, '_', '-' or '.', starting with a "
+                          "letter or digit (no folders), at most 100 characters")
+    pixels = np.asarray(rgba, np.float32)
+    if pixels.ndim != 3 or pixels.shape[2] != 4 or min(pixels.shape[:2]) < 1 or not np.isfinite(pixels).all():
+        raise ExportError(f"decal {name!r}: expected finite HxWx4 RGBA pixels, got shape {pixels.shape}")
+    width_cm = float(width_cm)
+    if not np.isfinite(width_cm) or width_cm <= 0:
+        raise ExportError(f"decal {name!r}: width must be a positive number of cm, not {width_cm!r}")
+    h, w = pixels.shape[:2]
+    image = f"{name}_Decal.png"
+    info = {"name": name, "kind": "print decal", "maps": {"decal": image}, "color_space": {"decal": "sRGB"},
+            "alpha": "straight", "size_cm": [round(width_cm, 3), round(width_cm * h / w, 3)], "size_px": [w, h],
+            "generator": "FabricDiffusion app.export"}
+    written = _atomic_set(folder, name, [(image, np.clip(pixels, 0, 1))], 8,
+                          (f"{name}_decal.json", json.dumps(info, indent=2, allow_nan=False) + "\n"))
+    return ExportReport(folder, "decal", 0, sum(p.stat().st_size for p in written), [], written)
+
+
 def _resampled(role: str, image: np.ndarray, size: int) -> np.ndarray:
     """A map at size x size, resampled with wrap-around filtering (inference.lattice.resize_periodic) so the
     tile stays a tile; normals renormalised after it."""
