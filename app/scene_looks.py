@@ -25,7 +25,7 @@ def material_for_capture(capture: Capture, store: ResultStore) -> Optional[Mater
         return Material(capture.name, albedo=result.candidates[chosen])
     roughness = np.clip(np.asarray(pbr.roughness, np.float32) + float(capture.roughness_offset), 0.0, 1.0)
     return Material(capture.name, albedo=pbr.albedo, normal=pbr.normal, roughness=roughness,
-                    metallic=pbr.metallic, normal_scale=float(capture.normal_strength))
+                    metallic=pbr.metallic, height=pbr.height, normal_scale=float(capture.normal_strength))
 
 
 def print_rgba_for_capture(capture: Capture, store: ResultStore) -> Optional[np.ndarray]:

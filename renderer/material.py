@@ -52,6 +52,7 @@ class Material:
     normal: np.ndarray | None = None         # HxWx3 encoded (n * 0.5 + 0.5)
     roughness: np.ndarray | None = None      # HxW linear
     metallic: np.ndarray | None = None       # HxW linear
+    height: np.ndarray | None = None         # HxW in [0, 1], 0.5 = the mean surface (exported, not rendered)
     normal_convention: str = "opengl"        # 'opengl' (+Y = +V) or 'directx' (green flipped)
     normal_scale: float = 1.0
     roughness_factor: float = 1.0
@@ -69,6 +70,7 @@ class Material:
                           else np.full((1, 1), self.default_roughness, np.float32))
         self.metallic = (_as_float(self.metallic, 1)[:, :, 0] if self.metallic is not None
                          else np.zeros((1, 1), np.float32))
+        self.height = _as_float(self.height, 1)[:, :, 0] if self.height is not None else None
 
     def check_factors(self) -> None:
         """ValueError unless the scalar factors are finite (they may be edited after construction)."""

@@ -620,3 +620,18 @@ def test_export_command_writes_a_saved_projects_glb_and_texture_sets(tmp_path, c
     assert "nothing to export" in capsys.readouterr().err
     assert main(["export", str(project), "--texture-set", str(sets), "--capture", "Fabric 9"]) == 2
     assert "no finished fabric or print capture named 'Fabric 9'" in capsys.readouterr().err
+
+
+def test_a_height_map_goes_into_the_texture_set(tmp_path):
+    """A material with a height map (the analytic estimator's) gets <name>_Height / T_<name>_H, linear grey."""
+    m = set_material()
+    m.height = np.tile(np.linspace(0.2, 0.8, m.albedo.shape[1], dtype=np.float32), (m.albedo.shape[0], 1))
+    export_texture_set(tmp_path / "b", "F", m)
+    h = read_image(tmp_path / "b" / "F_Height.png")
+    np.testing.assert_allclose(h[..., 0] if h.ndim == 3 else h, m.height, atol=1 / 255)
+    info = json.loads((tmp_path / "b" / "F_material.json").read_text())
+    assert info["maps"]["height"] == "F_Height.png" and info["color_space"]["height"] == "linear"
+    export_texture_set(tmp_path / "u", "F", m, preset="unreal", size=512)
+    assert read_image(tmp_path / "u" / "T_F_H.png").shape[:2] == (512, 512)
+    export_texture_set(tmp_path / "n", "F", set_material())
+    assert not (tmp_path / "n" / "F_Height.png").exists()

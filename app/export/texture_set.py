@@ -33,7 +33,9 @@ _PRESET_FILES = {
     "unity": ("opengl", {"base_color": "{name}_Albedo", "normal": "{name}_Normal",
                          "metallic_smoothness": "{name}_MetallicSmoothness"}),
 }
-_CHANNELS = {"orm": "R = ambient occlusion (1), G = roughness, B = metallic; import without sRGB",
+_HEIGHT_NAMES = {"blender": "{name}_Height", "unreal": "T_{name}_H", "unity": "{name}_Height"}
+_CHANNELS = {"height": "grey height, 0.5 = the mean surface; import without sRGB",
+             "orm": "R = ambient occlusion (1), G = roughness, B = metallic; import without sRGB",
              "metallic_smoothness": "RGB = metallic, A = smoothness (1 - roughness); import without sRGB",
              "normal": "tangent space, encoded n * 0.5 + 0.5"}
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.\-]{0,99}$")
@@ -53,7 +55,8 @@ def export_texture_set(folder, name: str, material: Material, preset: str = "ble
     writes half floats with the colour map LINEAR (decoded from sRGB); the other maps are linear data in
     every format, normals encoded n * 0.5 + 0.5. The material's roughness/metallic factors and normal_scale
     are applied to the maps, so the files look as the viewer shows the material; missing maps get their
-    defaults (flat normal, material.default_roughness, metallic 0). tile_size_cm goes into the JSON as the
+    defaults (flat normal, material.default_roughness, metallic 0); a material with a height map also gets
+    <name>_Height (T_<name>_H for Unreal), linear grey. tile_size_cm goes into the JSON as the
     size one tile should have on the cloth. size (512, 1024, 2048 or 4096) resamples every map to size x size
     with wrap-around filtering, so it still tiles exactly and engines get a power-of-two texture with mipmaps;
     the JSON records the source pixels behind it (None keeps the maps' own size). The set is written to a hidden folder first and moved in only
@@ -87,6 +90,9 @@ def export_texture_set(folder, name: str, material: Material, preset: str = "ble
     default_convention, names = _PRESET_FILES[preset]
     convention = normal_convention or default_convention
     maps = _texture_set_maps(material, preset, convention, linear_color=(fmt == "exr"))
+    if material.height is not None:                  # the relief the normal map was made from, for displacement
+        maps["height"] = np.clip(material.height, 0.0, 1.0).astype(np.float32)
+        names = {**names, "height": _HEIGHT_NAMES[preset]}
     source_px = [int(material.albedo.shape[1]), int(material.albedo.shape[0])]
     if size is not None:
         maps = {role: _resampled(role, image, size) for role, image in maps.items()}
