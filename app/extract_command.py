@@ -39,6 +39,7 @@ def add_parser(sub) -> None:
                         "size on every panel as this .glb (textures only)")
     p.add_argument("--no-scale", action="store_true", help="skip the tile-size estimate (no segmentation)")
     p.add_argument("--bits", type=int, choices=(8, 16), default=8)
+    p.add_argument("--timings", action="store_true", help="print where the time went, stage by stage")
     p.add_argument("-o", "--out", type=path, required=True,
                    help="output folder (replaced as a whole: files of an earlier run there do not stay)")
     p.set_defaults(run=run)
@@ -84,6 +85,9 @@ def run(args: argparse.Namespace) -> int:
     if isinstance(result.info.get("garment_fit"), str):
         size += f"; {result.info['garment_fit']}"
     print(f"{len(files)} files in {args.out} ({options.backend}, confidence {result.confidence:.2f}{size})")
+    if args.timings:
+        stages = ", ".join(f"{k} {v:.3f}" for k, v in result.timings.items())
+        print(f"timings (s): {stages}; total {sum(result.timings.values()):.3f}")
     return 0
 
 
