@@ -168,12 +168,17 @@ def triangle_areas(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
 
 
+def _sum_at_vertices(faces: np.ndarray, per_face: np.ndarray, vertex_count: int) -> np.ndarray:
+    """Sum a per-face vector into each of its three corners' vertices (np.add.at, with bincount's speed)."""
+    index = faces.reshape(-1)
+    return np.stack([np.bincount(index, np.repeat(per_face[:, c], 3), minlength=vertex_count)
+                     for c in range(per_face.shape[1])], axis=1)
+
+
 def vertex_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     p = positions[faces]
     fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])   # area-weighted
-    n = np.zeros_like(positions, dtype=np.float64)
-    for k in range(3):
-        np.add.at(n, faces[:, k], fn)
+    n = _sum_at_vertices(faces, fn.astype(np.float64), len(positions))
     length = np.linalg.norm(n, axis=1, keepdims=True)
     return np.where(length > 1e-20, n / np.maximum(length, 1e-20), np.array([0.0, 1.0, 0.0]))
 
@@ -188,10 +193,8 @@ def vertex_tangents(positions, normals, uvs, faces) -> np.ndarray:
     r = np.where(np.abs(det) > 1e-20, 1.0 / np.where(np.abs(det) > 1e-20, det, 1.0), 0.0)[:, None]
     sdir = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * r
     tdir = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * r
-    tan, bit = np.zeros_like(positions), np.zeros_like(positions)
-    for k in range(3):
-        np.add.at(tan, faces[:, k], sdir)
-        np.add.at(bit, faces[:, k], tdir)
+    tan = _sum_at_vertices(faces, sdir, len(positions)).astype(positions.dtype)
+    bit = _sum_at_vertices(faces, tdir, len(positions)).astype(positions.dtype)
     n = normals
     tan = tan - n * np.sum(n * tan, axis=1, keepdims=True)
     length = np.linalg.norm(tan, axis=1, keepdims=True)

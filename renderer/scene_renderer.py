@@ -24,6 +24,7 @@ from .tiling import print_angle, tile_angle
 
 SRGB8_ALPHA8 = 0x8C43
 MAX_MATERIAL_TEXTURE = 4096  # larger maps are area-downsampled on upload: a viewport never needs more
+GBUFFER_TARGETS_KEPT = 3     # geometry-buffer sizes kept allocated at once
 
 # Texture units, fixed for the whole program (set once, as moderngl-window examples do).
 UNIT_ALBEDO, UNIT_NORMAL, UNIT_MR, UNIT_SPECULAR, UNIT_LUT, UNIT_SOURCE, UNIT_IRRADIANCE = 0, 1, 2, 3, 4, 5, 10
@@ -82,8 +83,9 @@ class GarmentRenderer:
         self.garment: Garment | None = None
         self.looks: list[PanelLook] = []
         self._vbo = self._ibo = self._unlit_vao = self._gbuffer_vao = None
-        self._gbuffer_targets = None
-        self._gbuffer_key = None
+        # Geometry-buffer targets by (size, with_uv): the data builder alternates a small overview with the
+        # layout pass, the app a 1x1 pick with the viewport. The oldest is freed beyond GBUFFER_TARGETS_KEPT.
+        self._gbuffer_targets: dict[tuple, tuple] = {}
         self.samples = min(samples, ctx.max_samples)
         self._offscreen = None
         self.resize(width, height)
@@ -378,16 +380,17 @@ class GarmentRenderer:
         ctx = self.ctx
         size = (max(1, int(width)), max(1, int(height)))
         key = (size, bool(with_uv))
-        if self._gbuffer_targets is None or self._gbuffer_key != key:
-            if self._gbuffer_targets is not None:
-                for obj in self._gbuffer_targets:
+        kept = self._gbuffer_targets.pop(key, None)
+        if kept is None:
+            if len(self._gbuffer_targets) >= GBUFFER_TARGETS_KEPT:
+                for obj in self._gbuffer_targets.pop(next(iter(self._gbuffer_targets))):
                     obj.release()
             targets = [ctx.texture(size, 4, dtype="f4") for _ in range(3 if with_uv else 2)]
             depth = ctx.depth_renderbuffer(size)
             fbo = ctx.framebuffer(color_attachments=targets, depth_attachment=depth)
-            self._gbuffer_targets = (*targets, depth, fbo)
-            self._gbuffer_key = key
-        targets, fbo = self._gbuffer_targets[:-2], self._gbuffer_targets[-1]
+            kept = (*targets, depth, fbo)
+        self._gbuffer_targets[key] = kept              # most recently used last
+        targets, fbo = kept[:-2], kept[-1]
         fbo.use()
         fbo.viewport = (0, 0, *size)
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
@@ -463,7 +466,8 @@ class GarmentRenderer:
             program.release()
         self._programs.clear()
         for obj in (self._unlit_vao, self._gbuffer_vao, self._vbo, self._ibo,
-                    *(self._offscreen or ()), *(self._gbuffer_targets or ())):
+                    *(self._offscreen or ()),
+                    *(obj for kept in self._gbuffer_targets.values() for obj in kept)):
             if obj is not None:
                 obj.release()
 

@@ -47,12 +47,14 @@ def program_sources(name: str, defines: dict[str, str] | None = None) -> dict[st
 
 def set_uniform(program, name: str, value) -> None:
     """Set a uniform if the program uses it (a shader variant compiles out what its features do not need)."""
-    if name not in program:
+    try:
+        member = program[name]          # a dict lookup; `name in program` walks every member
+    except KeyError:
         return
     if isinstance(value, bytes):
-        program[name].write(value)
+        member.write(value)
     else:
-        program[name].value = value
+        member.value = value
 
 
 def load_program(ctx, name: str, defines: dict[str, str] | None = None):

@@ -36,6 +36,7 @@ from .prints import ensure_visible_on, generate_print, print_on_black
 from .splits import GarmentSource, Split
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+OVERVIEW_REDUCTION = 4     # the framing overview is rendered at 1/4 of the layout side
 
 
 @dataclass(frozen=True)
@@ -228,16 +229,17 @@ class PairRenderer:
                               margin=1.05)
         # Frame part of the garment, as product and street photos do (a top, a sleeve, the trousers):
         # zoom on a random covered point so that `feature_cm` (a tile, a print) spans feature_px pixels.
-        full = self.garment_view.render_gbuffer(camera, cfg.gbuffer_size, cfg.gbuffer_size)
+        # The overview needs only the median footprint and a covered point: a quarter of the layout's side.
+        n = max(16, cfg.gbuffer_size // OVERVIEW_REDUCTION)
+        full = self.garment_view.render_gbuffer(camera, n, n)
         ys, xs = np.nonzero(full.coverage)
         zoom = 1.0
         if len(xs):
-            cm_per_px = np.nanmedian(_cm_per_pixel(full)[full.coverage])
+            cm_per_px = np.nanmedian(_cm_per_pixel(full)[full.coverage]) * n / cfg.gbuffer_size
             wanted_px = float(rng.uniform(*cfg.feature_px))
             zoom = float(np.clip(wanted_px * cm_per_px / feature_cm, 1.0, cfg.max_zoom)) if np.isfinite(cm_per_px) else 1.0
         if zoom > 1.02:
             i = int(rng.integers(len(xs)))
-            n = cfg.gbuffer_size
             cx, cy = 2 * (xs[i] + 0.5) / n - 1, 1 - 2 * (ys[i] + 0.5) / n
             half = 1.0 / zoom
             cx, cy = np.clip(cx, -1 + half, 1 - half), np.clip(cy, -1 + half, 1 - half)

@@ -24,9 +24,10 @@ from common.atomic_files import atomic_path, remove_stale_temporaries as remove_
 
 INDEX_NAME = "index.json"
 FORMAT_VERSION = 1
-# zlib level 1 with Huffman-only coding: on the synthetic pairs ~2x faster to encode than level 3 (2.3 vs
-# 4.3 ms per 256² image here) for ~9% more disk; encoding was a fifth of a pair's time.
-PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+# zlib level 1, Huffman-only coding and the Sub filter alone: on the synthetic crops ~3x faster to encode
+# than the defaults (level 3, adaptive filters) for ~7% more disk; encoding is a large share of a pair's time.
+PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY,
+              cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
 
 
 def shard_name(index: int) -> str:
