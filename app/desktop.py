@@ -195,7 +195,7 @@ class DesktopApp:
                     open_dialog(d, "glb", "Export GLB", (".glb",), name="garment.glb")
                 imgui.separator()
                 _, self.ui.export_preset = self._choice("Texture names", self.ui.export_preset,
-                                                        ("blender", "unreal", "unity"))
+                                                        ("blender", "unreal", "unity", "unity_hdrp"))
                 _, self.ui.export_bits = self._choice("PNG bits", self.ui.export_bits, (8, 16))
                 _, self.ui.export_size = self._choice("Map size", self.ui.export_size, (512, 1024, 2048, 4096))
                 _, self.ui.export_format = self._choice("Format", self.ui.export_format, ("png", "exr"))

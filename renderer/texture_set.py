@@ -5,13 +5,14 @@ Roughness, Metallic) and the project's own exports (albedo, normal, roughness, m
 
 from __future__ import annotations
 
+import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from common.image_io import ImageReadError, read_image, to_grey, to_rgb
+from common.image_io import ImageReadError, linear_to_srgb, read_image, to_grey, to_rgb
 from .material import Material
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".exr", ".tif", ".tiff", ".hdr", ".tga", ".bmp", ".webp"}
@@ -70,7 +71,11 @@ def find_texture_files(folder: str | Path) -> TextureSetFiles:
 
 
 def load_texture_set(folder: str | Path, max_size: int | None = 2048) -> Material:
-    """Load a texture-set folder as a Material (maps downsampled to max_size on their long side)."""
+    """Load a texture-set folder as a Material (maps downsampled to max_size on their long side). A set this
+    project exported (one *_material.json sidecar) is read by its sidecar, whatever its preset and format."""
+    sidecar = _own_sidecar(Path(folder))
+    if sidecar is not None:
+        return _load_exported_set(sidecar, max_size)
     found = find_texture_files(folder)
 
     def read(role):
@@ -107,3 +112,66 @@ def _limit_size(image: np.ndarray, max_size: int | None) -> np.ndarray:
     s = max_size / max(h, w)
     out = cv2.resize(image, (max(1, round(w * s)), max(1, round(h * s))), interpolation=cv2.INTER_AREA)
     return out if out.ndim == 3 else out[:, :, None]
+
+
+# ---- sets this project exported (app.export.texture_set) ----------------------------------------------
+
+def _own_sidecar(folder: Path) -> Path | None:
+    """The folder's one <name>_material.json written by this project's exporter, or None."""
+    if not folder.is_dir():
+        return None
+    found = []
+    for path in sorted(folder.glob("*_material.json")):
+        try:
+            info = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+            continue
+        if isinstance(info, dict) and str(info.get("generator", "")).startswith("FabricDiffusion"):
+            found.append(path)
+    return found[0] if len(found) == 1 else None
+
+
+def _load_exported_set(sidecar: Path, max_size: int | None) -> Material:
+    """Undo the exporter's packing: its preset's channels, its colour space and its normal convention."""
+    info = json.loads(sidecar.read_text(encoding="utf-8"))
+    maps, spaces = info.get("maps") or {}, info.get("color_space") or {}
+    folder = sidecar.parent
+
+    def read(role):
+        name = maps.get(role)
+        if name is None:
+            return None
+        if not isinstance(name, str) or "/" in name or "\\" in name or name in ("", ".", ".."):
+            raise TextureSetError(f"{sidecar.name}: map {role!r} must be a file name in the set's folder")
+        try:
+            return _limit_size(read_image(folder / name), max_size)
+        except ImageReadError as exc:
+            raise TextureSetError(f"texture set {folder.name}: {exc}") from exc
+
+    color = read("base_color")
+    if color is None:
+        raise TextureSetError(f"{sidecar.name}: names no base colour map")
+    albedo = to_rgb(color)
+    if spaces.get("base_color") == "linear":
+        albedo = linear_to_srgb(albedo)
+    normal = read("normal")
+    rough = metal = None
+    if "roughness" in maps or "metallic" in maps:
+        rough, metal = read("roughness"), read("metallic")
+        rough = to_grey(rough) if rough is not None else None
+        metal = to_grey(metal) if metal is not None else None
+    elif "orm" in maps:
+        orm = read("orm")
+        rough, metal = orm[:, :, 1], orm[:, :, 2]
+    elif "metallic_smoothness" in maps or "mask" in maps:
+        packed = read("metallic_smoothness" if "metallic_smoothness" in maps else "mask")
+        metal, rough = packed[:, :, 0], 1.0 - packed[:, :, 3]
+    height = read("height")
+    return Material(
+        name=str(info.get("source") or info.get("name") or folder.name),
+        albedo=albedo,
+        normal=to_rgb(normal) if normal is not None else None,
+        roughness=rough, metallic=metal,
+        normal_convention="directx" if info.get("normal_convention") == "directx" else "opengl",
+        height=to_grey(height) if height is not None else None,
+    )

@@ -415,6 +415,7 @@ def set_material(**kw):
     ("blender", ["F_BaseColor.png", "F_Normal.png", "F_Roughness.png", "F_Metallic.png"]),
     ("unreal", ["T_F_BC.png", "T_F_N.png", "T_F_ORM.png"]),
     ("unity", ["F_Albedo.png", "F_Normal.png", "F_MetallicSmoothness.png"]),
+    ("unity_hdrp", ["F_BaseMap.png", "F_Normal.png", "F_MaskMap.png"]),
 ])
 def test_texture_set_file_names(tmp_path, preset, names):
     report = export_texture_set(tmp_path / "set", "F", set_material(), preset=preset)
@@ -635,3 +636,55 @@ def test_a_height_map_goes_into_the_texture_set(tmp_path):
     assert read_image(tmp_path / "u" / "T_F_H.png").shape[:2] == (512, 512)
     export_texture_set(tmp_path / "n", "F", set_material())
     assert not (tmp_path / "n" / "F_Height.png").exists()
+
+
+def test_ambient_occlusion_from_the_height_map(tmp_path):
+    """Pits darken, open ground stays 1, the map tiles like the height; it lands in Unreal's ORM red, the HDRP
+    mask map's green and Blender's <name>_AO, and is 1 where there is no height map."""
+    from app.export.occlusion import occlusion_from_height
+    h, w = 64, 96
+    yy, xx = np.mgrid[0:h, 0:w]
+    height = np.full((h, w), 0.6, np.float32)
+    height[(yy - 20) ** 2 + (xx - 30) ** 2 < 25] = 0.1                     # a pit
+    ao = occlusion_from_height(height)
+    assert ao[20, 30] < 0.9 and ao[50, 80] > 0.99 and ao.min() >= 0.5 and ao.max() <= 1.0
+    np.testing.assert_allclose(occlusion_from_height(np.roll(height, (17, 40), (0, 1))),
+                               np.roll(ao, (17, 40), (0, 1)), atol=1e-5)
+    assert (occlusion_from_height(np.full((8, 8), 0.5)) == 1).all()
+
+    m = Material("fabric", np.full((h, w, 3), 0.5, np.float32), height=height)
+    export_texture_set(tmp_path / "u", "F", m, preset="unreal")
+    orm = read_image(tmp_path / "u" / "T_F_ORM.png")
+    np.testing.assert_allclose(orm[..., 0], ao, atol=1 / 255)
+    export_texture_set(tmp_path / "h", "F", m, preset="unity_hdrp")
+    mask = read_image(tmp_path / "h" / "F_MaskMap.png")
+    np.testing.assert_allclose(mask[..., 1], ao, atol=1 / 255)
+    assert (mask[..., 2] == 1).all()
+    export_texture_set(tmp_path / "b", "F", m)
+    stored = read_image(tmp_path / "b" / "F_AO.png")
+    np.testing.assert_allclose(stored[..., 0] if stored.ndim == 3 else stored, ao, atol=1 / 255)
+    export_texture_set(tmp_path / "n", "F", set_material(), preset="unreal")
+    assert (read_image(tmp_path / "n" / "T_F_ORM.png")[..., 0] == 1).all()
+
+
+@pytest.mark.parametrize("preset", ["blender", "unreal", "unity", "unity_hdrp"])
+@pytest.mark.parametrize("fmt", ["png", "exr"])
+def test_every_exported_set_reads_back(tmp_path, preset, fmt):
+    """The project reads its own sets whatever the preset and format: packed channels unpacked, EXR colour
+    back to sRGB, DirectX normals marked as such, the height kept."""
+    from renderer.texture_set import load_texture_set
+    from app.export.sampling import decode_normal
+    m = set_material()
+    m.height = np.tile(np.linspace(0.2, 0.8, m.albedo.shape[1], dtype=np.float32), (m.albedo.shape[0], 1))
+    export_texture_set(tmp_path / "s", "F", m, preset=preset, fmt=fmt)
+    back = load_texture_set(tmp_path / "s")
+    np.testing.assert_allclose(back.albedo, m.albedo, atol=2.5 / 255)
+    np.testing.assert_allclose(back.roughness[..., 0] if back.roughness.ndim == 3 else back.roughness, 0.3, atol=1.5 / 255)
+    np.testing.assert_allclose(back.metallic[..., 0] if back.metallic.ndim == 3 else back.metallic, 0.2, atol=1.5 / 255)
+    n = decode_normal(back.normal.astype(np.float64))
+    if back.normal_convention == "directx":
+        n[..., 1] = -n[..., 1]
+    expected = np.array([0.4, 0.2, 0.7]) / np.linalg.norm([0.4, 0.2, 0.7])
+    np.testing.assert_allclose(n[0, 0], expected, atol=0.02)
+    assert back.height is not None
+    np.testing.assert_allclose(back.height, m.height, atol=1.5 / 255)

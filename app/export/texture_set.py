@@ -16,10 +16,11 @@ from common.atomic_files import atomic_folder
 from common.image_io import srgb_to_linear, write_image
 from renderer.material import Material
 
+from .occlusion import occlusion_from_height
 from .report import ExportError, ExportReport
 from .sampling import decode_normal, encode_normal, normalize
 
-PRESETS = ("blender", "unreal", "unity")
+PRESETS = ("blender", "unreal", "unity", "unity_hdrp")
 SIZES = (512, 1024, 2048, 4096)           # power-of-two map sizes a texture set can be written at
 _TEMPORARY = re.compile(r"\.(.+)\.(tmp|old)-\d+-[0-9a-f]+")     # common.atomic_files' leftovers
 MAX_FOLDER_FILES = 1000
@@ -32,10 +33,18 @@ _PRESET_FILES = {
     "unreal": ("directx", {"base_color": "T_{name}_BC", "normal": "T_{name}_N", "orm": "T_{name}_ORM"}),
     "unity": ("opengl", {"base_color": "{name}_Albedo", "normal": "{name}_Normal",
                          "metallic_smoothness": "{name}_MetallicSmoothness"}),
+    "unity_hdrp": ("opengl", {"base_color": "{name}_BaseMap", "normal": "{name}_Normal", "mask": "{name}_MaskMap"}),
 }
-_HEIGHT_NAMES = {"blender": "{name}_Height", "unreal": "T_{name}_H", "unity": "{name}_Height"}
+_HEIGHT_NAMES = {"blender": "{name}_Height", "unreal": "T_{name}_H", "unity": "{name}_Height",
+                 "unity_hdrp": "{name}_Height"}
+# A separate occlusion map where the preset has no packed channel for it (Unreal's ORM and HDRP's mask map do).
+_OCCLUSION_NAMES = {"blender": "{name}_AO", "unity": "{name}_Occlusion"}
 _CHANNELS = {"height": "grey height, 0.5 = the mean surface; import without sRGB",
-             "orm": "R = ambient occlusion (1), G = roughness, B = metallic; import without sRGB",
+             "occlusion": "grey ambient occlusion (1 = open), from the height map; import without sRGB",
+             "orm": "R = ambient occlusion (from the height map; 1 without one), G = roughness, B = metallic; "
+                    "import without sRGB",
+             "mask": "HDRP mask map: R = metallic, G = ambient occlusion (1 without a height map), B = detail "
+                     "mask (1), A = smoothness (1 - roughness); import without sRGB",
              "metallic_smoothness": "RGB = metallic, A = smoothness (1 - roughness); import without sRGB",
              "normal": "tangent space, encoded n * 0.5 + 0.5"}
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.\-]{0,99}$")
@@ -51,6 +60,10 @@ def export_texture_set(folder, name: str, material: Material, preset: str = "ble
              B = metallic).
     unity:   <name>_Albedo, <name>_Normal (OpenGL), <name>_MetallicSmoothness (RGB = metallic,
              A = smoothness = 1 - roughness).
+    unity_hdrp: <name>_BaseMap, <name>_Normal (OpenGL), <name>_MaskMap (R = metallic, G = ambient occlusion,
+             B = detail mask 1, A = smoothness).
+    With a height map, ambient occlusion comes from it (app.export.occlusion): in Unreal's ORM red and the
+    HDRP mask map's green, else as <name>_AO (Blender) or <name>_Occlusion (Unity); 1 without one.
     normal_convention ('opengl' / 'directx') overrides the preset's. fmt 'png' writes bits 8 or 16; 'exr'
     writes half floats with the colour map LINEAR (decoded from sRGB); the other maps are linear data in
     every format, normals encoded n * 0.5 + 0.5. The material's roughness/metallic factors and normal_scale
@@ -93,6 +106,9 @@ def export_texture_set(folder, name: str, material: Material, preset: str = "ble
     if material.height is not None:                  # the relief the normal map was made from, for displacement
         maps["height"] = np.clip(material.height, 0.0, 1.0).astype(np.float32)
         names = {**names, "height": _HEIGHT_NAMES[preset]}
+        if preset in _OCCLUSION_NAMES:
+            maps["occlusion"] = _occlusion(material, maps["base_color"].shape[:2])
+            names = {**names, "occlusion": _OCCLUSION_NAMES[preset]}
     source_px = [int(material.albedo.shape[1]), int(material.albedo.shape[0])]
     if size is not None:
         maps = {role: _resampled(role, image, size) for role, image in maps.items()}
@@ -176,10 +192,22 @@ def _texture_set_maps(material: Material, preset: str, convention: str, linear_c
     if preset == "blender":
         maps.update(roughness=rough, metallic=metal)
     elif preset == "unreal":
-        maps["orm"] = np.stack([np.ones_like(rough), rough, metal], axis=-1)
+        maps["orm"] = np.stack([_occlusion(material, rough.shape), rough, metal], axis=-1)
+    elif preset == "unity_hdrp":
+        maps["mask"] = np.stack([metal, _occlusion(material, rough.shape), np.ones_like(rough), 1.0 - rough], axis=-1)
     else:
         maps["metallic_smoothness"] = np.stack([metal, metal, metal, 1.0 - rough], axis=-1)
     return maps
+
+
+def _occlusion(material: Material, shape: tuple[int, int]) -> np.ndarray:
+    """Ambient occlusion at `shape` from the material's height map; 1 everywhere without one."""
+    if material.height is None:
+        return np.ones(shape, np.float32)
+    ao = occlusion_from_height(material.height)
+    if ao.shape != tuple(shape):
+        ao = cv2.resize(ao, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+    return ao.astype(np.float32)
 
 
 def _atomic_set(folder: Path, name: str, images: list, bits: int, text_file: tuple[str, str]) -> list[Path]:
