@@ -17,6 +17,7 @@ class CommandError(Exception):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fabricdiffusion", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     app_command.add_parser(sub)
     render_command.add_parser(sub)
@@ -26,6 +27,19 @@ def build_parser() -> argparse.ArgumentParser:
     export_command.add_parser(sub)
     train_command.add_parser(sub)
     return parser
+
+
+def _version() -> str:
+    """The installed package's version (pyproject.toml), or the checkout's own when it is not installed."""
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("fabricdiffusion")
+    except PackageNotFoundError:
+        import re
+        from pathlib import Path
+        text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text(encoding="utf-8")
+        match = re.search(r'^version\s*=\s*"([^"]+)"', text, re.M)
+        return match.group(1) if match else "unknown"
 
 
 def main(argv: list[str] | None = None) -> int:

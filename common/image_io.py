@@ -98,10 +98,12 @@ def _read(path: Path, max_pixels: int) -> np.ndarray:
     return np.ascontiguousarray(_apply_exif_orientation(pixels, orientation))
 
 
-def write_image(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8) -> Path:
+def write_image(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8, data: bool = False) -> Path:
     """Write HxW or HxWxC pixels atomically (a temporary file in the same folder, then a rename).
 
     bits: 8 or 16 for integer files (values clipped to [0, 1]); EXR/HDR are written as half/float.
+    data: the pixels are not colour (normals, roughness, masks): no colour-space tags (a PNG gets no sRGB,
+    gAMA or cHRM chunk), so no reader decodes them as sRGB.
     """
     path = Path(path)
     pixels = np.asarray(pixels)
@@ -112,18 +114,18 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8) -> P
     height, width, channels = pixels.shape
     suffix = path.suffix.lower()
     if suffix in (".exr",):
-        file_format, data = "half", pixels.astype(np.float32)
+        file_format, values = "half", pixels.astype(np.float32)
     elif suffix in (".hdr",):
-        file_format, data = "float", pixels.astype(np.float32)
+        file_format, values = "float", pixels.astype(np.float32)
     else:
         if pixels.dtype == np.uint8 and bits == 8:
-            data = pixels
+            values = pixels
         elif pixels.dtype == np.uint16 and bits == 16:
-            data = pixels
+            values = pixels
         else:
             scale = 255.0 if bits == 8 else 65535.0
-            data = np.round(np.clip(pixels.astype(np.float32), 0.0, 1.0) * scale)
-            data = data.astype(np.uint8 if bits == 8 else np.uint16)
+            values = np.round(np.clip(pixels.astype(np.float32), 0.0, 1.0) * scale)
+            values = values.astype(np.uint8 if bits == 8 else np.uint16)
         file_format = "uint8" if bits == 8 else "uint16"
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path, keep_suffix=True) as tmp:
@@ -134,7 +136,9 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, bits: int = 8) -> P
         spec = oiio.ImageSpec(width, height, channels, file_format)
         if channels in (2, 4):              # straight alpha: OIIO would clip colour above alpha
             spec.attribute("oiio:UnassociatedAlpha", 1)
-        if not out.open(tmp_name, spec) or not out.write_image(np.ascontiguousarray(data)):
+        if data:
+            spec.attribute("oiio:ColorSpace", "Raw")
+        if not out.open(tmp_name, spec) or not out.write_image(np.ascontiguousarray(values)):
             err = out.geterror()
             out.close()
             raise OSError(f"{path}: write failed ({err})")

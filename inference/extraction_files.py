@@ -54,8 +54,8 @@ def write_extraction(out: str | Path, result: Extraction, meta: dict, bits: int 
     names = []
     with atomic_folder(out) as staging:
 
-        def put(name, pixels, b=bits):
-            write_image(staging / name, pixels, bits=b)
+        def put(name, pixels, b=bits, data=False):
+            write_image(staging / name, pixels, bits=b, data=data)
             names.append(name)
 
         put("texture.png", result.texture)
@@ -64,11 +64,11 @@ def write_extraction(out: str | Path, result: Extraction, meta: dict, bits: int 
             put(f"texture_{k}.png", candidate)
         if result.pbr is not None:
             put("albedo.png", result.pbr.albedo)
-            put("normal.png", result.pbr.normal)
-            put("roughness.png", result.pbr.roughness)
-            put("metallic.png", result.pbr.metallic)
+            put("normal.png", result.pbr.normal, data=True)      # data maps: no sRGB tag
+            put("roughness.png", result.pbr.roughness, data=True)
+            put("metallic.png", result.pbr.metallic, data=True)
             if result.pbr.height is not None:
-                put("height.png", result.pbr.height, 16)
+                put("height.png", result.pbr.height, 16, data=True)
         if result.print_rgba is not None:
             put("print.png", result.print_rgba)
         (staging / "meta.json").write_text(json.dumps(meta, indent=1, allow_nan=False))

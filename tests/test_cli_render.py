@@ -48,3 +48,14 @@ def test_render_takes_the_tile_size_a_maps_folder_records(tmp_path, capsys):
     (maps / "x_material.json").write_text(json.dumps({"tile_size_cm": [7.0, 7.5]}))
     assert main(args + ["--out", str(tmp_path / "c.png")]) == 0
     assert "tiles 7x7.5 cm" in capsys.readouterr().out
+
+
+def test_version_prints_the_package_version():
+    import re
+    import subprocess
+    import sys
+    from conftest import ROOT
+    result = subprocess.run([sys.executable, "-m", "app.cli", "--version"], cwd=ROOT, capture_output=True, text=True)
+    assert result.returncode == 0
+    version = re.search(r'^version\s*=\s*"([^"]+)"', (ROOT / "pyproject.toml").read_text(), re.M).group(1)
+    assert result.stdout.strip() == f"fabricdiffusion {version}"

@@ -542,11 +542,11 @@ def test_texture_set_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch):
     brighter = Material("new", np.ones((4, 4, 3)), roughness=np.full((4, 4), 0.9))
     real_write, calls = ex_set.write_image, []
 
-    def failing_write(path, pixels, bits=8):
+    def failing_write(path, pixels, bits=8, **kw):
         calls.append(path)
         if len(calls) == 3:
             raise OSError(28, "No space left on device")
-        return real_write(path, pixels, bits)
+        return real_write(path, pixels, bits, **kw)
 
     monkeypatch.setattr(ex_set, "write_image", failing_write)
     with pytest.raises(ExportError, match="nothing was changed"):
@@ -688,3 +688,16 @@ def test_every_exported_set_reads_back(tmp_path, preset, fmt):
     np.testing.assert_allclose(n[0, 0], expected, atol=0.02)
     assert back.height is not None
     np.testing.assert_allclose(back.height, m.height, atol=1.5 / 255)
+
+
+def test_data_maps_carry_no_colour_tags(tmp_path):
+    """Base colour is tagged sRGB; normal, roughness, metallic, packed and height maps carry no sRGB, gAMA or
+    cHRM chunk, so no importer decodes them as colour."""
+    m = set_material()
+    m.height = np.full(m.albedo.shape[:2], 0.5, np.float32)
+    for preset in ("blender", "unreal", "unity", "unity_hdrp"):
+        export_texture_set(tmp_path / preset, "F", m, preset=preset)
+        info = json.loads((tmp_path / preset / "F_material.json").read_text())
+        for role, name in info["maps"].items():
+            chunks = {c for c in (b"sRGB", b"gAMA", b"cHRM") if c in (tmp_path / preset / name).read_bytes()[:4096]}
+            assert chunks == ({b"sRGB", b"gAMA", b"cHRM"} if role == "base_color" else set()), (preset, role)

@@ -125,7 +125,7 @@ def export_texture_set(folder, name: str, material: Material, preset: str = "ble
                         "normal_scale": float(material.normal_scale)},
             "generator": "FabricDiffusion app.export"}
     json_name = f"{name}_material.json"
-    written = _atomic_set(folder, name, [(files[r], maps[r]) for r in files], bits,
+    written = _atomic_set(folder, name, [(files[r], maps[r], r != "base_color") for r in files], bits,
                           (json_name, json.dumps(info, indent=2, allow_nan=False) + "\n"))
     total = sum(p.stat().st_size for p in written)
     return ExportReport(folder, preset, 0, total, [], written)
@@ -150,7 +150,7 @@ def export_print_decal(folder, name: str, rgba: np.ndarray, width_cm: float) -> 
     info = {"name": name, "kind": "print decal", "maps": {"decal": image}, "color_space": {"decal": "sRGB"},
             "alpha": "straight", "size_cm": [round(width_cm, 3), round(width_cm * h / w, 3)], "size_px": [w, h],
             "generator": "FabricDiffusion app.export"}
-    written = _atomic_set(folder, name, [(image, np.clip(pixels, 0, 1))], 8,
+    written = _atomic_set(folder, name, [(image, np.clip(pixels, 0, 1), False)], 8,
                           (f"{name}_decal.json", json.dumps(info, indent=2, allow_nan=False) + "\n"))
     return ExportReport(folder, "decal", 0, sum(p.stat().st_size for p in written), [], written)
 
@@ -236,8 +236,8 @@ def _atomic_set(folder: Path, name: str, images: list, bits: int, text_file: tup
                 else:
                     _link_or_copy(entry, staging / entry.name)
             staged = []
-            for file_name, pixels in images:
-                write_image(staging / file_name, pixels, bits)
+            for file_name, pixels, is_data in images:
+                write_image(staging / file_name, pixels, bits, data=is_data)
                 staged.append(file_name)
             (staging / text_file[0]).write_text(text_file[1], encoding="utf-8")
             staged.append(text_file[0])
