@@ -29,6 +29,9 @@ def add_parser(sub) -> None:
     p.add_argument("--pbr-estimator", choices=("auto", "analytic", "compact"), default="auto",
                    help="auto: analytic albedo and normal (with relief), compact roughness where its "
                         "weights are installed (each map from the estimator that wins it on the dev set)")
+    p.add_argument("--delighting", choices=("auto", "analytic", "learned"), default="analytic",
+                   help="how a texture crop's shading is removed: analytic (inference.delighting), learned (the "
+                        "compact delighting network) or auto (learned where its weights are installed)")
     p.add_argument("--garment-width-cm", type=number(1, 1000),
                    help="the garment's width at the captured rows, for the tile size (default: an adult top)")
     p.add_argument("--garment", type=path,
@@ -55,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
     options = ExtractOptions(backend=args.backend, kind=args.kind, samples=args.samples, seed=args.seed,
                              steps=args.steps, guidance=args.guidance, checkpoint=args.checkpoint,
                              alpha_rule=args.alpha_rule, alpha_threshold=args.alpha_threshold,
-                             normal_strength=args.normal_strength, pbr_estimator=args.pbr_estimator)
+                             normal_strength=args.normal_strength, pbr_estimator=args.pbr_estimator,
+                             delighting=args.delighting)
 
     def progress(stage, done, total):
         if sys.stderr.isatty():
@@ -98,10 +102,10 @@ def _write_glb(args, result) -> str:
     from renderer.material import Material, PanelLook, TilingTransform
 
     from .export import export_glb
+    from .scene_looks import material_from_maps
     garment = load_garment(args.garment or DEFAULT_GARMENT)
     maps = result.pbr
-    material = (Material("extracted", maps.albedo, normal=maps.normal, roughness=maps.roughness,
-                         metallic=maps.metallic) if maps is not None else Material("extracted", result.texture))
+    material = material_from_maps("extracted", maps) if maps is not None else Material("extracted", result.texture)
     scale = result.tile_scale
     width, height = (scale.width_cm, scale.height_cm) if scale is not None else DEFAULT_TILE_CM
     look = PanelLook(material, TilingTransform(float(width), float(height)))

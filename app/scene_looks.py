@@ -23,9 +23,18 @@ def material_for_capture(capture: Capture, store: ResultStore) -> Optional[Mater
     pbr = result.pbr_for(chosen)
     if pbr is None:     # PBR still being estimated: show the flat texture meanwhile
         return Material(capture.name, albedo=result.candidates[chosen])
-    roughness = np.clip(np.asarray(pbr.roughness, np.float32) + float(capture.roughness_offset), 0.0, 1.0)
-    return Material(capture.name, albedo=pbr.albedo, normal=pbr.normal, roughness=roughness,
-                    metallic=pbr.metallic, height=pbr.height, normal_scale=float(capture.normal_strength))
+    return material_from_maps(capture.name, pbr, capture.roughness_offset, capture.normal_strength)
+
+
+def material_from_maps(name: str, pbr, roughness_offset: float = 0.0, normal_strength: float = 1.0) -> Material:
+    """A renderer Material from estimated PBR maps, with the sheen prior (inference.sheen_prior) the
+    roughness implies."""
+    from inference.sheen_prior import sheen_prior
+    roughness = np.clip(np.asarray(pbr.roughness, np.float32) + float(roughness_offset), 0.0, 1.0)
+    sheen_color, sheen_roughness = sheen_prior(pbr.albedo, roughness)
+    return Material(name, albedo=pbr.albedo, normal=pbr.normal, roughness=roughness, metallic=pbr.metallic,
+                    height=pbr.height, normal_scale=float(normal_strength), sheen_color=sheen_color,
+                    sheen_roughness=sheen_roughness)
 
 
 def print_rgba_for_capture(capture: Capture, store: ResultStore) -> Optional[np.ndarray]:

@@ -19,6 +19,13 @@ from .extraction import Extraction, ExtractOptions
 from .jsonable import jsonable
 
 
+def _sheen_record(pbr) -> dict:
+    """The sheen prior of the maps (inference.sheen_prior), as KHR_materials_sheen factors."""
+    from .sheen_prior import sheen_prior
+    color, roughness = sheen_prior(pbr.albedo, pbr.roughness)
+    return {"color": [round(c, 4) for c in color], "roughness": round(roughness, 4)}
+
+
 def extraction_meta(result: Extraction, options: ExtractOptions, source: str | None, region) -> dict:
     scale = result.tile_scale
     return {
@@ -28,6 +35,7 @@ def extraction_meta(result: Extraction, options: ExtractOptions, source: str | N
                                                      "alpha_rule", "alpha_threshold", "normal_strength",
                                                      "pbr_estimator")},
         "pbr_estimated_by": None if result.pbr is None else result.pbr.estimator,
+        "sheen": None if result.pbr is None else _sheen_record(result.pbr),
         "chosen": result.chosen,
         "candidates": len(result.candidates),
         "confidence": round(float(result.confidence), 4),

@@ -28,6 +28,47 @@ def Fd_Lambert(diffuseColor):
     return np.asarray(diffuseColor) / np.pi
 
 
+def D_Charlie(sheenRoughness, NoH):
+    alpha = np.maximum(np.asarray(sheenRoughness, np.float64) ** 2, 1e-3)
+    inv = 1.0 / alpha
+    sin2h = np.maximum(1.0 - np.asarray(NoH, np.float64) ** 2, 0.0078125)
+    return (2.0 + inv) * sin2h ** (inv * 0.5) / (2.0 * np.pi)
+
+
+def V_Neubelt(NoV, NoL):
+    return 1.0 / (4.0 * np.maximum(NoL + NoV - NoL * NoV, 1e-4))
+
+
+def BRDF_specularSheen(sheenRoughness, NoL, NoV, NoH):
+    return D_Charlie(sheenRoughness, NoH) * V_Neubelt(NoV, NoL)
+
+
+def sheen_directional_albedo(NoV, sheenRoughness, samples: int = 32) -> np.ndarray:
+    """E(NoV): the share of light the sheen lobe reflects for a view at NoV (arrays broadcast together), by
+    midpoint quadrature over the hemisphere (samples in cos(theta), 2 x samples in phi over the half the lobe
+    is symmetric in), capped at 1. KHR_materials_sheen scales the layers below by 1 - max(sheenColor) * E so
+    that sheen adds no energy; Charlie with Neubelt visibility exceeds 1 at grazing views, where the cap
+    keeps that scale at >= 0."""
+    NoV = np.maximum(np.asarray(NoV, np.float64), 1e-4)[..., None, None]
+    rough = np.asarray(sheenRoughness, np.float64)[..., None, None]
+    mu = ((np.arange(samples) + 0.5) / samples)[:, None]               # cos(theta_l), uniform in solid angle
+    phi = ((np.arange(2 * samples) + 0.5) / (2 * samples) * np.pi)[None, :]
+    s = np.sqrt(1.0 - mu * mu)
+    # h = normalize(l + v) with v = (sin_v, 0, NoV) and l = (s cos phi, s sin phi, mu): only h.z is needed.
+    sin_v = np.sqrt(1.0 - NoV * NoV)
+    hx, hy, hz = s * np.cos(phi) + sin_v, s * np.sin(phi), mu + NoV
+    NoH = hz / np.sqrt(hx * hx + hy * hy + hz * hz)
+    f = BRDF_specularSheen(rough, mu, NoV, NoH) * mu
+    return np.minimum(f.mean(axis=(-2, -1)) * 2.0 * np.pi, 1.0)    # d(omega) = d(mu) d(phi) over 2 pi
+
+
+def sheen_albedo_lut(size: int = 32, samples: int = 32) -> np.ndarray:
+    """(size, size) float32 of sheen_directional_albedo: row = sheen roughness, column = NoV, at texel
+    centres (the layout of the split-sum LUT)."""
+    centres = (np.arange(size) + 0.5) / size
+    return sheen_directional_albedo(centres[None, :], centres[:, None], samples).astype(np.float32)
+
+
 def hammersley2d(n: int) -> np.ndarray:
     i = np.arange(n, dtype=np.uint32)
     bits = i.copy()

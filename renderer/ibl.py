@@ -1,10 +1,11 @@
 """GPU side of image-based lighting: the source environment with its mip chain, the GGX-prefiltered
-specular chain (equirectangular, one roughness per mip) and the split-sum BRDF LUT. Irradiance is
+specular chain (equirectangular, one roughness per mip), the split-sum BRDF LUT and the sheen lobe's albedo LUT. Irradiance is
 a cosine-convolved equirect map (SH9, computed on the CPU in renderer/environment.py, rang around small
 bright lights, so it serves only CPU-side reasoning and tests)."""
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +15,7 @@ from .shader_library import load_program, set_uniform
 
 BRDF_LUT_SIZE = 128
 BRDF_LUT_SAMPLES = 512
+SHEEN_LUT_SIZE = 32
 
 
 @dataclass(frozen=True)
@@ -23,6 +25,13 @@ class PrefilterConfig:
     samples: int = 64            # GGX samples per texel (filtered importance sampling keeps 64 clean)
     irradiance_width: int = 64   # E(n)/pi varies slowly: 64x32 holds it
     irradiance_samples: int = 1024
+
+
+@functools.lru_cache(maxsize=1)
+def _sheen_table() -> np.ndarray:
+    """The sheen lobe's directional albedo, computed once per process (a quarter second)."""
+    from .brdf import sheen_albedo_lut
+    return sheen_albedo_lut(SHEEN_LUT_SIZE)
 
 
 class ImageBasedLighting:
@@ -39,12 +48,13 @@ class ImageBasedLighting:
         self.irradiance.repeat_x, self.irradiance.repeat_y = True, False
         self._irradiance_fbo = ctx.framebuffer(color_attachments=[self.irradiance])
         self.brdf_lut = self._make_brdf_lut()
+        self.sheen_lut = self._make_sheen_lut()
         self.source = None
         self.specular = None
         self.environment: Environment | None = None
 
     def release(self) -> None:
-        for obj in (self.source, self.specular, self.irradiance, self._irradiance_fbo, self.brdf_lut,
+        for obj in (self.source, self.specular, self.irradiance, self._irradiance_fbo, self.brdf_lut, self.sheen_lut,
                     self._prefilter_vao, self._irradiance_vao):
             if obj is not None:
                 obj.release()
@@ -65,6 +75,12 @@ class ImageBasedLighting:
         self._lut_program["u_sampleCount"] = BRDF_LUT_SAMPLES
         ctx.vertex_array(self._lut_program, []).render(vertices=3)
         fbo.release()
+        return lut
+
+    def _make_sheen_lut(self):
+        table = _sheen_table()
+        lut = self.ctx.texture(table.shape[::-1], 1, np.ascontiguousarray(table).tobytes(), dtype="f4")
+        lut.repeat_x = lut.repeat_y = False
         return lut
 
     def read_brdf_lut(self) -> np.ndarray:
@@ -130,10 +146,13 @@ class ImageBasedLighting:
             target.release()
 
     def bind(self, program, specular_unit: int, lut_unit: int, rotation_deg: float, intensity: float,
-             irradiance_unit: int | None = None) -> None:
+             irradiance_unit: int | None = None, sheen_unit: int | None = None) -> None:
         """Set the IBL uniforms of a program that includes ibl.glsl."""
         self.specular.use(location=specular_unit)
         self.brdf_lut.use(location=lut_unit)
+        if sheen_unit is not None:
+            self.sheen_lut.use(location=sheen_unit)
+            set_uniform(program, "u_sheenLUT", sheen_unit)
         if irradiance_unit is not None:
             self.irradiance.use(location=irradiance_unit)
             set_uniform(program, "u_irradianceEnv", irradiance_unit)

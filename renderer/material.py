@@ -58,6 +58,10 @@ class Material:
     roughness_factor: float = 1.0
     metallic_factor: float = 1.0
     default_roughness: float = 0.708         # the paper's mean fabric roughness, when no map is given
+    # KHR_materials_sheen: the rim of light that fibres standing off the surface catch. Colour in linear RGB
+    # (black: no sheen, the shader variant without it), roughness in [0, 1].
+    sheen_color: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    sheen_roughness: float = 0.5
     uid: int = field(default_factory=lambda: next(_ids))  # identifies the maps for GPU caching
 
     def __post_init__(self):
@@ -74,7 +78,16 @@ class Material:
 
     def check_factors(self) -> None:
         """ValueError unless the scalar factors are finite (they may be edited after construction)."""
-        _finite(self, "normal_scale", "roughness_factor", "metallic_factor", "default_roughness")
+        _finite(self, "normal_scale", "roughness_factor", "metallic_factor", "default_roughness",
+                "sheen_color", "sheen_roughness")
+        if np.shape(self.sheen_color) != (3,) or not all(0.0 <= float(c) <= 1.0 for c in self.sheen_color):
+            raise ValueError(f"Material.sheen_color must be three values in [0, 1], got {self.sheen_color}")
+        if not 0.0 <= float(self.sheen_roughness) <= 1.0:
+            raise ValueError(f"Material.sheen_roughness must be in [0, 1], got {self.sheen_roughness}")
+
+    @property
+    def has_sheen(self) -> bool:
+        return max(float(c) for c in self.sheen_color) > 0.0
 
     @staticmethod
     def solid(name: str, rgb=(0.8, 0.8, 0.8), roughness: float = 0.7, metallic: float = 0.0) -> "Material":

@@ -28,6 +28,7 @@ GBUFFER_TARGETS_KEPT = 3     # geometry-buffer sizes kept allocated at once
 
 # Texture units, fixed for the whole program (set once, as moderngl-window examples do).
 UNIT_ALBEDO, UNIT_NORMAL, UNIT_MR, UNIT_SPECULAR, UNIT_LUT, UNIT_SOURCE, UNIT_IRRADIANCE = 0, 1, 2, 3, 4, 5, 10
+UNIT_SHEEN_LUT = 11
 UNIT_PRINTS = (6, 7, 8, 9)
 
 
@@ -125,7 +126,7 @@ class GarmentRenderer:
             program = load_program(self.ctx, name, {k: str(int(v)) for k, v in defines.items()})
             units = {"u_albedoMap": UNIT_ALBEDO, "u_normalMap": UNIT_NORMAL, "u_metallicRoughnessMap": UNIT_MR,
                      "u_sourceEnv": UNIT_SOURCE, "u_specularEnv": UNIT_SPECULAR, "u_brdfLUT": UNIT_LUT,
-                     "u_irradianceEnv": UNIT_IRRADIANCE,
+                     "u_irradianceEnv": UNIT_IRRADIANCE, "u_sheenLUT": UNIT_SHEEN_LUT,
                      **{f"u_printMap{i}": unit for i, unit in enumerate(UNIT_PRINTS)}}
             for uniform, unit in units.items():
                 if uniform in program:
@@ -297,7 +298,8 @@ class GarmentRenderer:
         # front) before the PBR shader runs.
         for i in self._front_to_back(camera):
             panel, look = self.garment.panels[i], self.looks[i]
-            p = self._program("pbr.glsl", PRINT_COUNT=min(len(look.prints), PanelLook.MAX_PRINTS), **features)
+            p = self._program("pbr.glsl", PRINT_COUNT=min(len(look.prints), PanelLook.MAX_PRINTS),
+                              USE_SHEEN=look.material.has_sheen, **features)
             if p.glo not in prepared:
                 self._frame_uniforms(p, camera, view_projection, settings)
                 prepared.add(p.glo)
@@ -317,7 +319,7 @@ class GarmentRenderer:
         _set(p, "u_orthographic", bool(camera.orthographic))
         _set(p, "u_cameraForward", tuple(float(c) for c in camera.forward))
         self.ibl.bind(p, UNIT_SPECULAR, UNIT_LUT, settings.env_rotation_deg, 2.0 ** settings.env_exposure,
-                      irradiance_unit=UNIT_IRRADIANCE)
+                      irradiance_unit=UNIT_IRRADIANCE, sheen_unit=UNIT_SHEEN_LUT)
         light = settings.light
         d = np.asarray(light.direction, float)
         _set(p, "u_lightDirection", tuple(float(c) for c in d / max(np.linalg.norm(d), 1e-9)))
@@ -342,6 +344,8 @@ class GarmentRenderer:
         a = tile_angle(panel, t)
         for name, value in (("u_albedoFactor", (1.0, 1.0, 1.0)), ("u_roughnessFactor", float(m.roughness_factor)),
                             ("u_metallicFactor", float(m.metallic_factor)), ("u_normalScale", float(m.normal_scale)),
+                            ("u_sheenColor", tuple(float(c) for c in m.sheen_color)),
+                            ("u_sheenRoughness", float(m.sheen_roughness)),
                             ("u_normalDirectX", m.normal_convention == "directx"),
                             ("u_panelOriginUV", (float(panel.uv_min[0]), float(panel.uv_min[1]))),
                             ("u_cmPerUV", float(panel.cm_per_uv)),

@@ -93,6 +93,7 @@ def load_texture_set(folder: str | Path, max_size: int | None = 2048) -> Materia
     normal = read(normal_role) if normal_role else None
     roughness = read("roughness")
     metallic = read("metallic")
+    sheen = _recorded_sheen(found.folder / "meta.json")        # `fabricdiffusion extract`'s output
     return Material(
         name=found.folder.name,
         albedo=albedo,
@@ -100,7 +101,27 @@ def load_texture_set(folder: str | Path, max_size: int | None = 2048) -> Materia
         roughness=to_grey(roughness) if roughness is not None else None,
         metallic=to_grey(metallic) if metallic is not None else None,
         normal_convention="directx" if normal_role == "normal_dx" else "opengl",
+        **sheen,
     )
+
+
+def _recorded_sheen(record) -> dict:
+    """Material sheen arguments from a sidecar's {"sheen": {"color": [r, g, b], "roughness": r}} (a path or
+    the parsed dict); {} when it records none or something unusable."""
+    if not isinstance(record, dict):
+        try:
+            record = json.loads(Path(record).read_text(encoding="utf-8")) if Path(record).is_file() else {}
+        except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+            return {}
+    sheen = record.get("sheen") if isinstance(record, dict) else None
+    if not isinstance(sheen, dict):
+        return {}
+    color, rough = sheen.get("color"), sheen.get("roughness", 0.5)
+    if (isinstance(color, list) and len(color) == 3
+            and all(isinstance(c, (int, float)) and 0.0 <= c <= 1.0 for c in color)
+            and isinstance(rough, (int, float)) and 0.0 <= rough <= 1.0):
+        return {"sheen_color": tuple(float(c) for c in color), "sheen_roughness": float(rough)}
+    return {}
 
 
 def _limit_size(image: np.ndarray, max_size: int | None) -> np.ndarray:
@@ -174,4 +195,5 @@ def _load_exported_set(sidecar: Path, max_size: int | None) -> Material:
         roughness=rough, metallic=metal,
         normal_convention="directx" if info.get("normal_convention") == "directx" else "opengl",
         height=to_grey(height) if height is not None else None,
+        **_recorded_sheen(info),
     )

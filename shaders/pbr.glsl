@@ -15,6 +15,9 @@
 #ifndef DEBUG_VIEW
 #define DEBUG_VIEW 0
 #endif
+#ifndef USE_SHEEN
+#define USE_SHEEN 0
+#endif
 
 #if defined VERTEX_SHADER
 
@@ -67,6 +70,9 @@ uniform float u_roughnessFactor;
 uniform float u_metallicFactor;
 uniform float u_normalScale;
 uniform bool u_normalDirectX;      // DirectX convention: green channel points to -V
+// KHR_materials_sheen (USE_SHEEN 1): the velvet-like rim of fibres, over the layers below.
+uniform vec3 u_sheenColor;         // linear
+uniform float u_sheenRoughness;
 
 // Tiling: panel UV -> centimetres on the garment -> tile space.
 uniform vec2 u_panelOriginUV;      // the panel's UV bounding-box minimum
@@ -149,7 +155,15 @@ vec3 shadePunctual(vec3 n, vec3 v, vec3 l, vec3 radiance, vec3 c_diff, vec3 f0, 
     vec3 F = F_Schlick(f0, vec3(1.0), VoH);
     vec3 f_diffuse = (1.0 - F) * Fd_Lambert(c_diff);
     vec3 f_specular = F * BRDF_specularGGX(NoL, NoV, NoH, alphaRoughness);
-    return (f_diffuse + f_specular) * radiance * NoL;
+    vec3 color = f_diffuse + f_specular;
+#if USE_SHEEN
+    // KHR_materials_sheen: the layers below lose what the sheen reflects, seen from either side.
+    float sheenMax = max(u_sheenColor.r, max(u_sheenColor.g, u_sheenColor.b));
+    float scaling = min(1.0 - sheenMax * getSheenAlbedo(NoV, u_sheenRoughness),
+                        1.0 - sheenMax * getSheenAlbedo(NoL, u_sheenRoughness));
+    color = color * scaling + u_sheenColor * BRDF_specularSheen(u_sheenRoughness, NoL, NoV, NoH);
+#endif
+    return color * radiance * NoL;
 }
 
 void main() {
@@ -207,6 +221,11 @@ void main() {
     f_diffuse += k_D * irradiance;
 #endif
     vec3 color = f_specular + f_diffuse;
+#if USE_SHEEN && USE_IBL
+    float sheenMax = max(u_sheenColor.r, max(u_sheenColor.g, u_sheenColor.b));
+    color = color * (1.0 - sheenMax * getSheenAlbedo(NoV, u_sheenRoughness))
+          + u_sheenColor * getIBLRadianceCharlie(n, v, u_sheenRoughness, NoV);
+#endif
 #if LIGHT_TYPE == 1
     color += shadePunctual(n, v, -normalize(u_lightDirection), u_lightColor, c_diff, f0, alphaRoughness);
 #elif LIGHT_TYPE == 2

@@ -701,3 +701,43 @@ def test_data_maps_carry_no_colour_tags(tmp_path):
         for role, name in info["maps"].items():
             chunks = {c for c in (b"sRGB", b"gAMA", b"cHRM") if c in (tmp_path / preset / name).read_bytes()[:4096]}
             assert chunks == ({b"sRGB", b"gAMA", b"cHRM"} if role == "base_color" else set()), (preset, role)
+
+
+def test_sheen_goes_into_the_glb_and_the_texture_set(tmp_path):
+    """KHR_materials_sheen factors in both GLB modes (declared in extensionsUsed), the texture set's JSON and
+    back through the project's reader; a material without sheen declares no extension."""
+    from renderer.texture_set import load_texture_set
+    m = checker_material(tilted_normal())
+    m.sheen_color, m.sheen_roughness = (0.3, 0.25, 0.2), 0.6
+    for mode in ("transform", "baked"):
+        export_glb(tmp_path / f"{mode}.glb", quad_garment(), [PanelLook(m)] * 2, mode=mode)
+        doc, _ = read_glb(tmp_path / f"{mode}.glb")
+        assert "KHR_materials_sheen" in doc["extensionsUsed"]
+        for material in doc["materials"]:
+            sheen = material["extensions"]["KHR_materials_sheen"]
+            assert sheen["sheenColorFactor"] == pytest.approx([0.3, 0.25, 0.2])
+            assert sheen["sheenRoughnessFactor"] == pytest.approx(0.6)
+    export_glb(tmp_path / "plain.glb", quad_garment(), [PanelLook(checker_material(tilted_normal()))] * 2,
+               mode="baked")
+    doc, _ = read_glb(tmp_path / "plain.glb")
+    assert "KHR_materials_sheen" not in doc.get("extensionsUsed", [])
+    export_texture_set(tmp_path / "set", "F", m, preset="unreal")
+    info = json.loads((tmp_path / "set" / "F_material.json").read_text())
+    assert info["sheen"]["color"] == pytest.approx([0.3, 0.25, 0.2]) and info["sheen"]["roughness"] == 0.6
+    back = load_texture_set(tmp_path / "set")
+    assert back.sheen_color == pytest.approx((0.3, 0.25, 0.2)) and back.sheen_roughness == pytest.approx(0.6)
+
+
+def test_sheen_prior_follows_the_roughness_and_the_fabrics_hue():
+    from inference.sheen_prior import SHEEN_MAX, sheen_prior
+    red = np.zeros((8, 8, 3), np.float32)
+    red[..., 0] = 0.6
+    red[..., 1:] = 0.1
+    none, _ = sheen_prior(red, np.full((8, 8), 0.4))
+    assert none == (0.0, 0.0, 0.0)
+    colour, rough = sheen_prior(red, np.full((8, 8), 0.95))
+    assert max(colour) == pytest.approx(SHEEN_MAX) and colour[0] > colour[1] > 0 and 0 < rough <= 1
+    mid, _ = sheen_prior(red, np.full((8, 8), 0.72))
+    assert 0 < max(mid) < max(colour)
+    with pytest.raises(ValueError, match="sheen_color"):
+        Material("bad", red, sheen_color=(2.0, 0.0, 0.0))

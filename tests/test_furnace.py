@@ -70,3 +70,49 @@ def test_sh9_reproduces_uniform_and_linear_environments():
     for n in ([0, 1, 0], [0, -1, 0], [1, 0, 0]):
         e = eval_sh9_irradiance(env.sh_irradiance, np.array(n, float))
         assert np.allclose(e, 1.0 + 2.0 / 3.0 * n[1], atol=0.01), (n, e)
+
+
+@pytest.mark.parametrize("sheen_roughness", [0.3, 0.7])
+def test_white_furnace_with_sheen(renderer, sheen_roughness):
+    """KHR_materials_sheen's albedo scaling: a white fabric with white sheen still reflects exactly the
+    environment (the layers below lose what the sheen adds)."""
+    white = Material.solid("white", (1.0, 1.0, 1.0), roughness=0.7)
+    white.sheen_color, white.sheen_roughness = (1.0, 1.0, 1.0), sheen_roughness
+    px = _sphere_pixels(renderer, white)
+    assert abs(px.mean() - 1.0) < TOLERANCE, f"mean radiance {px.mean():.4f}"
+    assert np.percentile(np.abs(px - 1.0), 99) < 3 * TOLERANCE
+
+
+def test_sheen_lights_the_rim_of_a_dark_fabric(renderer):
+    """Sheen is a grazing-angle lobe: on a dark fabric it brightens the silhouette far more than the centre."""
+    def rim_and_centre(material):
+        renderer.set_garment(make_uv_sphere(0.5))
+        renderer.set_look_all(PanelLook(material))
+        renderer.set_environment(uniform_environment(1.0))
+        cam = Camera(np.array([0.0, 0.0, 2.5]), np.zeros(3), np.array([0.0, 1.0, 0.0]), yfov_deg=30)
+        img = renderer.render_image(cam, linear_measurement_settings(background="color",
+                                                                      background_color=(-1, -1, -1)))
+        on = img[..., 0] > -0.5
+        ys, xs = np.nonzero(on)
+        cy, cx = ys.mean(), xs.mean()
+        r = np.hypot(ys - cy, xs - cx)
+        lum = img[ys, xs].mean(axis=1)
+        return lum[r > 0.85 * r.max()].mean(), lum[r < 0.3 * r.max()].mean()
+    plain = Material.solid("navy", (0.05, 0.05, 0.12), roughness=0.8)
+    velvet = Material.solid("navy", (0.05, 0.05, 0.12), roughness=0.8)
+    velvet.sheen_color, velvet.sheen_roughness = (0.5, 0.5, 0.6), 0.4
+    rim0, centre0 = rim_and_centre(plain)
+    rim1, centre1 = rim_and_centre(velvet)
+    assert rim1 - rim0 > 3 * max(centre1 - centre0, 0.0) and rim1 - rim0 > 0.05, (rim0, rim1, centre0, centre1)
+
+
+def test_sheen_albedo_table():
+    """The sheen lobe's directional albedo: in [0, 1], larger at grazing views and for rougher sheen, and
+    the quadrature converged (32 against 128 samples)."""
+    from renderer.brdf import sheen_albedo_lut, sheen_directional_albedo
+    lut = sheen_albedo_lut(16)
+    assert lut.min() >= 0.0 and lut.max() <= 1.0
+    assert sheen_directional_albedo(0.2, 0.6) > sheen_directional_albedo(0.9, 0.6)
+    assert sheen_directional_albedo(0.9, 0.9) > sheen_directional_albedo(0.9, 0.3)
+    for nov, r in [(0.3, 0.4), (0.7, 0.8), (0.95, 0.5)]:
+        assert abs(sheen_directional_albedo(nov, r, 32) - sheen_directional_albedo(nov, r, 128)) < 0.01

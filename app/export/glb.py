@@ -300,6 +300,7 @@ def _write_transform(glb: _Glb, doc: dict, garment: Garment, looks: list[PanelLo
                "roughnessFactor": float(m.roughness_factor), "metallicFactor": float(m.metallic_factor)}
         material = {"name": panel.name, "pbrMetallicRoughness": pbr, "doubleSided": True,
                     "extras": _panel_extras(panel, look)}
+        _add_sheen(doc, material, m)
         if m.normal is not None:
             angle_key = round(math.remainder(a, 2 * math.pi), 9)
             key = ("normal", m.uid, angle_key)
@@ -322,6 +323,17 @@ def _write_transform(glb: _Glb, doc: dict, garment: Garment, looks: list[PanelLo
                         "converted to OpenGL), since glTF viewers do not turn tangents with a texture transform")
 
 
+def _add_sheen(doc: dict, material: dict, m: Material) -> None:
+    """KHR_materials_sheen with the material's factors (no textures: the sheen is one colour per material)."""
+    if not m.has_sheen:
+        return
+    material.setdefault("extensions", {})["KHR_materials_sheen"] = {
+        "sheenColorFactor": [float(c) for c in m.sheen_color], "sheenRoughnessFactor": float(m.sheen_roughness)}
+    used = doc.setdefault("extensionsUsed", [])
+    if "KHR_materials_sheen" not in used:
+        used.append("KHR_materials_sheen")
+
+
 def _turned_normal_map(material: Material, angle: float) -> np.ndarray:
     """The tile's normal map in OpenGL convention with xy turned from the tile's axes into the panel's, as
     sampleFabric does after sampling (the map's length is kept, so normalTexture.scale still applies)."""
@@ -342,9 +354,10 @@ def _write_baked(glb: _Glb, doc: dict, garment: Garment, looks: list[PanelLook],
     for i, (panel, look) in enumerate(zip(garment.panels, looks)):
         pbr = {"baseColorFactor": [1.0, 1.0, 1.0, 1.0], "baseColorTexture": {"index": tex_albedo},
                "metallicRoughnessTexture": {"index": tex_mr}, "roughnessFactor": 1.0, "metallicFactor": 1.0}
-        doc["materials"].append({"name": panel.name, "pbrMetallicRoughness": pbr, "doubleSided": True,
-                                 "normalTexture": {"index": tex_normal, "scale": 1.0},
-                                 "extras": _panel_extras(panel, look)})
+        material = {"name": panel.name, "pbrMetallicRoughness": pbr, "doubleSided": True,
+                    "normalTexture": {"index": tex_normal, "scale": 1.0}, "extras": _panel_extras(panel, look)}
+        _add_sheen(doc, material, look.material)
+        doc["materials"].append(material)
         doc["meshes"][0]["primitives"].append(_primitive(
             glb, garment, panel, i, lambda used, i=i: [_gltf_uv(uv[used] * layout.scale[i] + layout.shift[i])]))
 

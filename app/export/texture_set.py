@@ -119,6 +119,9 @@ def export_texture_set(folder, name: str, material: Material, preset: str = "ble
             "color_space": {role: ("linear" if role != "base_color" or fmt == "exr" else "sRGB") for role in files},
             "channels": {files[r]: _CHANNELS[r] for r in files if r in _CHANNELS},
             "tile_size_cm": list(tile_size_cm) if tile_size_cm else None,
+            "sheen": ({"color": [float(c) for c in material.sheen_color], "roughness": float(material.sheen_roughness),
+                       "color_space": "linear", "what": "KHR_materials_sheen / Principled BSDF sheen"}
+                      if material.has_sheen else None),
             "size_px": [int(maps["base_color"].shape[1]), int(maps["base_color"].shape[0])], "source_px": source_px,
             "applied": {"roughness_factor": float(material.roughness_factor),
                         "metallic_factor": float(material.metallic_factor),

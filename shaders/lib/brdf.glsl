@@ -37,4 +37,24 @@ float BRDF_specularGGX(float NoL, float NoV, float NoH, float alphaRoughness) {
     return V_SmithGGXCorrelated(NoL, NoV, alphaRoughness) * D_GGX(NoH, alphaRoughness);
 }
 
+// Estevez and Kulla 2017, "Production Friendly Microfacet Sheen BRDF": the Charlie distribution of
+// KHR_materials_sheen, alpha = sheenRoughness^2. sin^2 is floored as Filament does (no 0^0 at NoH = 1).
+float D_Charlie(float sheenRoughness, float NoH) {
+    float alpha = max(sheenRoughness * sheenRoughness, 1e-3);
+    float invAlpha = 1.0 / alpha;
+    float sin2h = max(1.0 - NoH * NoH, 0.0078125);
+    return (2.0 + invAlpha) * pow(sin2h, invAlpha * 0.5) / (2.0 * M_PI);
+}
+
+// Neubelt and Pettineo 2013, "Crafting a Next-Gen Material Pipeline for The Order: 1886": the cloth
+// visibility term Filament pairs with the Charlie distribution.
+float V_Neubelt(float NoV, float NoL) {
+    return 1.0 / (4.0 * max(NoL + NoV - NoL * NoV, 1e-4));
+}
+
+// The sheen lobe without its colour: KHR_materials_sheen's sheen_brdf = D * V (no Fresnel).
+float BRDF_specularSheen(float sheenRoughness, float NoL, float NoV, float NoH) {
+    return D_Charlie(sheenRoughness, NoH) * V_Neubelt(NoV, NoL);
+}
+
 #endif

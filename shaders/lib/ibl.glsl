@@ -12,6 +12,7 @@ uniform sampler2D u_brdfLUT;         // (NoV, perceptualRoughness) -> (A, B): Fs
 uniform sampler2D u_irradianceEnv;   // E(n) / pi as an equirect map: Lambertian radiance for albedo 1
 uniform vec2 u_envRotation;          // cos, sin of the environment rotation about +Y
 uniform float u_envIntensity;        // linear multiplier (2^exposure stops)
+uniform sampler2D u_sheenLUT;        // (NoV, sheen roughness) -> E: the sheen lobe's directional albedo
 #ifndef MULTIPLE_SCATTERING
 #define MULTIPLE_SCATTERING 1
 #endif
@@ -29,6 +30,17 @@ vec3 getIBLRadianceLambertian(vec3 n) {
 
 vec2 getDFG(float NoV, float perceptualRoughness) {
     return texture(u_brdfLUT, vec2(NoV, perceptualRoughness)).rg;
+}
+
+// KHR_materials_sheen: E(NoV) of the Charlie lobe (renderer/brdf.py sheen_albedo_lut).
+float getSheenAlbedo(float NoV, float sheenRoughness) {
+    return texture(u_sheenLUT, vec2(NoV, sheenRoughness)).r;
+}
+
+// Sheen under the environment as Filament lights cloth: the radiance prefiltered at the sheen roughness
+// times the lobe's directional albedo (Filament reads the GGX-prefiltered map here too).
+vec3 getIBLRadianceCharlie(vec3 n, vec3 v, float sheenRoughness, float NoV) {
+    return getIBLRadianceGGX(n, v, sheenRoughness) * getSheenAlbedo(NoV, sheenRoughness);
 }
 
 // Single- and multiple-scattering specular weights. FssEss is the split-sum's f0 * A + B with a
