@@ -17,7 +17,8 @@ def add_parser(sub) -> None:
     p.add_argument("--data", required=True, help="a folder built by `fabricdiffusion synth --split test`, or a "
                                                  "photo set (a folder with cases.json)")
     p.add_argument("--backends", default="identity,analytic",
-                   help="comma list of identity, periodic, mean-colour (baselines), analytic, compact, official")
+                   help="comma list of identity, periodic, mean-colour (baselines), analytic, compact, official; "
+                        "analytic:learned (or :auto) runs the analytic backend with that delighting")
     p.add_argument("--pbr", default="flat prior,analytic", help="comma list of flat prior, analytic, compact, auto "
                                                                "('' to skip)")
     p.add_argument("--limit", type=int, help="evaluate only the first N pairs")
@@ -39,14 +40,21 @@ def add_parser(sub) -> None:
     p.add_argument("--materials", help="photo sets: comma list of the materials to score (default: all)")
     p.add_argument("--sheet", help="photo sets: also write a contact sheet PNG (crop | output 2x2 | truth at "
                                    "extent | output at extent | albedo | normal | roughness), last method")
+    p.add_argument("--delighting", action="store_true",
+                   help="score delighting instead, in the crop frame against the pairs' albedo pass (a set built "
+                        "with `synth --passes albedo`): none, analytic and, with a model in --checkpoint or "
+                        "assets/models, learned")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.delighting:
+        return _run_delighting(args)
     from inference.evaluation.harness import BASELINES, evaluate
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     known = {*BASELINES, "analytic", "compact", "official"}
-    unknown = [b for b in backends if b not in known]
+    unknown = [b for b in backends if b not in known and not (b.startswith("analytic:") and
+                                                                b.partition(":")[2] in ("analytic", "learned", "auto"))]
     if unknown:
         raise ValueError(f"unknown backends: {', '.join(unknown)} (choose from {', '.join(sorted(known))})")
     pbr = [p.strip() for p in args.pbr.split(",") if p.strip()]
@@ -63,6 +71,18 @@ def run(args: argparse.Namespace) -> int:
     else:
         report = evaluate(args.data, backends, pbr, limit=args.limit, skip=args.skip, with_ps=not args.no_ps,
                           options=options, at_extent=args.at_tile_extent)
+    print(report.markdown())
+    if args.json:
+        write_text_atomic(args.json, json.dumps(report.to_dict(), indent=1))
+    return 0
+
+
+def _run_delighting(args: argparse.Namespace) -> int:
+    from inference.backends.compact import MODELS_DIR, is_installed
+    from inference.evaluation.delighting_scores import evaluate_delighting
+    folder = args.checkpoint or MODELS_DIR
+    methods = ("none", "analytic") + (("learned",) if is_installed("delight", folder) else ())
+    report = evaluate_delighting(args.data, methods, models_dir=folder, limit=args.limit)
     print(report.markdown())
     if args.json:
         write_text_atomic(args.json, json.dumps(report.to_dict(), indent=1))

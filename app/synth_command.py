@@ -21,6 +21,9 @@ def add_parser(sub) -> None:
     p.add_argument("--pairs-per-shard", type=int, default=64)
     p.add_argument("--crops-per-scene", type=int, default=4,
                    help="pairs drawn from one garment/fabric/light set-up (texture pairs)")
+    p.add_argument("--passes", nargs="*", default=[], choices=("albedo",),
+                   help="per-pixel passes stored beside each texture crop, in its frame: 'albedo' (the shader's "
+                        "base colour), what `fabricdiffusion train delight` learns from")
     p.set_defaults(run=run)
 
 
@@ -30,7 +33,8 @@ def run(args: argparse.Namespace) -> int:
 
     index = build(args.out, args.pairs, kind=args.kind, split=args.split, workers=args.workers, seed=args.seed,
                   data_root=args.data_root, pairs_per_shard=args.pairs_per_shard,
-                  config=PairConfig(crops_per_scene=args.crops_per_scene))
+                  config=PairConfig(crops_per_scene=args.crops_per_scene,
+                                    crop_passes=tuple(args.passes)))
     total = sum(s["pairs"] for s in index["shards"].values())
     size = sum(s["bytes"] for s in index["shards"].values())
     print(f"{total} {args.kind} pairs ({args.split}) in {Path(args.out)}: {len(index['shards'])} shards, "

@@ -1,4 +1,4 @@
-"""`fabricdiffusion train texture|print|pbr --data DIR --out RUN [--resume]`: train a compact model."""
+"""`fabricdiffusion train texture|print|pbr|delight --data DIR --out RUN [--resume]`: train a compact model."""
 
 from __future__ import annotations
 
@@ -7,10 +7,11 @@ import json
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("train", help="train the compact texture normaliser, print model or PBR estimator",
+    p = sub.add_parser("train", help="train the compact texture normaliser, print model, PBR estimator or delighting network",
                        description="Train on shards built by `fabricdiffusion synth`. Multi-process: "
                                    "torchrun --nproc_per_node N -m app.cli train ...")
-    p.add_argument("kind", choices=("texture", "print", "pbr"))
+    p.add_argument("kind", choices=("texture", "print", "pbr", "delight"),
+                   help="delight trains on texture pairs built with `synth --passes albedo`")
     p.add_argument("--data", required=True, help="a training folder built by `fabricdiffusion synth`")
     p.add_argument("--out", required=True, help="run folder (checkpoints, logs, sample sheets, weights)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out exactly where it stopped")

@@ -25,7 +25,7 @@ import numpy as np
 from common.image_io import linear_to_srgb, srgb_to_linear
 
 _LUMA = np.array([0.2126, 0.7152, 0.0722], np.float32)
-_EPS = 1e-3            # linear floor before the log: black threads must not dominate the estimate
+LUMA_EPS = 1e-3        # linear floor before the log: black threads must not dominate the estimate
 _WORK_PX = 128         # the shading is estimated on a copy whose longer side is at most this
 
 
@@ -46,7 +46,7 @@ def estimate_log_shading(image_srgb: np.ndarray, sigma: Optional[float] = None,
     img = np.asarray(image_srgb, np.float32)
     h, w = img.shape[:2]
     lin = srgb_to_linear(img[..., :3]) if linear is None else linear
-    log_l = np.log(luminance(lin) + _EPS)
+    log_l = np.log(luminance(lin) + LUMA_EPS)
     if sigma is None:
         sigma = 0.15 * min(h, w)
     scale = min(1.0, _WORK_PX / max(h, w))
@@ -87,7 +87,15 @@ def delight(image_srgb: np.ndarray, sigma: Optional[float] = None, strength: flo
         return img.copy()
     lin = srgb_to_linear(img)
     log_s = estimate_log_shading(img, sigma=sigma, plane=plane, linear=lin) * np.float32(strength)
-    out = lin * np.exp(-log_s)[..., None]
+    return divide_shading(img, log_s, linear=lin)
+
+
+def divide_shading(image_srgb: np.ndarray, log_shading: np.ndarray, linear: Optional[np.ndarray] = None) -> np.ndarray:
+    """An sRGB crop with a log-shading field (HxW, any estimator's) divided out, keeping its mean linear
+    colour channel by channel; sRGB float32 HxWx3 in [0, 1]."""
+    img = np.asarray(image_srgb, np.float32)[..., :3]
+    lin = srgb_to_linear(img) if linear is None else linear
+    out = lin * np.exp(-np.asarray(log_shading, np.float32))[..., None]
     target = lin.reshape(-1, 3).mean(axis=0)
     for _ in range(2):  # the second pass compensates what clipping at 1 took away
         current = out.reshape(-1, 3).mean(axis=0)

@@ -17,6 +17,9 @@ BACKENDS = ("analytic", "compact", "official")
 # Who estimates the PBR maps: 'auto' takes each map from the estimator that wins it on the Cycles dev set
 # (inference.pipeline.estimate_pbr: analytic albedo and normal with relief, compact roughness when installed).
 PBR_ESTIMATORS = ("auto", "analytic", "compact")
+# How the analytic backend removes a texture crop's shading: 'analytic' (inference.delighting), 'learned' (the
+# compact delighting network; an error where none is installed) or 'auto' (learned where installed).
+DELIGHTINGS = ("auto", "analytic", "learned")
 
 # progress(stage, done, total): stage is a short human label ("flatten", "pbr", ...), counts are steps.
 ProgressFn = Callable[[str, int, int], None]
@@ -64,6 +67,7 @@ class ExtractOptions:
     pbr: bool = True                 # also estimate PBR maps for the chosen candidate
     normal_strength: float = 1.0
     pbr_estimator: str = "auto"      # PBR_ESTIMATORS
+    delighting: str = "analytic"     # DELIGHTINGS (the analytic backend's texture path)
     alpha_rule: str = "released"     # print alpha: 'released' or 'paper' (inference.print_alpha)
     alpha_threshold: float = 0.1
     max_crop_px: int = 1024          # the rectified crop's longer side is capped here
@@ -75,6 +79,8 @@ class ExtractOptions:
         if self.pbr_estimator not in PBR_ESTIMATORS:
             raise ExtractionError(f"unknown PBR estimator '{self.pbr_estimator}' "
                                   f"(choose from {', '.join(PBR_ESTIMATORS)})")
+        if self.delighting not in DELIGHTINGS:
+            raise ExtractionError(f"unknown delighting '{self.delighting}' (choose from {', '.join(DELIGHTINGS)})")
         if self.kind not in KINDS:
             raise ExtractionError(f"unknown kind '{self.kind}' (choose from {', '.join(KINDS)})")
         if not 1 <= int(self.samples) <= 16:

@@ -30,13 +30,14 @@ _backends_lock = threading.Lock()
 
 def get_backend(options: ExtractOptions):
     """Backends are kept once made: the official and compact ones hold loaded networks."""
-    key = (options.backend, options.checkpoint, options.device)
+    key = (options.backend, options.checkpoint, options.device,
+           options.delighting if options.backend == "analytic" else None)
     with _backends_lock:
         backend = _backends.get(key)
         if backend is None:
             if options.backend == "analytic":
                 from .backends.analytic import AnalyticBackend
-                backend = AnalyticBackend()
+                backend = AnalyticBackend(delighter=_delighter(options))
             elif options.backend == "official":
                 from .backends.official import OfficialBackend
                 backend = OfficialBackend(options.checkpoint, device=options.device)
@@ -51,6 +52,30 @@ def get_backend(options: ExtractOptions):
                 raise ExtractionError(f"unknown backend '{options.backend}'")
             _backends[key] = backend
     return backend
+
+
+def _delighter(options: ExtractOptions):
+    """The learned delighter that options ask for, or None for the analytic one."""
+    if options.delighting == "analytic":
+        return None
+    try:
+        from .backends.compact import MODELS_DIR, is_installed
+        from .compact.learned_delighting import LearnedDelighter
+    except ImportError as exc:
+        if options.delighting == "auto":
+            return None
+        raise ExtractionError("learned delighting needs torch, which this installation lacks") from exc
+    folder = options.checkpoint or MODELS_DIR
+    if not is_installed("delight", folder):
+        if options.delighting == "auto":
+            return None
+        raise ExtractionError(f"no delighting model in {folder} (train one with `fabricdiffusion train delight "
+                              f"... --ship assets/models`, or use --delighting analytic)")
+    from .compact.weights import WeightsError
+    try:
+        return LearnedDelighter(folder)
+    except WeightsError as exc:
+        raise ExtractionError(str(exc)) from exc
 
 
 def backend_unavailable(name: str, kind: str = "texture", checkpoint=None) -> Optional[str]:

@@ -54,7 +54,7 @@ def test_crops_lie_on_the_garment(pair_renderer):
         x0, y0, side = box
         region = (slice(int(np.floor(y0)), int(np.ceil(y0 + side))), slice(int(np.floor(x0)), int(np.ceil(x0 + side))))
         assert gb.coverage[region].all() and (gb.facing[region] >= cfg.min_facing).all()
-        x, _ = pair_renderer._render_crop(rng, setup, box)
+        x, _, _ = pair_renderer._render_crop(rng, setup, box)
         magenta = (x[:, :, 0] > 0.8) & (x[:, :, 1] < 0.2) & (x[:, :, 2] > 0.8)
         assert magenta.mean() < 0.002
 

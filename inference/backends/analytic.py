@@ -58,7 +58,11 @@ class AnalyticBackend:
     name = "analytic"
 
     def __init__(self, min_tile_px: int = 64, min_out_px: int = 128, max_out_px: int = 1024,
-                 lattice_confidence: float = 0.5, place_seams: bool = False):
+                 lattice_confidence: float = 0.5, place_seams: bool = False, delighter=None):
+        """delighter: a callable sRGB crop → delit crop (compact.learned_delighting.LearnedDelighter);
+        None: inference.delighting's analytic estimate."""
+        self.delighter = delighter
+        self.delighting = getattr(delighter, "name", "custom") if delighter is not None else "analytic"
         self.min_tile_px = int(min_tile_px)
         self.min_out_px = int(min_out_px)
         self.max_out_px = int(max_out_px)
@@ -91,7 +95,7 @@ class AnalyticBackend:
     def _texture(self, img, samples, seed, progress, cancel):
         total = 2 + samples
         progress("delight", 0, total)
-        delit = delight(img)
+        delit = self.delighter(img) if self.delighter is not None else delight(img)
         cancel.raise_if_cancelled()
         progress("lattice", 1, total)
         stripes = find_stripes(delit)
@@ -126,6 +130,7 @@ class AnalyticBackend:
             extras.append(extra)
         progress("tile", total, total)
         details = {
+            "delighting": self.delighting,
             "confidence": float(max(scores)),
             "scores": scores,
             "method": "lattice" if lattice is not None else extras[0].get("method", "quilting"),
@@ -165,7 +170,8 @@ class AnalyticBackend:
             extras.append({**info, "roll": list(shift), "tile_fraction": fraction})
         progress("tile", total, total)
         confidence = float(np.clip(stripes.explained * stripes.coherence, 0.0, 1.0))
-        details = {"confidence": confidence, "scores": [confidence] * samples, "method": "stripes", "lattice": None,
+        details = {"delighting": self.delighting,
+                   "confidence": confidence, "scores": [confidence] * samples, "method": "stripes", "lattice": None,
                    "lattice_confidence": 0.0, "stripes": {k: v for k, v in info.items() if k != "tile_px"},
                    "candidates": extras, "tile_fraction": fraction}
         return candidates, details

@@ -63,7 +63,8 @@ class PairStream:
         for name in names:
             records = read_shard(self.folder / name)
             if self.unit == "pair":
-                units += [{"x": r.x, **r.target, "meta": r.meta, "key": r.key} for r in records]
+                units += [{"x": r.x, **r.target, **{f"crop_{k}": v for k, v in r.passes.items()},
+                           "meta": r.meta, "key": r.key} for r in records]
             else:
                 seen = set()
                 for r in records:

@@ -1,6 +1,6 @@
-"""`fabricdiffusion train texture|print|pbr --data DIR --out RUN [--resume]`.
+"""`fabricdiffusion train texture|print|pbr|delight --data DIR --out RUN [--resume]`.
 
-One loop for the three models. Seeds everything from (seed, step, rank), so the data order, the noise and
+One loop for the four models. Seeds everything from (seed, step, rank), so the data order, the noise and
 the condition dropout of step s are the same whether a run went straight through or was resumed at s;
 checkpoints are written atomically (temporary file, then rename) and never pickled (checkpoint.py). Runs on CPU or a GPU unchanged (bf16
 autocast where the hardware has it natively, fp32 elsewhere: precision.py), and scales out with torchrun
@@ -29,6 +29,7 @@ from common.atomic_files import atomic_path, write_text_atomic
 
 from ..tileability import align_cyclic
 from .data_stream import PairStream
+from .delight_net import DelightConfig, DelightNet, delight_loss
 from .denoiser import ConditionalDenoiser, DenoiserConfig, encode, make_scheduler, parameter_count
 from .pbr_net import PBRConfig, PBREstimator
 from .precision import bf16_is_native
@@ -37,7 +38,8 @@ from .checkpoint import CHECKPOINT_NAME, LEGACY_CHECKPOINT_NAME, load_checkpoint
 from .weights import (RUN_CARD, RUN_WEIGHTS, export_weights, load_model, load_state_dict, read_card, sha256,
                       weights_path)
 
-KINDS = ("texture", "print", "pbr")
+KINDS = ("texture", "print", "pbr", "delight")
+DELIGHT_WINDOW = 128                 # delighting trains on random windows of the crops (fully convolutional)
 NEW_HEADS = ("gain.",)               # modules a fine-tune (--init-from) may add or replace, zero-initialised
 
 
@@ -72,11 +74,15 @@ class TrainConfig:
 def model_config(cfg: TrainConfig):
     if cfg.kind == "pbr":
         return PBRConfig.from_dict(cfg.model)
+    if cfg.kind == "delight":
+        return DelightConfig.from_dict(cfg.model)
     return DenoiserConfig.from_dict({"kind": cfg.kind, **cfg.model})
 
 
 def build_model(cfg: TrainConfig):
     mc = model_config(cfg)
+    if cfg.kind == "delight":
+        return DelightNet(mc), mc
     return (PBREstimator(mc) if cfg.kind == "pbr" else ConditionalDenoiser(mc)), mc
 
 
@@ -118,6 +124,8 @@ def make_batch(kind: str, units: list[dict], rng: np.random.Generator,
                align_targets: bool = False, base_cache=None) -> dict[str, torch.Tensor]:
     """base_cache: an analytic_base.BaseCache for residual-on-analytic models; the base is computed on the
     unflipped crop and flipped with it, and aligned texture targets follow the base's phase."""
+    if kind == "delight":
+        return delight_batch(units, rng)
     if base_cache is not None:
         units = [{**u, "base": base_cache(u["key"], u["x"])} for u in units]
     if kind == "print" and align_targets:
@@ -133,6 +141,24 @@ def make_batch(kind: str, units: list[dict], rng: np.random.Generator,
                 **extra}
     return {"texture": _tensor([u["x0"] for u in flipped]),
             **{m: _tensor([u[m] for u in flipped]) for m in ("albedo", "normal", "roughness", "metallic")}}
+
+
+def delight_batch(units: list[dict], rng: np.random.Generator, window: int = DELIGHT_WINDOW) -> dict:
+    """Crops and their albedo passes, the same random window of each, mirrored at random."""
+    crops, albedos = [], []
+    for u in units:
+        if "crop_albedo" not in u:
+            raise ValueError("delighting trains on pairs with an albedo pass: build the data with "
+                             "`fabricdiffusion synth --passes albedo`")
+        x, a = u["x"], u["crop_albedo"]
+        h, w = x.shape[:2]
+        size = min(window, h, w)
+        y0, x0 = int(rng.integers(h - size + 1)), int(rng.integers(w - size + 1))
+        flipped = _flip_maps({"x": x[y0:y0 + size, x0:x0 + size], "a": a[y0:y0 + size, x0:x0 + size]},
+                             bool(rng.random() < 0.5), bool(rng.random() < 0.5))
+        crops.append(flipped["x"])
+        albedos.append(flipped["a"])
+    return {"x": _tensor(crops), "albedo": _tensor(albedos)}
 
 
 # ---- losses --------------------------------------------------------------------------------------------
@@ -333,12 +359,12 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
 
     unit = "target" if cfg.kind == "pbr" else "pair"
     stream = PairStream(data, seed=cfg.seed, unit=unit, rank=rank, world=world)
-    expected = {"texture": "texture", "print": "print", "pbr": "texture"}[cfg.kind]
+    expected = {"texture": "texture", "print": "print", "pbr": "texture", "delight": "texture"}[cfg.kind]
     if stream.kind != expected:
         raise ValueError(f"{data} holds {stream.kind} pairs; the {cfg.kind} model trains on {expected} pairs")
-    scheduler = make_scheduler(mc) if cfg.kind != "pbr" else None
+    scheduler = make_scheduler(mc) if cfg.kind in ("texture", "print") else None
     base_cache = None
-    if cfg.kind != "pbr" and mc.residual == "analytic":
+    if cfg.kind in ("texture", "print") and mc.residual == "analytic":
         from .analytic_base import BaseCache, cache_folder
         folder = cache_folder(data, cfg.kind, mc.image_size, mc.base_extent) if cfg.base_cache_on_disk else None
         base_cache = BaseCache(cfg.kind, mc.image_size, mc.base_extent, folder,
@@ -386,6 +412,8 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
                 g["lr"] = lr * g.get("lr_scale", 1.0)
             if cfg.kind == "pbr":
                 loss = pbr_loss(net, batch, autocast)
+            elif cfg.kind == "delight":
+                loss = delight_loss(net, batch["x"], batch["albedo"])
             else:
                 loss = diffusion_loss(net, scheduler, batch, generator, mc.condition_dropout, autocast)
             optimizer.zero_grad(set_to_none=True)
@@ -440,7 +468,7 @@ def _preview_units(data, kind: str, count: int = 4) -> list[dict]:
     for r in iter_pairs(data, limit=64 * count):
         if r.meta["target"] not in seen:
             seen.add(r.meta["target"])
-            units.append({"x": r.x, **r.target, "meta": r.meta})
+            units.append({"x": r.x, **r.target, **{f"crop_{k}": v for k, v in r.passes.items()}, "meta": r.meta})
             if len(units) == count:
                 break
     return units
@@ -454,7 +482,11 @@ def write_sample_sheet(kind: str, mc, ema: dict, units: list[dict], path: Path, 
     model, _ = load_model(kind, mc.to_dict(), ema, device)
     rows = []
     for u in units:
-        if kind == "pbr":
+        if kind == "delight":
+            from .learned_delighting import delight_with
+            truth = u.get("crop_albedo", np.zeros_like(u["x"]))
+            rows.append(np.concatenate([u["x"], delight_with(model, u["x"]), truth], axis=1))
+        elif kind == "pbr":
             with torch.no_grad():
                 out = model(_tensor([u["x0"]]).to(device))
             pred = [out[m][0].cpu().numpy().transpose(1, 2, 0) for m in ("albedo", "normal", "roughness")]

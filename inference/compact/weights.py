@@ -17,7 +17,8 @@ from pathlib import Path
 
 from common.atomic_files import atomic_path, write_json_atomic
 
-NAMES = {"texture": "texture_normaliser", "print": "print_model", "pbr": "pbr_estimator"}
+NAMES = {"texture": "texture_normaliser", "print": "print_model", "pbr": "pbr_estimator",
+         "delight": "delighting_net"}
 RUN_CARD = "model_card.json"
 RUN_WEIGHTS = "model.safetensors"
 MAX_CARD_BYTES = 1 << 20
@@ -106,6 +107,10 @@ def build_model(kind: str, model_dict: dict):
     """An untrained model of this kind and its config, from a card's 'model' entry."""
     from .denoiser import ConditionalDenoiser, DenoiserConfig
     from .pbr_net import PBRConfig, PBREstimator
+    if kind == "delight":
+        from .delight_net import DelightConfig, DelightNet
+        mc = DelightConfig.from_dict({k: v for k, v in model_dict.items() if k != "kind"})
+        return DelightNet(mc), mc
     if kind == "pbr":
         mc = PBRConfig.from_dict({k: v for k, v in model_dict.items() if k != "kind"})
         return PBREstimator(mc), mc

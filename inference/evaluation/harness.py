@@ -159,7 +159,9 @@ def _flatten_with_extent(name: str, x: np.ndarray, kind: str, options: dict) -> 
     if name == "mean-colour":
         return np.broadcast_to(x.reshape(-1, x.shape[-1]).mean(axis=0), x.shape).astype(np.float32), whole
     from ..pipeline import get_backend
-    opts = ExtractOptions(backend=name, kind=kind, samples=1, **options)
+    backend_name, _, delighting = name.partition(":")          # 'analytic:learned': with that delighting
+    opts = ExtractOptions(backend=backend_name, kind=kind, samples=1, delighting=delighting or "analytic",
+                          **options)
     backend = get_backend(opts)
     candidates, details = backend.flatten(x, kind=kind, samples=1, seed=opts.seed, steps=opts.steps,
                                           guidance=opts.guidance, progress=no_progress, cancel=CancelToken())

@@ -52,7 +52,7 @@ def build_shard(renderer, kind: str, split: str, seed: int, shard: int, count: i
         writer.add_target(scene.target.key, scene.target.images, {**scene.target.meta, "seed": seed})
         for k, pair in enumerate(pairs):
             meta = {**pair.meta, "target": scene.target.key, "seed": seed, "shard": shard, "split": split}
-            writer.add_pair(f"{scene.target.key}-p{k}", pair.x, meta)
+            writer.add_pair(f"{scene.target.key}-p{k}", pair.x, meta, pair.passes)
     return writer
 
 
@@ -70,9 +70,10 @@ def _worker(task_queue, result_queue, out: str, kind: str, split: str, seed: int
     except Exception as exc:  # report start-up failures instead of hanging the parent
         result_queue.put(("error", -1, f"{type(exc).__name__}: {exc}"))
         return
+    parent = os.getppid()
     while True:
         task = task_queue.get()
-        if task is None:
+        if task is None or os.getppid() != parent:     # done, or the builder was killed: stop rendering
             break
         shard, count = task
         try:

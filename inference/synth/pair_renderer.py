@@ -66,6 +66,9 @@ class PairConfig:
     crop_background: tuple[float, float, float] = (0.18, 0.18, 0.18)   # never visible: crops lie on cloth
     max_zoom: float = 8.0                 # the layout view frames at least 1/zoom of the garment's view
     feature_px: tuple[float, float] = (36.0, 110.0)   # a tile (or print) spans this much of the layout
+    # Per-pixel passes of each texture crop, in the crop's own frame, stored beside x: 'albedo' (the base
+    # colour the shader sampled, sRGB), which makes delighting a pixel-aligned supervised problem.
+    crop_passes: tuple[str, ...] = ()
 
 
 @dataclass
@@ -73,6 +76,7 @@ class Pair:
     x: np.ndarray                          # size x size x 3 float32 sRGB: the distorted, lit crop
     meta: dict                             # JSON-serialisable
     target_key: str                        # which Target this pair maps to (shared within a scene)
+    passes: dict[str, np.ndarray] = field(default_factory=dict)   # PairConfig.crop_passes, same frame as x
 
 
 @dataclass
@@ -105,11 +109,17 @@ class Layout:
         return cls(gbuffer, valid, valid_sum, room, _cm_per_pixel(gbuffer))
 
 
+CROP_PASSES = ("albedo",)
+
+
 class PairRenderer:
     """Owns two GarmentRenderers on one GL context (garment view and flat plane) and the caches a worker
     needs: loaded garments, prefiltered environments, fabric sources."""
 
     def __init__(self, ctx, split: Split, config: PairConfig = PairConfig()):
+        unknown = sorted(set(config.crop_passes) - set(CROP_PASSES))
+        if unknown:
+            raise ValueError(f"unknown crop pass {unknown[0]!r} (choose from {', '.join(CROP_PASSES)})")
         self.ctx = ctx
         self.split = split
         self.config = config
@@ -184,14 +194,14 @@ class PairRenderer:
             rotation = float(np.degrees(np.arctan2(up[0], up[1])) - grain + rng.normal(0, cfg.orientation_jitter_deg))
             tiling = TilingTransform(tile_cm, tile_cm, rotation_deg=rotation, offset_cm=look.tiling.offset_cm)
             self.garment_view.set_look(panel_index, PanelLook(fabric.material, tiling))
-            x, light = self._render_crop(rng, setup, box)
+            x, light, passes = self._render_crop(rng, setup, box)
             meta = {**setup["meta"], **light, "kind": "texture", "crop_index": len(pairs),
                     "crop_box_px": [round(v, 2) for v in box], "layout_size": cfg.gbuffer_size,
                     "tile_cm": round(tile_cm, 4), "panel": setup["garment"].panels[panel_index].name,
                     "material_id": fabric.material_id, "material_source": fabric.source,
                     "tiling": {"rotation_deg": round(rotation, 4),
                                "offset_cm": [float(v) for v in look.tiling.offset_cm]}}
-            pairs.append(Pair(x, meta, target.key))
+            pairs.append(Pair(x, meta, target.key, passes))
         self.garment_view.forget_unused_textures()        # the previous scene's fabric (shared with the plane)
         return Scene(target, pairs)
 
@@ -292,7 +302,7 @@ class PairRenderer:
             return box
         return None
 
-    def _render_crop(self, rng, setup: dict, box) -> tuple[np.ndarray, dict]:
+    def _render_crop(self, rng, setup: dict, box) -> tuple[np.ndarray, dict, dict]:
         cfg = self.config
         n = cfg.gbuffer_size
         x0, y0, side = box
@@ -311,7 +321,10 @@ class PairRenderer:
                                   env_exposure=exposure, background="color",
                                   background_color=cfg.crop_background)
         x = self.garment_view.render_image_u8(camera, settings)
-        return x, {"env_exposure_stops": round(exposure, 4), "exposure_jitter_stops": round(jitter, 4)}
+        passes = {}
+        for name in cfg.crop_passes:
+            passes[name] = self.garment_view.render_image_u8(camera, replace(settings, debug_view=name))
+        return x, {"env_exposure_stops": round(exposure, 4), "exposure_jitter_stops": round(jitter, 4)}, passes
 
     # ---- print pairs -------------------------------------------------------------------------------
 
@@ -347,7 +360,7 @@ class PairRenderer:
         if placed is None:
             return Scene(target, [])
         panel, decal, box, affine = placed
-        x, light = self._render_crop(rng, setup, box)
+        x, light, _ = self._render_crop(rng, setup, box)
         meta = {**setup["meta"], **light, "kind": "print", "crop_box_px": [round(v, 2) for v in box],
                 "layout_size": cfg.gbuffer_size, "panel": garment.panels[panel].name,
                 "print_seed": print_seed, "print_kind": art.kind, "print_size_cm": [float(v) for v in decal.size_cm],

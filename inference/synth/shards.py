@@ -13,7 +13,7 @@ import io
 import json
 import tarfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
 
@@ -73,8 +73,10 @@ class ShardWriter:
             self._members.append((f"{key}.{name}.png", encode_png(image)))
         self._members.append((f"{key}.target.json", json.dumps(meta, sort_keys=True).encode()))
 
-    def add_pair(self, key: str, x: np.ndarray, meta: dict) -> None:
+    def add_pair(self, key: str, x: np.ndarray, meta: dict, passes: dict[str, np.ndarray] | None = None) -> None:
         self._members.append((f"{key}.x.png", encode_png(x)))
+        for name, image in (passes or {}).items():
+            self._members.append((f"{key}.{name}.png", encode_png(image)))
         self._members.append((f"{key}.json", json.dumps(meta, sort_keys=True).encode()))
         self.pairs += 1
 
@@ -120,6 +122,7 @@ class PairRecord:
     target: dict[str, np.ndarray]      # x0/albedo/normal/roughness/metallic or print/print_on_black
     meta: dict
     target_meta: dict
+    passes: dict[str, np.ndarray] = field(default_factory=dict)   # the crop's own passes (PairConfig.crop_passes)
 
 
 def read_shard(path: str | Path) -> list[PairRecord]:
@@ -141,8 +144,11 @@ def read_shard(path: str | Path) -> list[PairRecord]:
             images = {n[len(prefix):-len(".png")]: decode_png(d) for n, d in members.items()
                       if n.startswith(prefix) and n.endswith(".png")}
             targets[tkey] = {"images": images, "meta": json.loads(members[f"{tkey}.target.json"])}
+        prefix = f"{key}."
+        passes = {n[len(prefix):-len(".png")]: decode_png(d) for n, d in members.items()
+                  if n.startswith(prefix) and n.endswith(".png") and n != f"{key}.x.png"}
         records.append(PairRecord(key, decode_png(members[f"{key}.x.png"]), targets[tkey]["images"], meta,
-                                  targets[tkey]["meta"]))
+                                  targets[tkey]["meta"], passes))
     return records
 
 

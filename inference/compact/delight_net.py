@@ -1,0 +1,132 @@
+"""The compact delighting network: a fabric crop → its log-shading, pixel-aligned, in the crop's own frame.
+
+The synthetic pairs carry the renderer's albedo pass (PairConfig.crop_passes): for every crop pixel the base
+colour the shader sampled. Their log-luminance difference is the shading (folds, fall-off, relief, sheen) up to
+one exposure constant per crop, so delighting becomes a supervised problem with no alignment in the loss. The
+network predicts that field with its mean removed (the exposure is not knowable from a crop), and the caller
+divides it out keeping the crop's mean colour, as inference.delighting does with its analytic estimate.
+
+A small UNet on a 4x pixel-unshuffled grid (the shading is smooth next to the weave); reflect padding, because a crop is not periodic. Fully
+convolutional: any size that is a multiple of `multiple` runs (learned_delighting pads to it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from .albedo_prior import srgb_to_linear
+from .config_dict import config_from_dict, config_to_dict
+
+LUMA = (0.2126, 0.7152, 0.0722)
+LOG_EPS = 1e-3              # linear floor before the log, as inference.delighting's
+
+
+@dataclass
+class DelightConfig:
+    patch: int = 4                        # 4x unshuffle: a 256² crop becomes a 64² x 64 grid
+    widths: tuple = (32, 64, 96, 128)     # channels per level; each level halves the grid
+    blocks_per_level: int = 1
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "DelightConfig":
+        return config_from_dict(cls, values)
+
+    def to_dict(self) -> dict:
+        return config_to_dict(self)
+
+
+def conv(cin: int, cout: int, k: int = 3) -> nn.Conv2d:
+    return nn.Conv2d(cin, cout, k, padding=k // 2, padding_mode="reflect")
+
+
+class ResBlock(nn.Module):
+    def __init__(self, cin: int, cout: int):
+        super().__init__()
+        self.norm1 = nn.GroupNorm(8, cin)
+        self.conv1 = conv(cin, cout)
+        self.norm2 = nn.GroupNorm(8, cout)
+        self.conv2 = conv(cout, cout)
+        self.skip = nn.Conv2d(cin, cout, 1) if cin != cout else nn.Identity()
+
+    def forward(self, x):
+        h = self.conv1(F.silu(self.norm1(x)))
+        h = self.conv2(F.silu(self.norm2(h)))
+        return h + self.skip(x)
+
+
+def log_luminance(srgb: torch.Tensor) -> torch.Tensor:
+    """(B, 3, H, W) sRGB → (B, 1, H, W) log of linear Rec. 709 luminance."""
+    luma = torch.tensor(LUMA, dtype=srgb.dtype, device=srgb.device).view(1, 3, 1, 1)
+    return torch.log((srgb_to_linear(srgb.clamp(0.0, 1.0)) * luma).sum(dim=1, keepdim=True) + LOG_EPS)
+
+
+def zero_mean(field: torch.Tensor) -> torch.Tensor:
+    return field - field.mean(dim=(2, 3), keepdim=True)
+
+
+class DelightNet(nn.Module):
+    def __init__(self, config: DelightConfig = DelightConfig()):
+        super().__init__()
+        self.config = config
+        p2 = config.patch ** 2
+        w = config.widths
+        self.stem = conv(4 * p2, w[0])                      # sRGB and log-luminance
+        self.down = nn.ModuleList()
+        for i in range(len(w)):
+            cin = w[i - 1] if i else w[0]
+            self.down.append(nn.Sequential(*[ResBlock(cin if j == 0 else w[i], w[i])
+                                             for j in range(config.blocks_per_level)]))
+        self.up = nn.ModuleList()
+        for i in reversed(range(len(w) - 1)):
+            self.up.append(nn.Sequential(*[ResBlock(w[i + 1] + w[i] if j == 0 else w[i], w[i])
+                                           for j in range(config.blocks_per_level)]))
+        self.head = nn.Sequential(nn.GroupNorm(8, w[0]), nn.SiLU(), conv(w[0], p2))
+        nn.init.zeros_(self.head[-1].weight)                # starts at "no shading": the identity
+        nn.init.zeros_(self.head[-1].bias)
+
+    def forward(self, crop: torch.Tensor) -> torch.Tensor:
+        """crop (B, 3, H, W) sRGB in [0, 1], H and W multiples of `multiple` → zero-mean log-shading
+        (B, 1, H, W)."""
+        p = self.config.patch
+        log_y = log_luminance(crop)
+        features = torch.cat([crop * 2 - 1, zero_mean(log_y)], dim=1)
+        x = self.stem(F.pixel_unshuffle(features, p))
+        skips = []
+        for i, block in enumerate(self.down):
+            if i:
+                x = F.avg_pool2d(x, 2)
+            x = block(x)
+            skips.append(x)
+        for block, skip in zip(self.up, reversed(skips[:-1])):
+            x = F.interpolate(x, scale_factor=2, mode="nearest")
+            x = block(torch.cat([x, skip], dim=1))
+        return zero_mean(F.pixel_shuffle(self.head(x), p).float())
+
+    @property
+    def multiple(self) -> int:
+        return self.config.patch * 2 ** (len(self.config.widths) - 1)
+
+
+def shading_target(crop: torch.Tensor, albedo: torch.Tensor) -> torch.Tensor:
+    """The renderer's zero-mean log-shading of a crop, from its albedo pass: log Y(crop) - log Y(albedo)."""
+    return zero_mean(log_luminance(crop) - log_luminance(albedo))
+
+
+def delight_loss(model: DelightNet, crop: torch.Tensor, albedo: torch.Tensor) -> torch.Tensor:
+    """L1 on the zero-mean log-shading, weighted down where the albedo is near black (its log is noise there),
+    plus L1 on its gradients (the fold edges a blur would keep)."""
+    target = shading_target(crop, albedo)
+    with torch.no_grad():
+        y = torch.exp(log_luminance(albedo))
+        weight = y / (y + 0.01)
+    pred = model(crop)
+    error = pred - target
+    error = error - (error * weight).sum(dim=(2, 3), keepdim=True) / weight.sum(dim=(2, 3), keepdim=True)
+    loss = (error.abs() * weight).mean()
+    gx = (error[:, :, :, 1:] - error[:, :, :, :-1]).abs() * torch.minimum(weight[:, :, :, 1:], weight[:, :, :, :-1])
+    gy = (error[:, :, 1:] - error[:, :, :-1]).abs() * torch.minimum(weight[:, :, 1:], weight[:, :, :-1])
+    return loss + 0.5 * (gx.mean() + gy.mean())
