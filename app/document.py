@@ -23,6 +23,7 @@ class CaptureSettings:
     guidance: float = 1.5
     checkpoint: str = ""                       # the official backend's diffusers folder
     pbr_estimator: str = "auto"                # inference PBR_ESTIMATORS: auto, analytic, compact
+    delighting: str = "auto"                   # inference DELIGHTINGS: auto (learned where installed), analytic, learned
 
 
 @dataclass

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from inference.extraction import BACKENDS, KINDS as CAPTURE_KINDS, PBR_ESTIMATORS
+from inference.extraction import BACKENDS, DELIGHTINGS, KINDS as CAPTURE_KINDS, PBR_ESTIMATORS
 
 MAX_CAPTURES = 4096
 MAX_PANELS = 512
@@ -113,6 +113,7 @@ def _check_capture(c, where: str) -> None:
         _number(s, "guidance", 0.0, 100.0, q)
         _text(s, "checkpoint", q)
         _choice(s, "pbr_estimator", PBR_ESTIMATORS, q)
+        _choice(s, "delighting", DELIGHTINGS, q)
 
 
 def _check_panel(panel, where: str) -> None:

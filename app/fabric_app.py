@@ -20,6 +20,7 @@ from inference.region import Region
 from renderer.assets import ASSETS_DIR, DEFAULT_GARMENT, DEFAULT_MATERIAL, DEFAULT_TILE_CM, bundled_environments
 from renderer.environment import load_environment
 from renderer.garment import SUPPORTED_SUFFIXES, Garment, load_garment
+from renderer.material import Material, PanelLook
 from renderer.render_settings import TONE_MAPPERS, RenderSettings
 from renderer.scene_renderer import GarmentRenderer
 from renderer.texture_set import load_texture_set
@@ -183,6 +184,9 @@ class FabricApp:
         self._backend_reasons: dict = {}                 # (backend, kind, checkpoint) -> why it cannot run
         self.preview: Optional[LivePreview] = None      # the flatten of the region being dragged
         self._preview_signature = None
+        self.previewing = False                          # a drag is on: the viewport wears the preview
+        self.preview_capture: Optional[str] = None       # the capture whose corner is dragged (None: a new box)
+        self._preview_material: Optional[tuple[int, Material]] = None   # (preview version, its material)
         self.set_garment_file("")
 
     # ---- messages and history ----------------------------------------------------------------------------
@@ -369,7 +373,7 @@ class FabricApp:
                                      seed=int(c.settings.seed), steps=int(c.settings.steps),
                                      guidance=float(c.settings.guidance),
                                      checkpoint=c.settings.checkpoint or None, pbr=True,
-                                     pbr_estimator=c.settings.pbr_estimator)
+                                     pbr_estimator=c.settings.pbr_estimator, delighting=c.settings.delighting)
             region = self._region(c.corners, c.quad)
         except ExtractionError as exc:
             c.status, c.message = "failed", str(exc)
@@ -401,9 +405,12 @@ class FabricApp:
             self._backend_reasons[key] = backend_unavailable(name, kind, checkpoint or None)
         return self._backend_reasons[key]
 
-    def preview_region(self, corners, quad: bool = False) -> None:
+    def preview_region(self, corners, quad: bool = False, capture_id: Optional[str] = None) -> None:
         """While a box or a corner is dragged: a reduced-resolution analytic flatten of the region, run on the
-        worker only when it is idle (a preview never delays a capture); the newest arrives as self.preview."""
+        worker only when it is idle (a preview never delays a capture); the newest arrives as self.preview,
+        and the viewport shows it on the panels that wear the capture (a new box: the picked panel, else all)
+        until end_preview()."""
+        self.previewing, self.preview_capture = True, capture_id
         if self.photo is None or self.worker.busy:
             return
         signature = (tuple(tuple(round(float(v), 1) for v in q) for q in corners), bool(quad), self.photo_version)
@@ -425,6 +432,27 @@ class FabricApp:
             return r.texture, str(r.info.get("method", "")), time.perf_counter() - t
 
         self.worker.submit(Job("preview", "Live preview", work, key={"epoch": self.epoch}))
+
+    def end_preview(self) -> None:
+        """The drag ended: the viewport goes back to the document's looks (the capture's job is queued)."""
+        self.previewing, self.preview_capture = False, None
+
+    def _with_preview(self, looks: list) -> list:
+        """The looks with the live preview on the panels it is meant for, at their tiling."""
+        if not self.previewing or self.preview is None:
+            return looks
+        if self._preview_material is None or self._preview_material[0] != self.preview.version:
+            self._preview_material = (self.preview.version, Material("live preview", self.preview.texture))
+        material = self._preview_material[1]
+        names = self.panel_names
+        wearing = [i for i, n in enumerate(names) if self.preview_capture
+                   and (self.doc.panels.get(n) or PanelState()).material == self.preview_capture]
+        picked = [names.index(self.selection.panel)] if self.selection.panel in names else []
+        targets = wearing or picked or range(len(names))
+        out = list(looks)
+        for i in targets:
+            out[i] = PanelLook(material, looks[i].tiling, looks[i].prints)
+        return out
 
     def choose_candidate(self, capture_id: str, index: int) -> None:
         c = self.doc.capture(capture_id)
@@ -528,7 +556,8 @@ class FabricApp:
         kind = key["options"].kind
         result = RunResult(kind=kind, candidates=ex.candidates, crop=ex.crop,
                            info={"timings": ex.timings, "confidence": ex.confidence, "backend": key["options"].backend,
-                                 "candidate_tile_cm": ex.info.get("candidate_tile_cm")})
+                                 "candidate_tile_cm": ex.info.get("candidate_tile_cm"),
+                                 "method": ex.info.get("method"), "delighting": ex.info.get("delighting")})
         if kind == "texture" and ex.pbr is not None:
             result.pbr[ex.chosen] = ex.pbr
         if kind == "print":
@@ -792,7 +821,7 @@ class FabricApp:
         While the view moves (orbit, pan, turntable) frames are drawn without MSAA; once it stops, one
         multisampled frame replaces the last fast one."""
         self._sync_environment()
-        looks = self.looks.looks(self.doc, self.store, self.panel_names)
+        looks = self._with_preview(self.looks.looks(self.doc, self.store, self.panel_names))
         for i, look in enumerate(looks):
             self.renderer.set_look(i, look)
         self.renderer.resize(width, height)

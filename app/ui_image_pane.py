@@ -198,8 +198,9 @@ def _handle_mouse(app: FabricApp, ui: UiState, origin, hovered: bool, photo_wh) 
             drag.kind = ""
         elif imgui.is_mouse_down(0):
             drag.corners = _moved_corners(drag.corners, drag.corner, p, c.quad)
-            app.preview_region(drag.corners, c.quad)
+            app.preview_region(drag.corners, c.quad, capture_id=c.id)
         else:
+            app.end_preview()
             if drag.corners != c.corners:
                 app.move_capture(c.id, drag.corners)
             drag.kind, drag.corners = "", None
@@ -209,6 +210,7 @@ def _handle_mouse(app: FabricApp, ui: UiState, origin, hovered: bool, photo_wh) 
         if (xb - xa) * ui.image.zoom >= 6 and (yb - ya) * ui.image.zoom >= 6:
             app.preview_region([[xa, ya], [xb, ya], [xb, yb], [xa, yb]])
     elif drag.kind == "box" and not imgui.is_mouse_down(0):
+        app.end_preview()
         x0, y0 = drag.start
         x1, y1 = p
         drag.kind = ""

@@ -9,7 +9,7 @@ import time
 import numpy as np
 from imgui_bundle import imgui
 
-from inference.extraction import BACKENDS, PBR_ESTIMATORS
+from inference.extraction import BACKENDS, DELIGHTINGS, PBR_ESTIMATORS
 
 from .fabric_app import FabricApp
 from .gl_images import ImageTextures, fit
@@ -138,6 +138,15 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
                               "or sample pick.")
         if changed:
             app.edit_capture(c.id, pbr_estimator=PBR_ESTIMATORS[e])
+        if s.backend == "analytic":
+            current = DELIGHTINGS.index(s.delighting) if s.delighting in DELIGHTINGS else 0
+            changed, e = imgui.combo("Delighting", current, list(DELIGHTINGS))
+            if imgui.is_item_hovered():
+                imgui.set_tooltip("How folds and light fall-off are removed before the tile is cut:\n"
+                                  "learned: the compact delighting network; analytic: a smooth shading\n"
+                                  "estimate; auto: learned where its weights are installed.")
+            if changed:
+                app.edit_capture(c.id, delighting=DELIGHTINGS[e], rerun=True)
     if s.backend == "official":
         changed, folder = imgui.input_text("Checkpoint folder", s.checkpoint)
         if changed:
@@ -171,6 +180,11 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
     if result is None:
         imgui.pop_id()
         return
+    if result.info.get("method"):
+        how = str(result.info["method"])
+        if result.info.get("delighting"):
+            how += f", {result.info['delighting']} delighting"
+        imgui.text_disabled(f"flattened by {result.info.get('backend', '')}: {how}")
     imgui.text("Samples (click to pick):")
     for k in range(len(result.candidates)):
         if k:

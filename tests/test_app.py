@@ -99,8 +99,12 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
         assert app.preview is not None and not app.doc.captures
         assert max(app.preview.texture.shape[:2]) <= 256 and app.preview.method
         frames(d, 2)
+        # the viewport wears it too: no panel is picked, so every panel
+        assert all(lk.material.name == "live preview" for lk in app.renderer.looks)
 
     drag_in_photo(d, (x, y), (x + w, y + h), hold=live_preview)   # the user's drag, through imgui's input
+    frames(d, 1)
+    assert not any(lk.material.name == "live preview" for lk in app.renderer.looks)   # back once it ends
     print(f"live preview: {app.preview.method}, {app.preview.seconds * 1000:.0f} ms")
     assert len(app.doc.captures) == 1
     c = app.doc.captures[0]

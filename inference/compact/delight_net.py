@@ -12,6 +12,7 @@ convolutional: any size that is a multiple of `multiple` runs (learned_delightin
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -30,6 +31,11 @@ class DelightConfig:
     patch: int = 4                        # 4x unshuffle: a 256² crop becomes a 64² x 64 grid
     widths: tuple = (32, 64, 96, 128)     # channels per level; each level halves the grid
     blocks_per_level: int = 1
+    # The shading the network learns to remove is the renderer's smoothed by a Gaussian of this sigma (pixels
+    # of a 256² crop): folds, fall-off and the light's gradient, while the fine relief shading of the weave
+    # stays in the delit crop, as it does in the flat target (lit from above, relief and all). 0: all of it,
+    # relief too (the crop's albedo).
+    shading_sigma_px: float = 0.0
 
     @classmethod
     def from_dict(cls, values: dict) -> "DelightConfig":
@@ -111,15 +117,25 @@ class DelightNet(nn.Module):
         return self.config.patch * 2 ** (len(self.config.widths) - 1)
 
 
-def shading_target(crop: torch.Tensor, albedo: torch.Tensor) -> torch.Tensor:
-    """The renderer's zero-mean log-shading of a crop, from its albedo pass: log Y(crop) - log Y(albedo)."""
-    return zero_mean(log_luminance(crop) - log_luminance(albedo))
+def shading_target(crop: torch.Tensor, albedo: torch.Tensor, sigma_px: float = 0.0) -> torch.Tensor:
+    """The renderer's zero-mean log-shading of a crop, from its albedo pass: log Y(crop) - log Y(albedo),
+    smoothed by a Gaussian of sigma_px (reflected borders) when it is above 0."""
+    target = log_luminance(crop) - log_luminance(albedo)
+    if sigma_px > 0:
+        radius = int(math.ceil(3 * sigma_px))
+        x = torch.arange(-radius, radius + 1, dtype=target.dtype, device=target.device)
+        kernel = torch.exp(-0.5 * (x / sigma_px) ** 2)
+        kernel = kernel / kernel.sum()
+        target = F.pad(target, (radius, radius, radius, radius), mode="reflect")
+        target = F.conv2d(target, kernel.view(1, 1, 1, -1))
+        target = F.conv2d(target, kernel.view(1, 1, -1, 1))
+    return zero_mean(target)
 
 
 def delight_loss(model: DelightNet, crop: torch.Tensor, albedo: torch.Tensor) -> torch.Tensor:
     """L1 on the zero-mean log-shading, weighted down where the albedo is near black (its log is noise there),
     plus L1 on its gradients (the fold edges a blur would keep)."""
-    target = shading_target(crop, albedo)
+    target = shading_target(crop, albedo, model.config.shading_sigma_px)
     with torch.no_grad():
         y = torch.exp(log_luminance(albedo))
         weight = y / (y + 0.01)
