@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 
 from .cli_args import number, path, whole
 
@@ -29,7 +30,7 @@ def add_parser(sub) -> None:
     p.add_argument("--pbr-estimator", choices=("auto", "analytic", "compact"), default="auto",
                    help="auto: analytic albedo and normal (with relief), compact roughness where its "
                         "weights are installed (each map from the estimator that wins it on the dev set)")
-    p.add_argument("--delighting", choices=("auto", "analytic", "learned"), default="analytic",
+    p.add_argument("--delighting", choices=("auto", "analytic", "learned"), default="auto",
                    help="how a texture crop's shading is removed: analytic (inference.delighting), learned (the "
                         "compact delighting network) or auto (learned where its weights are installed)")
     p.add_argument("--garment-width-cm", type=number(1, 1000),
@@ -51,7 +52,7 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from inference.extraction import ExtractOptions
     from inference.extraction_files import extraction_meta, write_extraction
-    from inference.pipeline import extract
+    from inference.pipeline import extract, warm_up
     from inference.region import parse_box, parse_quad
 
     region = parse_box(args.box) if args.box is not None else parse_quad(args.quad)
@@ -68,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.glb and args.kind != "texture":
         raise ValueError("--glb dresses the garment in a fabric: use it with --kind texture")
+    warm_up(options)                 # torch and the models load while the photo is read
     profile = None
     if args.garment and not args.no_scale:
         from inference.garment_profile import garment_profile
@@ -76,8 +78,10 @@ def run(args: argparse.Namespace) -> int:
         profile = garment_profile(garment.positions, garment.faces)
     result = extract(args.photo, region, options, progress=progress, garment_width_cm=args.garment_width_cm,
                      estimate_scale=not args.no_scale, garment_profile=profile)
+    t = time.perf_counter()
     meta = extraction_meta(result, options, str(args.photo), region)
     files = write_extraction(args.out, result, meta, bits=args.bits)
+    result.timings["write"] = time.perf_counter() - t
     if sys.stderr.isatty():
         sys.stderr.write("\n")
     scale = result.tile_scale

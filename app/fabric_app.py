@@ -423,7 +423,9 @@ class FabricApp:
             return
         self._preview_signature = signature
         photo = self.photo
-        options = ExtractOptions(backend="analytic", samples=1, pbr=False, max_crop_px=PREVIEW_CROP_PX)
+        # Analytic delighting: the preview must answer within a frame or two, with no model to load first.
+        options = ExtractOptions(backend="analytic", samples=1, pbr=False, max_crop_px=PREVIEW_CROP_PX,
+                                 delighting="analytic")
 
         def work(progress, cancel):
             from inference.pipeline import extract

@@ -67,7 +67,7 @@ class ExtractOptions:
     pbr: bool = True                 # also estimate PBR maps for the chosen candidate
     normal_strength: float = 1.0
     pbr_estimator: str = "auto"      # PBR_ESTIMATORS
-    delighting: str = "analytic"     # DELIGHTINGS (the analytic backend's texture path)
+    delighting: str = "auto"         # DELIGHTINGS (the analytic backend's texture path)
     alpha_rule: str = "released"     # print alpha: 'released' or 'paper' (inference.print_alpha)
     alpha_threshold: float = 0.1
     max_crop_px: int = 1024          # the rectified crop's longer side is capped here

@@ -58,24 +58,42 @@ def _delighter(options: ExtractOptions):
     """The learned delighter that options ask for, or None for the analytic one."""
     if options.delighting == "analytic":
         return None
-    try:
-        from .backends.compact import MODELS_DIR, is_installed
-        from .compact.learned_delighting import LearnedDelighter
-    except ImportError as exc:
-        if options.delighting == "auto":
-            return None
-        raise ExtractionError("learned delighting needs torch, which this installation lacks") from exc
+    from .backends.compact import MODELS_DIR, is_installed      # no torch: only the model card is looked at
     folder = options.checkpoint or MODELS_DIR
     if not is_installed("delight", folder):
         if options.delighting == "auto":
             return None
         raise ExtractionError(f"no delighting model in {folder} (train one with `fabricdiffusion train delight "
                               f"... --ship assets/models`, or use --delighting analytic)")
+    try:
+        from .compact.learned_delighting import LearnedDelighter
+    except ImportError as exc:
+        if options.delighting == "auto":
+            return None
+        raise ExtractionError("learned delighting needs torch, which this installation lacks") from exc
     from .compact.weights import WeightsError
     try:
         return LearnedDelighter(folder)
     except WeightsError as exc:
         raise ExtractionError(str(exc)) from exc
+
+
+def warm_up(options: ExtractOptions) -> threading.Thread:
+    """Start loading, on a daemon thread, what an extraction with these options will need: the backend (the
+    learned delighter with it) and the compact PBR estimator, torch with them. A cold run then overlaps that
+    with reading and rectifying the photo; get_backend and the model cache hand the same objects to extract."""
+    def load():
+        try:
+            get_backend(options)
+            if options.pbr and options.kind == "texture" and options.pbr_estimator in ("auto", "compact"):
+                from .backends.compact import _device, is_installed, load_compact
+                if is_installed("pbr", None):
+                    load_compact("pbr", None, _device(options.device))
+        except Exception:            # extract itself reports whatever fails here, in its own words
+            pass
+    thread = threading.Thread(target=load, name="warm-up", daemon=True)
+    thread.start()
+    return thread
 
 
 def backend_unavailable(name: str, kind: str = "texture", checkpoint=None) -> Optional[str]:
@@ -163,6 +181,16 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
                               "on its short side); drag a wider box")
     timings["rectify"] = time.perf_counter() - t
     cancel.raise_if_cancelled()
+
+    # 2b. The garment mask the tile size is read from: it needs only the photo, so it is made before the
+    # flatten, while a cold process may still be loading torch and the models (warm_up) on another core.
+    if estimate_scale and garment_mask is None and _why_no_tile_scale(image) is None:
+        t = time.perf_counter()
+        progress("segment", 0, 1)
+        from .segmentation import garment_mask as segment
+        garment_mask = segment(image, seed_box=None)
+        timings["segment"] = time.perf_counter() - t
+        cancel.raise_if_cancelled()
 
     # 3. Flatten.
     t = time.perf_counter()

@@ -98,10 +98,20 @@ class AnalyticBackend:
         delit = self.delighter(img) if self.delighter is not None else delight(img)
         cancel.raise_if_cancelled()
         progress("lattice", 1, total)
+        # The repeat's geometry is looked for on the delit crop, and with a learned delighter also on the
+        # analytic one: the network evens out the shading of relief patterns (a quilted check) along with the
+        # folds, which can lower their contrast below the finders' confidence. Tiles are cut from `delit`.
+        analytic_delit = None
         stripes = find_stripes(delit)
+        if stripes is None and self.delighter is not None:
+            analytic_delit = delight(img)
+            stripes = find_stripes(analytic_delit)
         if stripes is not None:
             return self._stripes(delit, stripes, samples, seed, progress, total)
         lattice = find_lattice(delit, min_confidence=self.lattice_confidence)
+        if lattice is None and self.delighter is not None:
+            analytic_delit = delight(img) if analytic_delit is None else analytic_delit
+            lattice = find_lattice(analytic_delit, min_confidence=self.lattice_confidence)
         cancel.raise_if_cancelled()
         candidates, scores, extras = [], [], []
         cache: dict = {}

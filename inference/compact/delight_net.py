@@ -20,7 +20,9 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from .albedo_prior import srgb_to_linear
+from . import res_block
 from .config_dict import config_from_dict, config_to_dict
+from .res_block import run_unet, unet_levels
 
 LUMA = (0.2126, 0.7152, 0.0722)
 LOG_EPS = 1e-3              # linear floor before the log, as inference.delighting's
@@ -46,22 +48,7 @@ class DelightConfig:
 
 
 def conv(cin: int, cout: int, k: int = 3) -> nn.Conv2d:
-    return nn.Conv2d(cin, cout, k, padding=k // 2, padding_mode="reflect")
-
-
-class ResBlock(nn.Module):
-    def __init__(self, cin: int, cout: int):
-        super().__init__()
-        self.norm1 = nn.GroupNorm(8, cin)
-        self.conv1 = conv(cin, cout)
-        self.norm2 = nn.GroupNorm(8, cout)
-        self.conv2 = conv(cout, cout)
-        self.skip = nn.Conv2d(cin, cout, 1) if cin != cout else nn.Identity()
-
-    def forward(self, x):
-        h = self.conv1(F.silu(self.norm1(x)))
-        h = self.conv2(F.silu(self.norm2(h)))
-        return h + self.skip(x)
+    return res_block.conv(cin, cout, k, padding_mode="reflect")
 
 
 def log_luminance(srgb: torch.Tensor) -> torch.Tensor:
@@ -81,15 +68,7 @@ class DelightNet(nn.Module):
         p2 = config.patch ** 2
         w = config.widths
         self.stem = conv(4 * p2, w[0])                      # sRGB and log-luminance
-        self.down = nn.ModuleList()
-        for i in range(len(w)):
-            cin = w[i - 1] if i else w[0]
-            self.down.append(nn.Sequential(*[ResBlock(cin if j == 0 else w[i], w[i])
-                                             for j in range(config.blocks_per_level)]))
-        self.up = nn.ModuleList()
-        for i in reversed(range(len(w) - 1)):
-            self.up.append(nn.Sequential(*[ResBlock(w[i + 1] + w[i] if j == 0 else w[i], w[i])
-                                           for j in range(config.blocks_per_level)]))
+        self.down, self.up = unet_levels(w, config.blocks_per_level, "reflect")
         self.head = nn.Sequential(nn.GroupNorm(8, w[0]), nn.SiLU(), conv(w[0], p2))
         nn.init.zeros_(self.head[-1].weight)                # starts at "no shading": the identity
         nn.init.zeros_(self.head[-1].bias)
@@ -100,16 +79,7 @@ class DelightNet(nn.Module):
         p = self.config.patch
         log_y = log_luminance(crop)
         features = torch.cat([crop * 2 - 1, zero_mean(log_y)], dim=1)
-        x = self.stem(F.pixel_unshuffle(features, p))
-        skips = []
-        for i, block in enumerate(self.down):
-            if i:
-                x = F.avg_pool2d(x, 2)
-            x = block(x)
-            skips.append(x)
-        for block, skip in zip(self.up, reversed(skips[:-1])):
-            x = F.interpolate(x, scale_factor=2, mode="nearest")
-            x = block(torch.cat([x, skip], dim=1))
+        x = run_unet(self.stem(F.pixel_unshuffle(features, p)), self.down, self.up)
         return zero_mean(F.pixel_shuffle(self.head(x), p).float())
 
     @property

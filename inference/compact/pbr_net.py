@@ -17,6 +17,7 @@ import torch.nn.functional as F
 from ..pbr_analytic import LUMA
 from .albedo_prior import analytic_albedo, linear_to_srgb, srgb_to_linear
 from .config_dict import config_from_dict, config_to_dict
+from .res_block import conv, run_unet, unet_levels
 
 _LUMA = torch.from_numpy(LUMA).float().view(1, 3, 1, 1)
 MAPS = (("albedo", 3), ("normal", 3), ("roughness", 1), ("metallic", 1))
@@ -51,25 +52,6 @@ class PBRConfig:
         return config_to_dict(self)
 
 
-def conv(cin: int, cout: int, k: int = 3) -> nn.Conv2d:
-    return nn.Conv2d(cin, cout, k, padding=k // 2, padding_mode="circular")
-
-
-class ResBlock(nn.Module):
-    def __init__(self, cin: int, cout: int):
-        super().__init__()
-        self.norm1 = nn.GroupNorm(8, cin)
-        self.conv1 = conv(cin, cout)
-        self.norm2 = nn.GroupNorm(8, cout)
-        self.conv2 = conv(cout, cout)
-        self.skip = nn.Conv2d(cin, cout, 1) if cin != cout else nn.Identity()
-
-    def forward(self, x):
-        h = self.conv1(F.silu(self.norm1(x)))
-        h = self.conv2(F.silu(self.norm2(h)))
-        return h + self.skip(x)
-
-
 def gain_statistics(texture: torch.Tensor, roughness: torch.Tensor) -> torch.Tensor:
     """(B, 5): what the flat render's brightness over its albedo depends on (PBRConfig.albedo_gain)."""
     with torch.autocast(texture.device.type, enabled=False):
@@ -91,15 +73,7 @@ class PBREstimator(nn.Module):
         p2 = config.patch ** 2
         w = config.widths
         self.stem = conv(3 * p2, w[0])
-        self.down = nn.ModuleList()
-        for i in range(len(w)):
-            cin = w[i - 1] if i else w[0]
-            self.down.append(nn.Sequential(*[ResBlock(cin if j == 0 else w[i], w[i])
-                                             for j in range(config.blocks_per_level)]))
-        self.up = nn.ModuleList()
-        for i in reversed(range(len(w) - 1)):
-            self.up.append(nn.Sequential(*[ResBlock(w[i + 1] + w[i] if j == 0 else w[i], w[i])
-                                           for j in range(config.blocks_per_level)]))
+        self.down, self.up = unet_levels(w, config.blocks_per_level, "circular")
         self.head = nn.Sequential(nn.GroupNorm(8, w[0]), nn.SiLU(), conv(w[0], 8 * p2))
         if config.albedo_base not in ("texture", "analytic"):
             raise ValueError(f"albedo_base must be 'texture' or 'analytic', not '{config.albedo_base}'")
@@ -116,16 +90,7 @@ class PBREstimator(nn.Module):
     def forward(self, texture: torch.Tensor) -> dict[str, torch.Tensor]:
         """texture (B, 3, H, W) sRGB in [0, 1], H and W multiples of patch * 2^(levels-1)."""
         p = self.config.patch
-        x = self.stem(F.pixel_unshuffle(texture * 2 - 1, p))
-        skips = []
-        for i, block in enumerate(self.down):
-            if i:
-                x = F.avg_pool2d(x, 2)
-            x = block(x)
-            skips.append(x)
-        for block, skip in zip(self.up, reversed(skips[:-1])):
-            x = F.interpolate(x, scale_factor=2, mode="nearest")
-            x = block(torch.cat([x, skip], dim=1))
+        x = run_unet(self.stem(F.pixel_unshuffle(texture * 2 - 1, p)), self.down, self.up)
         out = F.pixel_shuffle(self.head(x), p)                                   # (B, 8, H, W)
         if self.config.albedo_residual:
             base = analytic_albedo(texture) if self.config.albedo_base == "analytic" else texture

@@ -236,7 +236,9 @@ def _run_method(name: str, case: PhotoCase, photo: np.ndarray, options: ExtractO
         tile, fraction = _flatten_with_extent(name, crop, "texture", {})
         return tile, fraction, None
     profile = garments.get(str(case.record.get("garment", ""))) if garments else None
-    result = extract(photo, region, replace(options, backend=name, pbr=False), garment_profile=profile)
+    backend, _, delighting = name.partition(":")          # 'analytic:learned': with that delighting
+    result = extract(photo, region, replace(options, backend=backend, delighting=delighting or "analytic",
+                                            pbr=False), garment_profile=profile)
     fraction = tuple(result.info.get("tile_fraction") or (1.0, 1.0))
     width = result.tile_scale.width_cm if result.tile_scale is not None else None
     return result.texture, fraction, width
