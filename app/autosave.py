@@ -91,7 +91,7 @@ class Autosaver:
             return False
         self._last_attempt, self._last_signature = now, signature
         doc_dict = copy.deepcopy(signature[0])
-        doc_dict["photo"] = pf._resolve_reference(doc_dict.get("photo", ""), pf._last_project.get(), self.project_folder)
+        pf.resolve_photo_references(doc_dict, pf._last_project.get(), self.project_folder)
         available = store.runs()
         results = {r: _frozen_copy(available[r]) for r in sorted(pf._runs_of(doc_dict)) if r in available}
         if self.save_in_background:
@@ -204,16 +204,24 @@ def find_recoverable(autosave_root: str | os.PathLike) -> list[RecoveryCandidate
 
 
 def recover(candidate: RecoveryCandidate) -> tuple[Document, ResultStore]:
-    """Open a crashed session's autosave. doc.photo is an absolute path: the original photo when it is still
+    """Open a crashed session's autosave. Its photos are absolute paths: each original photo when it is still
     where it was, else the autosave's copy (so save the document before discard_recoverable())."""
     doc, store, meta = pf._open(candidate.project_folder)
-    source = meta.get("photo_source")
-    if doc.photo:
+    sources = meta.get("photo_sources")
+    if not isinstance(sources, dict):
+        sources = {doc.photo: meta.get("photo_source")} if doc.photo else {}
+
+    def where(name: str) -> str:
+        source = sources.get(name)
         original = Path(source["path"]) if isinstance(source, dict) and isinstance(source.get("path"), str) else None
         if original is not None and original.is_file() and original.stat().st_size == source.get("size"):
-            doc.photo = str(original)
-        else:
-            doc.photo = str(candidate.project_folder / doc.photo)
+            return str(original)
+        return str(candidate.project_folder / name)
+
+    if doc.photo:
+        doc.photo = where(doc.photo)
+    for ref in doc.photos:
+        ref.path = where(ref.path)
     return doc, store
 
 

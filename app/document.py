@@ -1,4 +1,4 @@
-"""The document a designer edits: the photo, its captures, the materials they became, the garment's panels
+"""The document a designer edits: its photos, their captures, the materials they became, the garment's panels
 with their tiling and prints, and the view. Plain dataclasses that round-trip through JSON, so undo, autosave
 and project files all work on one small dict; pixels live apart, in a ResultStore keyed by capture and run."""
 
@@ -96,9 +96,23 @@ class MaskStrokes:
 
 
 @dataclass
+class PhotoRef:
+    """One photo of the project: its file and its content hash (captures name their photo by it). `strokes`
+    keeps the photo's mask strokes while another photo is open (the open photo's are Document.strokes)."""
+    id: str
+    path: str                                         # file name inside the project (or an absolute path)
+    strokes: list = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return self.path.replace("\\", "/").rsplit("/", 1)[-1]
+
+
+@dataclass
 class Document:
-    photo: str = ""                                   # file name inside the project (or an absolute path)
-    photo_id: str = ""                                # the photo's content hash: which captures were made on it
+    photo: str = ""                                   # the open photo: file name inside the project (or absolute)
+    photo_id: str = ""                                # the open photo's content hash: which captures were made on it
+    photos: list = field(default_factory=list)        # [PhotoRef]: every photo of the project, the open one too
     garment: str = ""                                 # '' = the bundled default
     garment_width_cm: float = 0.0                     # 0 = the default (inference.tile_scale)
     captures: list = field(default_factory=list)      # [Capture]
@@ -120,6 +134,39 @@ class Document:
         """Whether the capture was drawn on the photo now open (captures from before photos were told apart
         count as on it)."""
         return not c.photo_id or not self.photo_id or c.photo_id == self.photo_id
+
+    def photo_ref(self, photo_id: str) -> Optional[PhotoRef]:
+        for p in self.photos:
+            if p.id == photo_id:
+                return p
+        return None
+
+    def captures_on(self, photo_id: str) -> list:
+        return [c for c in self.captures if c.photo_id == photo_id]
+
+    def show_photo(self, ref: PhotoRef) -> None:
+        """Make `ref` the open photo (added to the project if new): the open photo's strokes are kept in its
+        PhotoRef and the new one's come back."""
+        current = self.photo_ref(self.photo_id)
+        if current is not None:
+            current.strokes = copy.deepcopy(self.strokes.strokes)
+        if self.photo_ref(ref.id) is None:
+            self.photos.append(ref)
+        self.photo, self.photo_id = ref.path, ref.id
+        self.strokes = MaskStrokes(copy.deepcopy(ref.strokes))
+
+    def remove_photo(self, photo_id: str) -> None:
+        """Drop a photo and the captures drawn on it; the open photo becomes the next one (or none)."""
+        for c in self.captures_on(photo_id):
+            self.remove_capture(c.id)
+        index = next((i for i, p in enumerate(self.photos) if p.id == photo_id), None)
+        if index is None:
+            return
+        self.photos.pop(index)
+        if self.photo_id == photo_id:
+            self.photo, self.photo_id, self.strokes = "", "", MaskStrokes()
+            if self.photos:
+                self.show_photo(self.photos[min(index, len(self.photos) - 1)])
 
     def panel(self, name: str) -> PanelState:
         if name not in self.panels:
@@ -163,7 +210,14 @@ class Document:
             names = cls.__dataclass_fields__
             return cls(**{k: v for k, v in values.items() if k in names})
 
-        doc = make(Document, {k: v for k, v in d.items() if k not in ("captures", "panels", "view", "strokes")})
+        doc = make(Document, {k: v for k, v in d.items()
+                              if k not in ("captures", "panels", "view", "strokes", "photos")})
+        doc.photos = [PhotoRef(id=str(p.get("id", "")), path=str(p.get("path", "")),
+                               strokes=list(p.get("strokes") or []))
+                      for p in (d.get("photos") or []) if isinstance(p, dict)]
+        if doc.photo and doc.photo_ref(doc.photo_id) is None:
+            # a file from before projects held several photos: its one photo is the open one
+            doc.photos.insert(0, PhotoRef(id=doc.photo_id, path=doc.photo))
         doc.view = make(ViewState, d.get("view"))
         doc.strokes = make(MaskStrokes, d.get("strokes"))
         doc.captures = []

@@ -17,6 +17,7 @@ MAX_CAPTURES = 4096
 MAX_PANELS = 512
 MAX_PRINTS_PER_PANEL = 64
 MAX_STROKES = 4096
+MAX_PHOTOS = 256
 MAX_STROKE_POINTS = 200_000          # over all strokes
 MAX_TEXT = 1024                      # names, messages, file names
 MAX_COORD = 1e6                      # photo pixels and centimetres
@@ -63,19 +64,29 @@ def check_document(d) -> None:
     strokes = d.get("strokes")
     if strokes is not None:
         _object(strokes, "strokes")
-        items = _list(strokes, "strokes", MAX_STROKES, "strokes.") or []
-        total = 0
-        for i, s in enumerate(items):
-            where = f"strokes.strokes[{i}]"
-            _object(s, where)
-            points = _list(s, "points", MAX_STROKE_POINTS, where + ".") or []
-            total += len(points)
-            if total > MAX_STROKE_POINTS:
-                raise DocumentError(f"strokes: more than {MAX_STROKE_POINTS} points in all")
-            for j, pt in enumerate(points):
-                _point(pt, f"{where}.points[{j}]")
-            _number(s, "radius", 0.0, MAX_COORD, where + ".")
-            _boolean(s, "foreground", where + ".")
+        _check_strokes(_list(strokes, "strokes", MAX_STROKES, "strokes.") or [], "strokes.strokes")
+    photos = _list(d, "photos", MAX_PHOTOS)
+    for i, p in enumerate(photos or []):
+        where = f"photos[{i}]"
+        _object(p, where)
+        _text(p, "id", where + ".")
+        _text(p, "path", where + ".")
+        _check_strokes(_list(p, "strokes", MAX_STROKES, where + ".") or [], where + ".strokes")
+
+
+def _check_strokes(items, prefix: str) -> None:
+    total = 0
+    for i, s in enumerate(items):
+        where = f"{prefix}[{i}]"
+        _object(s, where)
+        points = _list(s, "points", MAX_STROKE_POINTS, where + ".") or []
+        total += len(points)
+        if total > MAX_STROKE_POINTS:
+            raise DocumentError(f"strokes: more than {MAX_STROKE_POINTS} points in all")
+        for j, pt in enumerate(points):
+            _point(pt, f"{where}.points[{j}]")
+        _number(s, "radius", 0.0, MAX_COORD, where + ".")
+        _boolean(s, "foreground", where + ".")
 
 
 def _check_capture(c, where: str) -> None:

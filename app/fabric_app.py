@@ -25,7 +25,8 @@ from renderer.render_settings import TONE_MAPPERS, RenderSettings
 from renderer.scene_renderer import GarmentRenderer
 from renderer.texture_set import load_texture_set
 
-from .document import BACKGROUNDS, Capture, CaptureSettings, Document, PanelState, PanelTiling, PrintPlacement
+from .document import (BACKGROUNDS, Capture, CaptureSettings, Document, PanelState, PanelTiling, PhotoRef,
+                       PrintPlacement)
 from .history import History
 from .jobs import Job, JobOutcome, Worker
 from .results import ResultStore, RunResult
@@ -125,16 +126,6 @@ class ProjectOpening:
             self.done.set()
 
 
-def photo_identity(path) -> str:
-    """A photo's content hash (hex), the same for the file and its copy in a saved project."""
-    import hashlib
-    digest = hashlib.sha1()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 PREVIEW_CROP_PX = 160        # the live preview flattens the dragged region at most this large
 
 
@@ -197,6 +188,14 @@ class FabricApp:
 
     def commit(self, label: str, merge_key: str | None = None) -> None:
         self.history.commit(self.doc, label, merge_key=merge_key)
+        self.forget_unreachable_runs()
+
+    def forget_unreachable_runs(self) -> None:
+        """Free the pixels of runs that neither the document nor any state undo or redo reaches (a re-run
+        capture's old results once the history has let go of them)."""
+        held = {c.run for c in self.doc.captures if c.run}
+        if len(self.store) > len(held):
+            self.store.keep_only(self.history.referenced_runs() | held)
 
     def undo(self) -> None:
         doc = self.history.undo()
@@ -225,14 +224,61 @@ class FabricApp:
     # ---- photo and mask ----------------------------------------------------------------------------------
 
     def open_photo(self, path: str | Path) -> bool:
+        """Add a photo to the project and show it (a photo already in the project is shown again)."""
+        from .project_files import file_identity
         path = Path(path)
-        if not self._load_photo_pixels(str(path)):
+        pixels = self._read_photo(str(path))
+        if pixels is None:
             return False
-        self.doc.photo = str(path)
-        self.doc.photo_id = photo_identity(path)
-        self.doc.strokes.strokes = []
+        photo_id = file_identity(path)
+        if self.doc.photo_ref(photo_id) is not None:
+            return self.switch_photo(photo_id)
+        self.doc.show_photo(PhotoRef(photo_id, str(path)))
+        self._show_photo(pixels)
         self.commit(f"Open photo {path.name}")
         return True
+
+    def switch_photo(self, photo_id: str) -> bool:
+        """Show another photo of the project: only its captures are drawn, and new ones are made on it."""
+        ref = self.doc.photo_ref(photo_id)
+        if ref is None:
+            return False
+        if ref.id == self.doc.photo_id and self.photo is not None:
+            return True
+        pixels = self._read_photo(ref.path)
+        if pixels is None:
+            return False
+        self.doc.show_photo(ref)
+        self._show_photo(pixels)
+        c = self.doc.capture(self.selection.capture)
+        if c is not None and not self.doc.on_current_photo(c):
+            self.selection.capture = ""
+        self.commit(f"Show photo {ref.name}")
+        return True
+
+    def remove_photo(self, photo_id: str) -> None:
+        """Take a photo out of the project with the captures drawn on it (one undo step)."""
+        ref = self.doc.photo_ref(photo_id)
+        if ref is None:
+            return
+        dropped = {c.id for c in self.doc.captures_on(photo_id)}
+        was_open = photo_id == self.doc.photo_id
+        self.worker.cancel(lambda j: j.key.get("capture") in dropped)
+        self.doc.remove_photo(photo_id)
+        if self.selection.capture and self.doc.capture(self.selection.capture) is None:
+            self.selection.capture = ""
+        if was_open:
+            self._load_photo_pixels(self.doc.photo, clear_on_failure=True)
+        self.commit(f"Remove photo {ref.name}" + (f" and its {len(dropped)} capture(s)" if dropped else ""))
+
+    def _read_photo(self, path: str) -> Optional[np.ndarray]:
+        """The photo's pixels, or None with the reason said."""
+        from inference.pipeline import load_photo
+        try:
+            return load_photo(self.resolve_path(path))
+        except (ExtractionError, OSError, ValueError) as exc:
+            self.say(f"Could not open the photo: {exc}", "error")
+            return None
 
     def _load_photo_pixels(self, path: str, clear_on_failure: bool = False) -> bool:
         from inference.pipeline import load_photo
@@ -364,9 +410,15 @@ class FabricApp:
             self.say("Cancelling...")
 
     def _queue_extraction(self, c: Capture) -> None:
+        photo_path = ""                              # set when the capture was drawn on a photo not shown now
         if not self.doc.on_current_photo(c):
-            self.say(f"{c.name} was drawn on another photo: open that photo to run it again.", "warning")
-            return
+            ref = self.doc.photo_ref(c.photo_id)
+            if ref is None:
+                c.status, c.message = "failed", "its photo is no longer in the project"
+                self.say(f"{c.name}: its photo is no longer in the project; draw it again on an open photo.",
+                         "error")
+                return
+            photo_path = self.resolve_path(ref.path)
         self.worker.cancel(lambda j: j.kind == "extract" and j.key.get("capture") == c.id)
         try:
             options = ExtractOptions(backend=c.settings.backend, kind=c.kind, samples=int(c.settings.samples),
@@ -383,13 +435,16 @@ class FabricApp:
         self._run_counter = run + 1
         self.doc.next_run = run + 1
         photo, mask, width_cm = self.photo, self.mask, (self.doc.garment_width_cm or None)
+        if photo_path:
+            photo = mask = None                      # read (and segmented) on the worker, from its own photo
         # The garment in hand gives the tile size, unless the user typed the garment's width.
         profile = self.garment_profile if width_cm is None else None
         c.status, c.message = "queued", ""
 
         def work(progress, cancel):
-            from inference.pipeline import extract
-            result = extract(photo, region, options, progress=progress, cancel=cancel, garment_mask=mask,
+            from inference.pipeline import extract, load_photo
+            image = photo if not photo_path else load_photo(photo_path)
+            result = extract(image, region, options, progress=progress, cancel=cancel, garment_mask=mask,
                              garment_width_cm=width_cm, garment_profile=profile)
             return result
 
@@ -411,6 +466,7 @@ class FabricApp:
         and the viewport shows it on the panels that wear the capture (a new box: the picked panel, else all)
         until end_preview()."""
         self.previewing, self.preview_capture = True, capture_id
+        self.worker.thread_limit = 1                 # the UI thread keeps a core while the user drags
         if self.photo is None or self.worker.busy:
             return
         signature = (tuple(tuple(round(float(v), 1) for v in q) for q in corners), bool(quad), self.photo_version)
@@ -438,6 +494,7 @@ class FabricApp:
     def end_preview(self) -> None:
         """The drag ended: the viewport goes back to the document's looks (the capture's job is queued)."""
         self.previewing, self.preview_capture = False, None
+        self.worker.thread_limit = None
 
     def _with_preview(self, looks: list) -> list:
         """The looks with the live preview on the panels it is meant for, at their tiling."""
@@ -859,19 +916,23 @@ class FabricApp:
             self.say(f"Could not save: {exc}", "error")
             return False
         self.project_folder = Path(path)
-        self.doc.photo = self._saved_photo_name(path) or self.doc.photo
+        self._use_saved_photo_names(path)
         self.history.mark_saved()
         for listener in self.saved_listeners:
             listener()
         self.say(f"Saved {path}")
         return True
 
-    @staticmethod
-    def _saved_photo_name(folder) -> str:
+    def _use_saved_photo_names(self, folder) -> None:
+        """After a save the document names its photos by their copies in the project (later saves link them)."""
         try:
-            return json.loads((Path(folder) / "project.json").read_text())["document"]["photo"]
+            saved = json.loads((Path(folder) / "project.json").read_text())["document"]
         except (OSError, KeyError, ValueError):
-            return ""
+            return
+        names = {p.get("id"): p.get("path") for p in saved.get("photos") or [] if isinstance(p, dict)}
+        for ref in self.doc.photos:
+            ref.path = names.get(ref.id) or ref.path
+        self.doc.photo = saved.get("photo") or self.doc.photo
 
     def open_project(self, folder: str | Path, wait: bool = True,
                      on_opened: Optional[Callable[[], None]] = None) -> bool:

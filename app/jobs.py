@@ -5,6 +5,7 @@ touches GL or imgui, and a job that fails or is cancelled reports its message in
 from __future__ import annotations
 
 import queue
+import sys
 import threading
 import time
 import traceback
@@ -53,6 +54,10 @@ class Worker:
         self._current: Optional[Job] = None
         self._pending: list[Job] = []
         self._next_id = 1
+        # At most this many threads for the numeric libraries in the jobs that start while it is set (None:
+        # their defaults). The app sets 1 while the user drags, so the UI thread keeps a core to itself.
+        self.thread_limit: Optional[int] = None
+        self._default_threads: Optional[tuple[int, Optional[int]]] = None
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
@@ -128,8 +133,26 @@ class Worker:
                 self._current = None
                 self._progress = None
 
+    def _use_threads(self, limit: Optional[int]) -> None:
+        """OpenCV's and (once imported) torch's thread counts for the next job, set on this thread between
+        jobs: both are process-wide and only the worker runs them."""
+        import cv2
+        torch = sys.modules.get("torch")
+        if self._default_threads is None:
+            self._default_threads = (cv2.getNumThreads(), torch.get_num_threads() if torch else None)
+        cv_default, torch_default = self._default_threads
+        if torch is not None and torch_default is None:
+            torch_default = torch.get_num_threads()
+            self._default_threads = (cv_default, torch_default)
+        cv2.setNumThreads(min(cv_default, limit) if limit else cv_default)
+        if torch is not None:
+            wanted = min(torch_default, limit) if limit else torch_default
+            if torch.get_num_threads() != wanted:
+                torch.set_num_threads(wanted)
+
     def _run(self, job: Job) -> JobOutcome:
         t = time.perf_counter()
+        self._use_threads(self.thread_limit)
 
         def progress(stage: str, done: int, total: int) -> None:
             with self._lock:

@@ -4,7 +4,7 @@ lists the last ones).
 A project is one folder:
 
     project.json                 format and version, the Document dict, an index of the runs saved
-    photo.<ext>                  a copy of the photo (the document names it by this relative name)
+    photo.<ext>, photo-2.<ext>…  a copy of each photo (the document names them by these relative names)
     runs/<run>/                  one ResultStore entry as plain images:
         candidate_<k>.png        sRGB, 8-bit
         pbr_<k>_albedo.png       sRGB, 8-bit         pbr_<k>_normal.png     encoded normal, 16-bit
@@ -68,8 +68,9 @@ def save_project(folder: str | os.PathLike, doc: Document, store: ResultStore, r
                  *, photo_base: str | os.PathLike | None = None) -> Path:
     """Write doc and the pixels of `runs` (default: the runs doc's captures hold) as the project `folder`.
 
-    The photo is copied in as photo.<ext> and project.json names it by that relative name. A relative
-    doc.photo is looked up in photo_base (default: the project last opened or saved here), then in `folder`.
+    Each photo is copied in (photo.<ext>, photo-2.<ext>, ...) and project.json names it by that relative
+    name. A relative photo name is looked up in photo_base (default: the project last opened or saved here),
+    then in `folder`.
     Returns the folder's absolute path. Raises ProjectError; on any failure the old project is untouched.
     """
     folder = _absolute(folder)
@@ -78,7 +79,7 @@ def save_project(folder: str | os.PathLike, doc: Document, store: ResultStore, r
     available = store.runs()
     results = {r: available[r] for r in sorted(wanted) if r in available}
     base = _absolute(photo_base) if photo_base is not None else _last_project.get()
-    doc_dict["photo"] = _resolve_reference(doc_dict.get("photo", ""), base, folder)
+    resolve_photo_references(doc_dict, base, folder)
     doc_dict["garment"] = _resolve_reference(doc_dict.get("garment", ""), base, folder)
     _save(folder, doc_dict, results)
     _last_project.set(folder)
@@ -112,8 +113,8 @@ def _write_project(staging: Path, old: Path, doc_dict: dict,
                    results: dict[int, RunResult]) -> list[tuple[np.ndarray, int, str]]:
     """Everything into `staging`, project.json last: its presence marks the folder complete."""
     old_meta = _read_json_quietly(old / PROJECT_JSON)
-    photo_name, photo_source = _write_photo(staging, old, old_meta, doc_dict.get("photo", ""))
-    doc_dict = dict(doc_dict, photo=photo_name, garment=_write_garment(staging, doc_dict.get("garment", "")))
+    doc_dict, photo_sources = _write_photos(staging, old, old_meta, doc_dict)
+    doc_dict = dict(doc_dict, garment=_write_garment(staging, doc_dict.get("garment", "")))
     index, written = {}, []
     for run, result in results.items():
         rel_dir = f"{RUNS_DIR}/{run}"
@@ -134,7 +135,8 @@ def _write_project(staging: Path, old: Path, doc_dict: dict,
         _fsync(staging / rel_dir)
         index[str(run)] = entry
     meta = {"format": FORMAT, "version": FORMAT_VERSION, "saved_at": time.time(),
-            "photo_source": photo_source, "document": jsonable(doc_dict), "runs": index}
+            "photo_source": photo_sources.get(doc_dict.get("photo", "")), "photo_sources": photo_sources,
+            "document": jsonable(doc_dict), "runs": index}
     _write_json_atomic(staging / PROJECT_JSON, meta)
     _fsync(staging)
     return written
@@ -167,25 +169,99 @@ def _bits_of(name: str) -> int:
     return 16 if name.endswith(("_normal.png", "_roughness.png", "_height.png")) else 8
 
 
-def _write_photo(staging: Path, old: Path, old_meta: Optional[dict], photo: str) -> tuple[str, Optional[dict]]:
-    """Copy the photo in as photo.<ext>; returns that name and where it came from (path, size, mtime) so
-    the next save can reuse the old copy instead of copying again, even after the original is gone."""
-    if not photo:
-        return "", None
+def resolve_photo_references(doc_dict: dict, base: Optional[Path], folder: Path) -> None:
+    """Every photo reference of the document dict (the open photo and doc.photos) as an absolute path."""
+    doc_dict["photo"] = _resolve_reference(doc_dict.get("photo", ""), base, folder)
+    for ref in doc_dict.get("photos") or []:
+        ref["path"] = _resolve_reference(ref.get("path", ""), base, folder)
+
+
+def file_identity(path) -> str:
+    """A file's content hash (hex): a photo's id, the same for the file and its copy in a saved project."""
+    import hashlib
+    digest = hashlib.sha1()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _write_photos(staging: Path, old: Path, old_meta: Optional[dict], doc_dict: dict) -> tuple[dict, dict]:
+    """Copy every photo in and name it by its file in the project: a photo that already is a project's copy
+    keeps its name, the others take the first free one of photo.<ext>, photo-2.<ext>, ... Returns the
+    document dict with those names and, per name, where the photo came from (photo_sources)."""
+    current, current_id = doc_dict.get("photo", ""), doc_dict.get("photo_id", "")
+    refs = []
+    for r in doc_dict.get("photos") or []:
+        r = dict(r)
+        if current and current_id and r.get("id") == current_id:
+            r["path"] = current                       # the open photo's path is the one the app keeps current
+        if not (r.get("id") and any(o.get("id") == r["id"] for o in refs)):
+            refs.append(r)
+    if current and not any(r.get("path") == current for r in refs):
+        refs.insert(0, {"id": doc_dict.get("photo_id", ""), "path": current, "strokes": []})
+    refs = [r for r in refs if r.get("path")]
+    taken: set[str] = set()
+    names: dict[str, str] = {}                        # absolute source path -> name in the project
+    for r in refs:                                    # project copies keep their names
+        source = Path(r["path"])
+        if _is_project_photo(source) and source.name not in taken:
+            names[r["path"]] = source.name
+            taken.add(source.name)
+    for r in refs:
+        if r["path"] in names:
+            continue
+        suffix = Path(r["path"]).suffix.lower()
+        k = 1
+        while (name := "photo" + ("" if k == 1 else f"-{k}") + suffix) in taken:
+            k += 1
+        names[r["path"]] = name
+        taken.add(name)
+    sources = {}
+    for r in refs:
+        name = names[r["path"]]
+        if name not in sources:
+            sources[name] = _write_photo(staging, old, old_meta, r["path"], name)
+        if not r.get("id"):
+            r["id"] = file_identity(staging / name)
+        r["path"] = name
+    out = dict(doc_dict, photos=refs, photo=names.get(current, ""))
+    if current and not out.get("photo_id"):
+        out["photo_id"] = next(r["id"] for r in refs if r["path"] == out["photo"])
+    return out, sources
+
+
+def _is_project_photo(source: Path) -> bool:
+    return source.name.startswith("photo") and (source.parent / PROJECT_JSON).is_file()
+
+
+def _old_photo_source(old_meta: Optional[dict], name: str) -> Optional[dict]:
+    if not isinstance(old_meta, dict):
+        return None
+    sources = old_meta.get("photo_sources")
+    if isinstance(sources, dict):
+        record = sources.get(name)
+        return record if isinstance(record, dict) else None
+    if _dict_get(old_meta, "document", "photo") == name and isinstance(old_meta.get("photo_source"), dict):
+        return old_meta["photo_source"]             # a project saved before photos_sources
+    return None
+
+
+def _write_photo(staging: Path, old: Path, old_meta: Optional[dict], photo: str, name: str) -> Optional[dict]:
+    """Copy one photo in as `name`; returns where it came from (path, size, mtime) so the next save can reuse
+    the old copy instead of copying again, even after the original is gone."""
     source = Path(photo)
-    old_source = (old_meta or {}).get("photo_source") if isinstance(old_meta, dict) else None
-    old_name = _dict_get(old_meta, "document", "photo")
-    old_copy = old / old_name if isinstance(old_name, str) and old_name else None
-    name = "photo" + source.suffix.lower()
+    old_source = _old_photo_source(old_meta, name)
+    old_copy = old / name
     same_as_before = isinstance(old_source, dict) and old_source.get("path") == str(source)
     if source.is_file():
         stat = source.stat()
         record = {"path": str(source), "size": stat.st_size, "mtime_ns": stat.st_mtime_ns}
-        if (same_as_before and old_copy is not None and old_copy.is_file()
+        if (same_as_before and old_copy.is_file()
                 and (old_source.get("size"), old_source.get("mtime_ns")) == (stat.st_size, stat.st_mtime_ns)
                 and _link(old_copy, staging / name)):
-            return name, record
-        if source.name.startswith("photo.") and (source.parent / PROJECT_JSON).is_file():
+            return record
+        if _is_project_photo(source):
             # a project's own copy: never edited in place, so a link is as good as a copy
             if not _link(source, staging / name):
                 shutil.copyfile(source, staging / name)
@@ -193,9 +269,9 @@ def _write_photo(staging: Path, old: Path, old_meta: Optional[dict], photo: str)
             # the user's original: copy it, so editing it later cannot change the project
             shutil.copyfile(source, staging / name)
         _fsync(staging / name)
-        return name, record
-    if same_as_before and old_copy is not None and old_copy.is_file() and _link(old_copy, staging / name):
-        return name, old_source
+        return record
+    if same_as_before and old_copy.is_file() and _link(old_copy, staging / name):
+        return old_source
     raise ProjectError(f"the photo {source} is missing, so the project cannot include it; "
                        "open the photo again or choose another")
 
@@ -349,10 +425,9 @@ def _open(folder: Path) -> tuple[Document, ResultStore, dict]:
         if any(sep in doc.view.environment for sep in ("/", "\\")) or doc.view.environment.startswith("."):
             raise ProjectError(f"{folder}: view.environment must name a bundled environment, not a path "
                                f"({doc.view.environment[:80]!r})")
-        if doc.photo:
-            photo = contained_file(folder, doc.photo, "the project's photo")
-            if not photo.is_file():
-                raise ProjectError(f"{folder}: the project's photo '{doc.photo}' is missing; "
+        for name in dict.fromkeys([doc.photo] + [p.path for p in doc.photos]):
+            if name and not contained_file(folder, name, "the project's photo").is_file():
+                raise ProjectError(f"{folder}: the project's photo '{name}' is missing; "
                                    "copy the photo back into the folder under that name")
         store = ResultStore()
         failures, loaded = {}, []

@@ -51,6 +51,10 @@ class ResultStore:
             if r is not None:
                 r.pbr[int(index)] = maps
 
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._runs)
+
     def runs(self) -> dict[int, RunResult]:
         with self._lock:
             return dict(self._runs)

@@ -38,7 +38,31 @@ def fit_photo(ui: UiState, photo_wh, area_wh) -> None:
     ui.image.pan = [(aw - pw * z) / 2, (ah - ph * z) / 2]
 
 
+def _photo_switcher(app: FabricApp) -> None:
+    """With several photos in the project: which one is shown (its captures are drawn and new ones made on
+    it), and a button that takes it out of the project with its captures."""
+    photos = app.doc.photos
+    if len(photos) < 2:
+        return
+    labels = [f"{k + 1}. {p.name} ({len(app.doc.captures_on(p.id))} captures)" for k, p in enumerate(photos)]
+    current = next((k for k, p in enumerate(photos) if p.id == app.doc.photo_id), 0)
+    remove_w = imgui.calc_text_size("Remove").x + 2 * imgui.get_style().frame_padding.x
+    imgui.set_next_item_width(max(120.0, imgui.get_content_region_avail().x - remove_w
+                                  - imgui.get_style().item_spacing.x))
+    changed, k = imgui.combo("##photo", current, labels)
+    if changed:
+        app.switch_photo(photos[k].id)
+    if imgui.is_item_hovered():
+        imgui.set_tooltip(f"The photo shown (its captures are drawn on it): {photos[current].path}")
+    imgui.same_line()
+    if imgui.button("Remove"):
+        app.remove_photo(app.doc.photo_id)
+    if imgui.is_item_hovered():
+        imgui.set_tooltip("Take this photo and its captures out of the project (Edit > Undo brings them back)")
+
+
 def _toolbar(app: FabricApp, ui: UiState) -> None:
+    _photo_switcher(app)
     for i, tool in enumerate(TOOLS):
         if i:
             imgui.same_line()

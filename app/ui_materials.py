@@ -82,7 +82,11 @@ def draw_materials_pane(app: FabricApp, ui: UiState, textures: ImageTextures) ->
             app.selection.capture = c.id
         status = c.status
         if not app.doc.on_current_photo(c):
-            imgui.text_disabled("drawn on another photo")
+            ref = app.doc.photo_ref(c.photo_id)
+            imgui.text_disabled(f"on {ref.name if ref else 'a removed photo'}")
+            if ref is not None:
+                if imgui.small_button(f"Show its photo##{c.id}"):
+                    app.switch_photo(ref.id)
         if status in ("queued", "running"):
             if progress is not None and progress.label.startswith(f"{c.name}:"):
                 frac = progress.done / progress.total if progress.total else 0.0

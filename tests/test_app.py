@@ -199,12 +199,14 @@ def test_print_dropped_on_the_garment(desk):
     run_before = fabric.run
     assert app.open_photo(PRINT_SAMPLE)
     frames(d, 2)
-    # a capture belongs to the photo it was drawn on: hidden over another, and never re-run from it
+    # a capture belongs to the photo it was drawn on: hidden over another, and re-run on its own photo
     assert fabric.photo_id and fabric.photo_id != app.doc.photo_id and not app.doc.on_current_photo(fabric)
+    assert [p.id for p in app.doc.photos] == [fabric.photo_id, app.doc.photo_id]
+    shown = app.doc.photo_id
     app.run_capture(fabric.id)
-    frames(d, 2)
-    assert fabric.run == run_before and "another photo" in app.messages[-1].text
-    assert not any(j.key.get("capture") == fabric.id for j in app.worker.queued())
+    settle(d)
+    assert fabric.status == "done" and fabric.run != run_before and app.doc.photo_id == shown
+    assert np.abs(app.store.get(fabric.run).crop - app.store.get(run_before).crop).max() < 2 / 255
     assert app.doc.on_current_photo(app.add_capture("texture", [[400, 900], [600, 900], [600, 1060],
                                                                 [400, 1060]], run=False))
     app.undo()
@@ -232,6 +234,77 @@ def test_print_dropped_on_the_garment(desk):
     app.add_print(name, c.id)
     assert app.doc.panel(name).prints[-1].width_cm == pytest.approx(c.scale_cm[0])
     print(f"print width from the photo: {c.scale_cm[0]:.1f} cm (the sample's JSON: {meta['print'].get('width_cm')})")
+
+
+def test_photos_of_a_project_switch_save_and_reopen(desk, tmp_path):
+    d, app = desk, desk.app
+    assert len(app.doc.photos) == 2
+    print_photo, tee_photo = app.doc.photo_id, app.doc.photos[0].id
+    shown = app.photo.copy()
+    assert app.switch_photo(tee_photo)
+    frames(d, 2)
+    assert app.photo.shape != shown.shape or np.abs(app.photo - shown).mean() > 0.01
+    on_tee = [c.id for c in app.doc.captures if app.doc.on_current_photo(c)]
+    assert on_tee and all(app.doc.capture(i).photo_id == tee_photo for i in on_tee)
+    app.undo()                                                   # switching is one undo step
+    assert app.doc.photo_id == print_photo
+    app.redo()
+    assert app.save_project(tmp_path / "two photos")
+    files = sorted(p.name for p in (tmp_path / "two photos").iterdir() if p.name.startswith("photo"))
+    assert files == ["photo-2.png", "photo.png"]
+    assert app.open_project(tmp_path / "two photos")
+    assert [p.id for p in app.doc.photos] == [tee_photo, print_photo] and app.doc.photo_id == tee_photo
+    assert app.switch_photo(print_photo) and app.photo is not None
+    assert sorted(Path(p.path).name for p in app.doc.photos) == files
+    # taking a photo out takes its captures with it, and undo brings both back
+    n = len(app.doc.captures)
+    on_print = len(app.doc.captures_on(print_photo))
+    app.remove_photo(print_photo)
+    assert len(app.doc.photos) == 1 and app.doc.photo_id == tee_photo and len(app.doc.captures) == n - on_print
+    app.undo()
+    frames(d, 2)
+    assert len(app.doc.photos) == 2 and app.doc.photo_id == print_photo and len(app.doc.captures) == n
+
+
+def test_numeric_fields_take_typing_after_one_click(desk, monkeypatch):
+    """A single click (press and release without moving) on a drag field turns it into a text field: the
+    typed value and Enter set it, as in any design tool. Driven with imgui's mouse and keyboard events."""
+    from imgui_bundle import imgui
+    d, app = desk, desk.app
+    rects = {}
+    real_drag = imgui.drag_float
+
+    def recording_drag(label, *args, **kwargs):
+        out = real_drag(label, *args, **kwargs)
+        a, b = imgui.get_item_rect_min(), imgui.get_item_rect_max()
+        rects[label] = ((a.x + b.x) / 2, (a.y + b.y) / 2)
+        return out
+    monkeypatch.setattr(imgui, "drag_float", recording_drag)
+    app.selection.panel = "front"
+    frames(d, 3)
+    io = imgui.get_io()
+    for label, typed, field in (("Tile width (cm)", "12.5", "width_cm"), ("Angle (°)", "-30", "angle_deg")):
+        assert label in rects, f"{label} is not drawn"
+        io.add_mouse_pos_event(*rects[label])
+        d.frame()
+        io.add_mouse_button_event(0, True)
+        d.frame()
+        io.add_mouse_button_event(0, False)
+        frames(d, 2)
+        io.add_key_event(imgui.Key.mod_ctrl, True)       # select what the field holds, then type over it
+        io.add_key_event(imgui.Key.a, True)
+        d.frame()
+        io.add_key_event(imgui.Key.a, False)
+        io.add_key_event(imgui.Key.mod_ctrl, False)
+        io.add_input_characters_utf8(typed)
+        d.frame()
+        io.add_key_event(imgui.Key.enter, True)
+        d.frame()
+        io.add_key_event(imgui.Key.enter, False)
+        frames(d, 2)
+        assert getattr(app.doc.panel("front").tiling, field) == pytest.approx(float(typed)), label
+    app.undo()
+    app.undo()
 
 
 def test_undo_redo_save_open(desk, tmp_path):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import app.project_files as pf
-from app.document import Document, PrintPlacement
+from app.document import Document, PhotoRef, PrintPlacement
 import app.autosave as autosave
 from app.autosave import Autosaver, discard_recoverable, find_recoverable, recover
 from app.project_files import ProjectError, open_project, save_project
@@ -60,7 +60,8 @@ def project(tmp_path):
     write_image(photo, _rng_image(rng, 12, 16, 3))
     mesh = tmp_path / "photos" / "tshirt.obj"
     mesh.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n")
-    doc = Document(photo=str(photo), garment=str(mesh), next_run=3)
+    doc = Document(garment=str(mesh), next_run=3)
+    doc.show_photo(PhotoRef(pf.file_identity(photo), str(photo)))
     fabric = doc.new_capture("texture", [[1, 1], [7, 1], [7, 6], [1, 6]], quad=False)
     fabric.run, fabric.status, fabric.chosen, fabric.scale_cm = 1, "done", 1, [8.0, 8.0, 0.5]
     logo = doc.new_capture("print", [[8, 2], [14, 2], [14, 9], [8, 9]], quad=True)
@@ -76,6 +77,9 @@ def project(tmp_path):
 
 def _expected_dict(doc: Document, photo_name: str) -> dict:
     d = json.loads(json.dumps(doc.to_dict()))
+    for ref in d["photos"]:
+        if ref["path"] == d["photo"]:
+            ref["path"] = photo_name
     d["photo"] = photo_name
     d["garment"] = "garment.obj" if d["garment"] else ""
     return d
@@ -559,3 +563,42 @@ def test_deeply_nested_and_huge_run_indexes_are_refused_quickly(project, tmp_pat
     opened, _ = open_project(folder)
     assert time.perf_counter() - t < 5
     assert opened.captures[0].status == "failed" and "damaged" in opened.captures[0].message
+
+
+def test_every_photo_of_the_project_is_kept(project, tmp_path):
+    """Photos of the same name from two folders become photo.png and photo-2.png; each capture keeps its
+    photo through save, reopen, re-save and an autosave recovery; a removed photo leaves with its captures."""
+    doc, store, photo = project
+    rng = np.random.default_rng(5)
+    second = tmp_path / "other" / photo.name
+    second.parent.mkdir()
+    write_image(second, _rng_image(rng, 9, 11, 3))
+    first_id = doc.photo_id
+    doc.strokes.strokes = [{"points": [[1.0, 1.0]], "radius": 2.0, "foreground": True}]
+    doc.show_photo(PhotoRef(pf.file_identity(second), str(second)))
+    on_second = doc.new_capture("texture", [[1, 1], [5, 1], [5, 5], [1, 5]], quad=False)
+    assert doc.strokes.strokes == [] and doc.photo_ref(first_id).strokes[0]["radius"] == 2.0
+    folder = save_project(tmp_path / "p", doc, store)
+    assert (folder / "photo.png").read_bytes() == photo.read_bytes()
+    assert (folder / "photo-2.png").read_bytes() == second.read_bytes()
+    opened, _ = open_project(folder)
+    assert [p.path for p in opened.photos] == ["photo.png", "photo-2.png"] and opened.photo == "photo-2.png"
+    assert opened.capture(on_second.id).photo_id == opened.photo_id != first_id
+    opened.show_photo(opened.photo_ref(first_id))                # back to the first: its strokes come back
+    assert opened.photo == "photo.png" and opened.strokes.strokes[0]["radius"] == 2.0
+    saver = Autosaver(tmp_path / "autosave" / "s", interval_s=0, save_in_background=False)
+    saver.maybe_save(doc, store, now=0.0)
+    _pretend_dead(tmp_path / "autosave" / "s")
+    second.unlink()
+    again = save_project(folder, opened, store)                  # the copies are linked, the originals unneeded
+    assert (again / "photo-2.png").is_file() and sorted(open_project(again)[0].to_dict()["photos"][1]) == [
+        "id", "path", "strokes"]
+    found = find_recoverable(tmp_path / "autosave")[0]
+    recovered, _ = recover(found)
+    assert recovered.photos[0].path == str(photo)                # the original, still there
+    assert recovered.photos[1].path == str(found.project_folder / "photo-2.png")   # its original is gone
+
+    opened.remove_photo(first_id)
+    assert [p.path for p in opened.photos] == ["photo-2.png"] and opened.photo == "photo-2.png"
+    assert all(c.photo_id != first_id for c in opened.captures)
+    assert all(p.material == "" or opened.capture(p.material) for p in opened.panels.values())

@@ -166,6 +166,8 @@ def _edit_document(folder: Path, **fields) -> None:
 @pytest.mark.parametrize("field,value", [
     ("photo", "/etc/passwd"), ("photo", "../secret.txt"), ("photo", "runs/../../secret.txt"), ("photo", "~/x"),
     ("garment", "/etc/passwd"), ("garment", "../secret.txt"),
+    ("photos", [{"id": "a", "path": "/etc/passwd"}]), ("photos", [{"id": "a", "path": "../secret.txt"}]),
+    ("photos", [{"id": "a", "path": "photo.png"}, {"id": "b", "path": "runs/../../secret.txt"}]),
 ])
 def test_project_references_outside_the_folder_are_refused(tmp_path, field, value):
     from app.project_files import ProjectError, open_project, save_project
@@ -177,7 +179,8 @@ def test_project_references_outside_the_folder_are_refused(tmp_path, field, valu
     # Save of a document that carries the reference (as a crafted autosave would) refuses it too.
     from app.document import Document
     from app.results import ResultStore
-    doc = Document(**{field: value}) if not value.startswith("/") else None
+    absolute = (value if isinstance(value, str) else value[-1]["path"]).startswith("/")
+    doc = Document(**{field: value}) if not absolute else None
     if doc is not None:
         with pytest.raises(ProjectError):
             save_project(tmp_path / "resaved", doc, ResultStore(), photo_base=folder)

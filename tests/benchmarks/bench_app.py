@@ -5,7 +5,10 @@
 - while a job runs: the same, with extraction jobs (analytic, 3 samples) back to back on the worker thread
   (goal: >= 30 fps);
 - orbiting: a mouse drag in the viewport, which re-renders it every frame (without MSAA while it moves);
-- the unlit baseline: the same drag with the trivial unlit shader, for the ratio.
+- the unlit baseline: the same drag with the trivial unlit shader, for the ratio;
+- dragging a capture box over the photo: frames per second while the live preview follows (goal: >= 20),
+  and the time from a mouse move to the frame that shows its preview (goal: median <= 100 ms), against the
+  idle frame time of the same run.
 
 Run under a display: xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python tests/benchmarks/bench_app.py
 """
@@ -46,6 +49,61 @@ def measure(frame, seconds: float, split=None) -> dict:
     return out
 
 
+def box_drag(d, seconds: float) -> dict:
+    """A box drawn over the sample photo and its corner moved a few pixels a frame, as a hand does: the
+    frame times, and for each preview that reaches the screen the time since the mouse move it flattens."""
+    from imgui_bundle import imgui
+    app, io = d.app, imgui.get_io()
+    im = d.ui.image
+    screen = lambda p: (im.origin[0] + im.pan[0] + p[0] * im.zoom, im.origin[1] + im.pan[1] + p[1] * im.zoom)
+    d.ui.tool, d.ui.capture_kind = "box", "texture"
+    h, w = app.photo.shape[:2]
+    start = (0.36 * w, 0.48 * h)
+    io.add_mouse_pos_event(*screen(start))
+    d.frame()
+    io.add_mouse_button_event(0, True)
+    d.frame()
+    pending: list[float] = []                  # move times of the previews submitted, oldest first
+    real_preview = app.preview_region
+    moved_at = [0.0]
+
+    def preview_region(*args, **kwargs):
+        before = app._preview_signature
+        real_preview(*args, **kwargs)
+        if app._preview_signature != before:
+            pending.append(moved_at[0])
+    app.preview_region = preview_region
+    times, latencies, step = [], [], 0
+    shown = app.preview.version if app.preview else 0
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        step += 1
+        side = 0.12 + 0.06 * abs((step % 60) - 30) / 30          # the corner goes out and back
+        t = time.perf_counter()
+        moved_at[0] = t
+        io.add_mouse_pos_event(*screen((start[0] + side * w, start[1] + side * w)))
+        d.frame()
+        now = time.perf_counter()
+        times.append(now - t)
+        if app.preview is not None and app.preview.version != shown:
+            shown = app.preview.version
+            if pending:
+                latencies.append(now - pending.pop(0))
+            pending.clear()                                         # the newest one reached the screen
+    app.preview_region = real_preview
+    io.add_mouse_button_event(0, False)
+    d.frame()
+    app.worker.wait_idle(120)
+    app.undo()                                                      # the box the drag made
+    d.frame()
+    out = summary(times[2:])
+    out["previews_shown"] = len(latencies)
+    if latencies:
+        out["move_to_preview_ms_median"] = round(statistics.median(latencies) * 1000, 1)
+        out["move_to_preview_ms_p95"] = round(sorted(latencies)[int(0.95 * (len(latencies) - 1))] * 1000, 1)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=6.0)
@@ -83,6 +141,8 @@ def main() -> None:
     results["job_running"] = measure(busy_frame, args.seconds, split=lambda: arrived[-1])
     app.poll_jobs = real_poll
     app.worker.wait_idle(120)
+
+    results["box_drag"] = box_drag(d, args.seconds)
 
     from imgui_bundle import imgui
     io = imgui.get_io()
