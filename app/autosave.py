@@ -18,7 +18,7 @@ from typing import Optional
 
 from . import project_files as pf
 from .document import Document
-from .results import ResultStore, RunResult
+from .results import ResultStore, RunResult, SpilledRun
 
 
 LOCK_JSON = "session.json"
@@ -140,14 +140,22 @@ def _signature(doc: Document, store: ResultStore):
     """What an autosave holds: the document dict and, per run it uses, which result and maps it has."""
     doc_dict = doc.to_dict()
     runs = store.runs()
-    used = tuple((r, id(runs[r]), tuple(sorted(runs[r].pbr)), tuple(sorted(runs[r].prints)))
-                 for r in sorted(pf._runs_of(doc_dict)) if r in runs)
+    used = tuple((r, _run_signature(runs[r])) for r in sorted(pf._runs_of(doc_dict)) if r in runs)
     return doc_dict, used
 
 
-def _frozen_copy(result: RunResult) -> RunResult:
+def _run_signature(result) -> tuple:
+    """What an autosave of the run holds: its images (a spilled run: the files it was written as)."""
+    if isinstance(result, SpilledRun):
+        return ("files", result.entry.get("candidates"), str(result.entry.get("pbr")), str(result.entry.get("prints")))
+    return ("pixels", len(result.candidates), tuple(sorted(result.pbr)), tuple(sorted(result.prints)))
+
+
+def _frozen_copy(result):
     """A RunResult whose dicts the main thread can no longer change (ResultStore.add_pbr adds maps to a run
-    in place); the arrays are shared."""
+    in place); the arrays are shared. A spilled run is already immutable."""
+    if isinstance(result, SpilledRun):
+        return result
     return replace(result, candidates=list(result.candidates), pbr=dict(result.pbr), prints=dict(result.prints),
                    info=copy.deepcopy(result.info))
 

@@ -55,6 +55,7 @@ class DesktopApp:
         self.recoverable = find_recoverable(autosave_root)
         self.autosaver = Autosaver(new_session_folder(autosave_root), interval_s=autosave_s, save_in_background=True)
         self.app.saved_listeners.append(lambda: self.autosaver.mark_saved(self.app.doc, self.app.store))
+        self.app.use_spill_folder(self.autosaver.folder / "spill")    # removed with the session's folder
         if sample and not self.recoverable:
             self.app.load_sample()
 
@@ -117,6 +118,7 @@ class DesktopApp:
         return 0.5
 
     def close(self, clean: bool = True) -> None:
+        self.app.store.wait_spilled()
         if clean:
             self.autosaver.clear()
         self.app.close()

@@ -126,6 +126,7 @@ class ProjectOpening:
             self.done.set()
 
 
+HOT_RUNS = 8                 # runs kept in memory besides the shown ones (the rest wait in the spill)
 PREVIEW_CROP_PX = 160        # the live preview flattens the dragged region at most this large
 
 
@@ -145,6 +146,7 @@ class FabricApp:
         self.doc = Document()
         self.history = History(self.doc.to_dict())
         self.store = ResultStore()
+        self._spill = None                               # RunSpill once use_spill_folder is called
         self.worker = Worker()
         self.selection = Selection()
         self.messages: list[Message] = []
@@ -987,7 +989,9 @@ class FabricApp:
         self.epoch += 1
         self._apply_scale_when_ready = ""
         self.project_folder = project_folder
+        self.store.wait_spilled()
         self.store = store
+        store.use_spill(self._spill)
         self.doc = doc
         self._run_counter = max(self._run_counter, doc.next_run)
         if read is None:
@@ -1102,7 +1106,24 @@ class FabricApp:
             elif c.status == "done":
                 self._apply_scale_when_ready = ""
                 self.scale_from_photo([n for n in self.panel_names if self.doc.panel(n).material == cid])
+        if self._spill is not None and self.store.in_memory() > HOT_RUNS:
+            self.store.spill_cold(self.shown_runs(), hot=HOT_RUNS)
+
+    def use_spill_folder(self, folder: Path) -> None:
+        """Keep the runs nothing shows in this folder instead of in memory (the desktop app: a folder of its
+        session, removed with it)."""
+        from .run_spill import RunSpill
+        self._spill = RunSpill(folder)
+        self.store.use_spill(self._spill)
+
+    def shown_runs(self) -> set[int]:
+        """The runs the viewport or the panes show now: worn by a panel, printed on one, or selected."""
+        ids = {p.material for p in self.doc.panels.values()} | {pr.capture_id for p in self.doc.panels.values()
+                                                                 for pr in p.prints}
+        ids.add(self.selection.capture)
+        return {c.run for c in self.doc.captures if c.run and c.id in ids}
 
     def close(self) -> None:
         self.worker.stop()
+        self.store.wait_spilled()
         self.renderer.release()

@@ -3,6 +3,8 @@ caller chooses (what the pixels depend on), so a thumbnail is uploaded once, and
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 MAX_SIDE = 4096
@@ -31,17 +33,27 @@ def fit(image: np.ndarray, max_side: int) -> np.ndarray:
 
 
 class ImageTextures:
-    KEEP_FRAMES = 600        # a pane hidden behind a tab keeps its thumbnails this long (no re-read from disk)
+    KEEP_SECONDS = 5.0       # a texture not shown for this long is released (made again if shown again)
 
     def __init__(self, ctx):
         self.ctx = ctx
         self._cache: dict = {}
-        self._last_used: dict = {}
+        self._last_used: dict = {}               # key -> (frame, time) it was last shown
         self._frame = 0
+
+    def __len__(self) -> int:
+        return len(self._cache)
+
+    def has(self, key) -> bool:
+        """Whether key's texture is made (it then counts as shown this frame)."""
+        if key in self._cache:
+            self._last_used[key] = (self._frame, time.monotonic())
+            return True
+        return False
 
     def get(self, key, make_pixels, max_side: int = MAX_SIDE, repeat: bool = False) -> tuple[int, tuple[int, int]]:
         """(GL texture name, (width, height)) for key; make_pixels() is called only on a miss."""
-        self._last_used[key] = self._frame
+        self._last_used[key] = (self._frame, time.monotonic())
         hit = self._cache.get(key)
         if hit is None:
             pixels = to_rgba8(fit(np.asarray(make_pixels()), max_side))
@@ -54,11 +66,13 @@ class ImageTextures:
         return hit[0].glo, hit[1]
 
     def end_frame(self) -> None:
-        """Release what has not been shown for KEEP_FRAMES frames (a deleted capture, a replaced photo)."""
-        self._frame += 1
-        for key in [k for k, f in self._last_used.items() if self._frame - f > self.KEEP_FRAMES]:
+        """Release what has not been shown for KEEP_SECONDS (a deleted capture, a replaced photo, a capture
+        no longer selected)."""
+        now = time.monotonic()
+        for key in [k for k, (f, t) in self._last_used.items() if f < self._frame and now - t > self.KEEP_SECONDS]:
             self._cache.pop(key)[0].release()
             del self._last_used[key]
+        self._frame += 1
 
     def release(self) -> None:
         for tex, _ in self._cache.values():

@@ -44,7 +44,7 @@ from inference.jsonable import jsonable
 from common.image_io import ImageReadError, read_image, to_grey, to_rgb, write_image
 
 from .document import Document
-from .results import ResultStore, RunResult
+from .results import ResultStore, RunResult, SpilledRun
 
 FORMAT = "fabricdiffusion-project"
 FORMAT_VERSION = 1
@@ -118,21 +118,11 @@ def _write_project(staging: Path, old: Path, doc_dict: dict,
     index, written = {}, []
     for run, result in results.items():
         rel_dir = f"{RUNS_DIR}/{run}"
-        (staging / rel_dir).mkdir(parents=True)
-        entry = {"kind": result.kind, "candidates": len(result.candidates),
-                 "pbr": {str(k): {"height": m.height is not None, "estimator": m.estimator}
-                         for k, m in sorted(result.pbr.items())},
-                 "prints": sorted(int(k) for k in result.prints), "crop": result.crop is not None, "files": []}
-        for name, pixels, bits in _run_images(result):
-            rel = f"{rel_dir}/{name}"
-            if not _reuse(pixels, bits, staging / rel, prefer=old):
-                _encode(staging / rel, pixels, bits)
-                _fsync(staging / rel)
-            written.append((pixels, bits, rel))
-            entry["files"].append(name)
-        _write_json_atomic(staging / rel_dir / "info.json", jsonable(result.info))
-        entry["files"].append("info.json")
-        _fsync(staging / rel_dir)
+        if isinstance(result, SpilledRun):            # its files wait on disk already: link them
+            index[str(run)] = _link_spilled_run(result, staging / rel_dir)
+            continue
+        entry, files = write_run(staging, rel_dir, result, prefer=old)
+        written += files
         index[str(run)] = entry
     meta = {"format": FORMAT, "version": FORMAT_VERSION, "saved_at": time.time(),
             "photo_source": photo_sources.get(doc_dict.get("photo", "")), "photo_sources": photo_sources,
@@ -140,6 +130,53 @@ def _write_project(staging: Path, old: Path, doc_dict: dict,
     _write_json_atomic(staging / PROJECT_JSON, meta)
     _fsync(staging)
     return written
+
+
+def write_run(folder: Path, rel_dir: str, result: RunResult, prefer: Optional[Path] = None, durable: bool = True
+              ) -> tuple[dict, list[tuple[np.ndarray, int, str]]]:
+    """One run's images and info.json into folder/rel_dir (a new folder), linking files that already hold
+    the same pixels. Returns its index entry and the (pixels, bits, path) of the images written."""
+    (folder / rel_dir).mkdir(parents=True)
+    entry = {"kind": result.kind, "candidates": len(result.candidates),
+             "pbr": {str(k): {"height": m.height is not None, "estimator": m.estimator}
+                     for k, m in sorted(result.pbr.items())},
+             "prints": sorted(int(k) for k in result.prints), "crop": result.crop is not None, "files": []}
+    written = []
+    for name, pixels, bits in _run_images(result):
+        rel = f"{rel_dir}/{name}"
+        if not _reuse(pixels, bits, folder / rel, prefer=prefer):
+            _encode(folder / rel, pixels, bits)
+            if durable:
+                _fsync(folder / rel)
+        written.append((pixels, bits, rel))
+        entry["files"].append(name)
+    _write_json_atomic(folder / rel_dir / "info.json", jsonable(result.info))
+    entry["files"].append("info.json")
+    if durable:
+        _fsync(folder / rel_dir)
+    return entry, written
+
+
+def _link_spilled_run(spilled: SpilledRun, dest: Path) -> dict:
+    dest.mkdir(parents=True)
+    for name in spilled.entry["files"]:
+        source = spilled.folder / spilled.rel_dir / name
+        if not _link(source, dest / name):
+            shutil.copyfile(source, dest / name)
+            _fsync(dest / name)
+    _fsync(dest)
+    return dict(spilled.entry)
+
+
+def read_run(folder: Path, rel_dir: str, entry: dict) -> RunResult:
+    """A run written by write_run, back (ProjectError when its files are gone or damaged); its files are
+    remembered, so a save links them instead of encoding the pixels again."""
+    try:
+        result, files = _load_run(folder, 0, entry, rel_dir=rel_dir)
+    except _RunUnreadable as exc:
+        raise ProjectError(str(exc)) from exc
+    _registry.add(folder, files)
+    return result
 
 
 def _run_images(result: RunResult) -> list[tuple[str, np.ndarray, int]]:
@@ -488,8 +525,9 @@ class _RunUnreadable(Exception):
     """One run's files are missing or damaged; the message goes on its captures."""
 
 
-def _load_run(folder: Path, run: int, entry) -> tuple[RunResult, list[tuple[np.ndarray, int, str]]]:
-    rel_dir = f"{RUNS_DIR}/{run}"
+def _load_run(folder: Path, run: int, entry, rel_dir: Optional[str] = None
+              ) -> tuple[RunResult, list[tuple[np.ndarray, int, str]]]:
+    rel_dir = rel_dir or f"{RUNS_DIR}/{run}"
     try:
         kind = str(entry["kind"])
         n = int(entry["candidates"])
@@ -595,6 +633,12 @@ class _FileRegistry:
                     self._files[key] = kept
                 else:
                     del self._files[key]
+            for pixels, bits, rel in files:
+                self._files.setdefault((id(pixels), bits), []).append((weakref.ref(pixels), folder, rel))
+
+    def add(self, folder: Path, files: list[tuple[np.ndarray, int, str]]) -> None:
+        """These files of `folder` hold these arrays too (the folder's other entries stay)."""
+        with self._lock:
             for pixels, bits, rel in files:
                 self._files.setdefault((id(pixels), bits), []).append((weakref.ref(pixels), folder, rel))
 

@@ -5,6 +5,7 @@ with normal strength and roughness offset, a 3x3 tiled preview to judge seams, a
 from __future__ import annotations
 
 import time
+from typing import Optional
 
 import numpy as np
 from imgui_bundle import imgui
@@ -21,22 +22,26 @@ _CLAMP = imgui.SliderFlags_.always_clamp          # a drag never leaves its rang
 THUMB = 56
 
 
-def _thumbnail(app: FabricApp, textures: ImageTextures, c, size: float):
-    result = app.store.get(c.run) if c.run else None
-    if result is None:
+def _thumbnail(app: FabricApp, textures: ImageTextures, c) -> Optional[int]:
+    """The capture's small picture in the list: made once from its run (which may wait in the spill, so the
+    texture cache is asked first)."""
+    if not c.run:
         return None
-    if not result.candidates:
-        return None
-    k = int(np.clip(c.chosen, 0, len(result.candidates) - 1))
-    if result.kind == "print" and result.print_for(k) is not None:
-        def pixels():
-            rgba = result.print_for(k)
+    k = int(max(c.chosen, 0))
+    key = ("thumb", app.epoch, c.run, k, c.kind)
+    if not textures.has(key):
+        result = app.store.get(c.run)
+        if result is None or not result.candidates:
+            return None
+        k = min(k, len(result.candidates) - 1)
+        rgba = result.print_for(k) if result.kind == "print" else None
+        if rgba is not None:
             checker = ((np.indices(rgba.shape[:2]).sum(0) // 8) % 2 * 0.25 + 0.5)[..., None]
-            return rgba[..., :3] * rgba[..., 3:] + checker * (1 - rgba[..., 3:])
-        tex, _ = textures.get(("print", app.epoch, c.run, k), pixels, max_side=256)
-    else:
-        tex, _ = textures.get(("cand", app.epoch, c.run, k), lambda: result.candidates[k], max_side=256, repeat=True)
-    return tex
+            pixels = rgba[..., :3] * rgba[..., 3:] + checker * (1 - rgba[..., 3:])
+        else:
+            pixels = result.candidates[k]
+        return textures.get(key, lambda: pixels, max_side=2 * THUMB)[0]
+    return textures.get(key, lambda: None)[0]
 
 
 PREVIEW_HOLD_S = 2.0        # the live preview stays this long after the drag ends (its capture then runs)
@@ -64,9 +69,13 @@ def draw_materials_pane(app: FabricApp, ui: UiState, textures: ImageTextures) ->
     progress = app.worker.progress()
     for c in list(app.doc.captures):
         imgui.push_id(c.id)
-        tex = _thumbnail(app, textures, c, THUMB)
+        # rows scrolled out of view make no texture (a long session lists hundreds of captures)
+        visible = imgui.is_rect_visible(imgui.ImVec2(THUMB + 8, THUMB + 8))
+        tex = _thumbnail(app, textures, c) if visible else None
         selected = app.selection.capture == c.id
-        if tex is not None:
+        if not visible:
+            imgui.dummy(imgui.ImVec2(THUMB + 8, THUMB + 8))
+        elif tex is not None:
             if imgui.image_button("thumb", imgui.ImTextureRef(tex), imgui.ImVec2(THUMB, THUMB)):
                 app.selection.capture = c.id
         else:

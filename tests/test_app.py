@@ -508,3 +508,42 @@ def test_a_large_project_opens_while_frames_go_on(desk, tmp_path, monkeypatch):
     from app.results import ResultStore
     app.adopt(Document(), ResultStore(), None)           # leave the shared app light for whatever runs next
     frames(d, 2)
+
+
+def test_a_long_session_keeps_memory_and_gl_objects_flat(desk, monkeypatch):
+    """Captures in a row, each worn by the front panel: the runs nothing shows wait in the session's spill,
+    the textures of what is no longer shown are released, and a spilled capture comes back when picked."""
+    import sys
+    sys.path.insert(0, str(ROOT / "tests" / "benchmarks"))
+    from bench_app_memory import GLObjectCount, rss_mb
+    from app.fabric_app import HOT_RUNS
+    from app.gl_images import ImageTextures
+    from app.results import RunResult
+    d, app = desk, desk.app
+    monkeypatch.setattr(ImageTextures, "KEEP_SECONDS", 0.0)     # released the frame it is not shown
+    assert app.open_photo(SAMPLE)
+    settle(d)
+    gl = GLObjectCount(d.window.ctx)
+    x, y, w, h = json.loads(SAMPLE.with_suffix(".json").read_text())["crop_box_xywh"]
+    counts, first = {}, None
+    for k in range(1, 25):
+        dx = 10 * (k % 6) - 25
+        c = app.add_capture("texture", [[x + dx, y], [x + dx + w, y], [x + dx + w, y + h], [x + dx, y + h]])
+        settle(d)
+        assert c.status == "done", c.message
+        app.assign("front", c.id)
+        app.store.wait_spilled()
+        frames(d, 3)
+        first = first or c
+        counts[k] = (gl.live, rss_mb(), app.store.in_memory())
+    assert counts[24][2] <= HOT_RUNS + len(app.shown_runs()) + 1
+    assert counts[24][0] == counts[10][0], f"GL objects alive: {counts[10][0]} at capture 10, {counts[24][0]} at 24"
+    assert counts[24][1] - counts[10][1] < 40, f"RSS grew {counts[24][1] - counts[10][1]:.0f} MB"
+    spilled = app.store.runs()[first.run]
+    assert not isinstance(spilled, RunResult), "the first capture's run is still in memory"
+    app.selection.capture = first.id                           # picked again: read back from the spill
+    frames(d, 3)
+    result = app.store.get(first.run)
+    assert isinstance(app.store.runs()[first.run], RunResult) and len(result.candidates) == 3
+    print(f"capture 10 -> 24: GL objects {counts[10][0]} -> {counts[24][0]}, "
+          f"RSS {counts[10][1]:.0f} -> {counts[24][1]:.0f} MB, runs in memory {counts[24][2]}")

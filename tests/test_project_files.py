@@ -602,3 +602,43 @@ def test_every_photo_of_the_project_is_kept(project, tmp_path):
     assert [p.path for p in opened.photos] == ["photo-2.png"] and opened.photo == "photo-2.png"
     assert all(c.photo_id != first_id for c in opened.captures)
     assert all(p.material == "" or opened.capture(p.material) for p in opened.panels.values())
+
+
+def test_spilled_runs_wait_on_disk_and_save_by_link(project, tmp_path):
+    """Runs nothing shows go to the spill (project files on disk) and come back when asked for, as a saved
+    project would give them back; a save links their files instead of encoding them."""
+    from app.results import SpilledRun
+    from app.run_spill import RunSpill
+    doc, store, _ = project
+    rng = np.random.default_rng(3)
+    for run in range(3, 15):
+        store.put(run, _texture_run(rng))
+    originals = store.runs()
+    store.use_spill(RunSpill(tmp_path / "spill"))
+    assert store.spill_cold(keep={1}, hot=2) == 11            # 13 cold runs, the 2 most recent stay
+    store.wait_spilled()
+    held = store.runs()
+    assert store.in_memory() == 3 and isinstance(held[1], RunResult) and isinstance(held[2], SpilledRun)
+    assert not isinstance(held[14], SpilledRun) and not isinstance(held[13], SpilledRun)   # the most recent
+    back = store.get(2)                                          # read back, and kept in memory again
+    assert isinstance(store.runs()[2], RunResult)
+    single = ResultStore()
+    single.put(2, originals[2])
+    _assert_runs_close(single, _one_run_store(2, back))
+    folder = save_project(tmp_path / "p", doc, store)            # runs 1 and 2: 2 links its spilled files
+    spilled_file = held[2].folder / held[2].rel_dir / "candidate_0.png"
+    assert (folder / "runs" / "2" / "candidate_0.png").stat().st_ino == spilled_file.stat().st_ino
+    doc.captures[0].run = 5                                      # a run that is still spilled
+    again = save_project(tmp_path / "p", doc, store)
+    assert (again / "runs" / "5" / "pbr_1_height.png").stat().st_ino == (
+        held[5].folder / held[5].rel_dir / "pbr_1_height.png").stat().st_ino
+    _assert_runs_close(_one_run_store(5, originals[5]), _one_run_store(5, open_project(again)[1].get(5)))
+    maps = originals[4].pbr[0]
+    store.add_pbr(6, 3, maps)                                    # new maps: back in memory, whole
+    assert isinstance(store.runs()[6], RunResult) and sorted(store.get(6).pbr) == [0, 1, 3]
+
+
+def _one_run_store(run, result):
+    s = ResultStore()
+    s.put(run, result)
+    return s

@@ -78,11 +78,11 @@ def main() -> None:
         for _ in range(3):
             d.frame()
         if c.status == "done":
-            app.assign_material("front", c.id)
+            app.assign("front", c.id)
         for _ in range(2):
             d.frame()
         rows.append({"capture": k, "status": c.status, "rss_mb": round(rss_mb(), 1), "gl_live": gl.live,
-                     "runs_in_memory": len(app.store)})
+                     "runs_in_memory": app.store.in_memory(), "runs": len(app.store)})
         if k in (1, 10, 25, 50, 75, 100) or k == args.captures:
             print(json.dumps(rows[-1]), flush=True)
     at10 = rows[min(9, len(rows) - 1)]
