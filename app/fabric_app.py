@@ -126,6 +126,7 @@ class ProjectOpening:
             self.done.set()
 
 
+MOVING_SCALE = 0.5           # the viewport's resolution while the view moves (a quarter of the shading)
 HOT_RUNS = 8                 # runs kept in memory besides the shown ones (the rest wait in the spill)
 PREVIEW_CROP_PX = 160        # the live preview flattens the dragged region at most this large
 
@@ -879,8 +880,9 @@ class FabricApp:
 
     def render_viewport(self, width: int, height: int, force: bool = False, moving: bool = False):
         """Bring the renderer up to date and draw if anything visible changed; returns the image texture.
-        While the view moves (orbit, pan, turntable) frames are drawn without MSAA; once it stops, one
-        multisampled frame replaces the last fast one."""
+        While the view moves (orbit, pan, turntable, a capture's live preview) frames are drawn without MSAA at
+        MOVING_SCALE of the resolution (renderer.output_extent: the part drawn); once it stops, one
+        multisampled frame at full resolution replaces the last fast one."""
         self._sync_environment()
         looks = self._with_preview(self.looks.looks(self.doc, self.store, self.panel_names))
         for i, look in enumerate(looks):
@@ -893,9 +895,11 @@ class FabricApp:
                             lk.tiling.rotation_deg, lk.tiling.offset_cm,
                             tuple((d.uid, d.center_cm, d.size_cm, d.rotation_deg, d.opacity) for d in lk.prints))
                            for lk in looks))
+        moving = moving or self.previewing          # a box drag re-renders with every preview that arrives
         settled_after_motion = not moving and not self._last_multisampled
         if force or signature != self._last_signature or settled_after_motion:
-            self.renderer.render_offscreen(self.camera(), self.render_settings(), multisample=not moving)
+            self.renderer.render_offscreen(self.camera(), self.render_settings(), multisample=not moving,
+                                           scale=MOVING_SCALE if moving else 1.0)
             self.render_count += 1
             self._last_signature = signature
             self._last_multisampled = not moving

@@ -40,8 +40,9 @@ def draw_viewport_pane(app: FabricApp, ui: UiState, dt: float) -> None:
                            | imgui.ButtonFlags_.mouse_button_middle)
     hovered = imgui.is_item_hovered()
     dl = imgui.get_window_draw_list()
+    ex, ey = app.renderer.output_extent           # a moving view is drawn in part of the texture, smaller
     dl.add_image(imgui.ImTextureRef(texture.glo), origin, imgui.ImVec2(origin.x + w, origin.y + h),
-                 imgui.ImVec2(0, 1), imgui.ImVec2(1, 0))
+                 imgui.ImVec2(0, ey), imgui.ImVec2(ex, 0))
     _accept_drops(app, origin, w, h)
     _handle_mouse(app, ui, origin, w, h, hovered)
     sel = panel_label(app.selection.panel) if app.selection.panel else "none"

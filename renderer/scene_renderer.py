@@ -89,6 +89,7 @@ class GarmentRenderer:
         self._gbuffer_targets: dict[tuple, tuple] = {}
         self.samples = min(samples, ctx.max_samples)
         self._offscreen = None
+        self.output_extent = (1.0, 1.0)    # the part of the output texture the last render_offscreen drew
         self.resize(width, height)
 
     # ---- resources ---------------------------------------------------------------------------------
@@ -427,15 +428,21 @@ class GarmentRenderer:
         return int(g.panel[0, 0]), g.position[0, 0].copy(), g.uv[0, 0].copy()
 
     def render_offscreen(self, camera: Camera, settings: RenderSettings, unlit: bool = False,
-                         multisample: bool = True):
+                         multisample: bool = True, scale: float = 1.0):
         """Render into the output texture. multisample=False draws it directly with no MSAA: what a viewport
-        shows while the camera moves on software GL (MSAA doubles the PBR shading cost there)."""
+        shows while the camera moves on software GL (MSAA doubles the PBR shading cost there). With it, a
+        scale below 1 draws only the lower-left scale x scale part of the texture, at that resolution
+        (output_extent says how much; the viewport stretches it over its area while the view moves)."""
         color_ms, depth_ms, fbo_ms, resolved, fbo_resolved, _, fbo_direct = self._offscreen
+        w, h = self.size
         if multisample and self.samples > 0:
-            self.render(fbo_ms, camera, settings, viewport=(0, 0, *self.size), unlit=unlit)
+            self.render(fbo_ms, camera, settings, viewport=(0, 0, w, h), unlit=unlit)
             self.ctx.copy_framebuffer(fbo_resolved, fbo_ms)
+            self.output_extent = (1.0, 1.0)
         else:
-            self.render(fbo_direct, camera, settings, viewport=(0, 0, *self.size), unlit=unlit)
+            sw, sh = (max(1, round(w * scale)), max(1, round(h * scale))) if scale < 1 else (w, h)
+            self.render(fbo_direct, camera, settings, viewport=(0, 0, sw, sh), unlit=unlit)
+            self.output_extent = (sw / w, sh / h)
         return resolved
 
     def render_image(self, camera: Camera, settings: RenderSettings) -> np.ndarray:
