@@ -13,7 +13,7 @@ from .window import AppWindow  # imports imgui_bundle before glfw
 
 from imgui_bundle import imgui  # noqa: E402
 
-from .fabric_app import GARMENT_EXTENSIONS, PHOTO_EXTENSIONS, FabricApp  # noqa: E402
+from .fabric_app import GARMENT_EXTENSIONS, PHOTO_EXTENSIONS, SETTLE_S, FabricApp  # noqa: E402
 from .gl_images import ImageTextures  # noqa: E402
 from .ui_environment import draw_environment_pane  # noqa: E402
 from .ui_file_dialog import draw_file_dialog, open_dialog  # noqa: E402
@@ -115,6 +115,8 @@ class DesktopApp:
             return 0.0
         if self.app.worker.busy or self.app.opening is not None:
             return 1 / 20
+        if self.app.wants_frames():
+            return SETTLE_S / 2
         return 0.5
 
     def close(self, clean: bool = True) -> None:

@@ -126,6 +126,7 @@ class ProjectOpening:
             self.done.set()
 
 
+SETTLE_S = 0.25              # a still view is drawn in full this long after its last change
 MOVING_SCALE = 0.5           # the viewport's resolution while the view moves (a quarter of the shading)
 HOT_RUNS = 8                 # runs kept in memory besides the shown ones (the rest wait in the spill)
 PREVIEW_CROP_PX = 160        # the live preview flattens the dragged region at most this large
@@ -148,6 +149,7 @@ class FabricApp:
         self.history = History(self.doc.to_dict())
         self.store = ResultStore()
         self._spill = None                               # RunSpill once use_spill_folder is called
+        self._settle_at = 0.0                            # when the fast viewport frame is redrawn in full
         self.worker = Worker()
         self.selection = Selection()
         self.messages: list[Message] = []
@@ -162,6 +164,7 @@ class FabricApp:
         self._env_cache: dict[str, object] = {}
         self._loaded_env = ""
         self.renderer = GarmentRenderer(ctx, *viewport_size, samples=samples, output_dtype="f1")
+        self.renderer.lazy_mipmaps = True       # a new material's mipmaps wait for the full-quality frame
         default = load_texture_set(DEFAULT_MATERIAL, max_size=1024)
         default.name = "Fabric048 (bundled)"
         self.looks = SceneLooks(default)
@@ -896,15 +899,30 @@ class FabricApp:
                             tuple((d.uid, d.center_cm, d.size_cm, d.rotation_deg, d.opacity) for d in lk.prints))
                            for lk in looks))
         moving = moving or self.previewing          # a box drag re-renders with every preview that arrives
-        settled_after_motion = not moving and not self._last_multisampled
-        if force or signature != self._last_signature or settled_after_motion:
-            self.renderer.render_offscreen(self.camera(), self.render_settings(), multisample=not moving,
-                                           scale=MOVING_SCALE if moving else 1.0)
+        now = time.monotonic()
+        changed = force or signature != self._last_signature
+        settle = not moving and not self._last_multisampled and now >= self._settle_at
+        if changed or settle:
+            # A change (a result, a slider) is drawn fast at once and in full once nothing changed for
+            # SETTLE_S: the frame a result arrives in stays short, and a slider drag stays fluid.
+            fast = not force and (moving or changed)
+            self.renderer.render_offscreen(self.camera(), self.render_settings(), multisample=not fast,
+                                           scale=MOVING_SCALE if fast else 1.0)
             self.render_count += 1
             self._last_signature = signature
-            self._last_multisampled = not moving
+            self._last_multisampled = not fast
+            self._settle_at = now if moving else now + SETTLE_S
             self.renderer.forget_unused_textures()
         return self.renderer.output_texture
+
+    @property
+    def viewport_settled(self) -> bool:
+        """The viewport shows its full-quality frame (not the fast one drawn while things change)."""
+        return self._last_multisampled
+
+    def wants_frames(self) -> bool:
+        """A fast viewport frame waits to be redrawn in full: the UI loop must not sleep past SETTLE_S."""
+        return not self._last_multisampled
 
     def pick(self, x: float, y: float, width: int, height: int):
         """(panel index or -1, panel name, uv) under viewport pixel (x, y)."""

@@ -33,6 +33,7 @@ def fit(image: np.ndarray, max_side: int) -> np.ndarray:
 
 
 class ImageTextures:
+    MIPMAPS_PER_FRAME = 4
     KEEP_SECONDS = 5.0       # a texture not shown for this long is released (made again if shown again)
 
     def __init__(self, ctx):
@@ -40,6 +41,7 @@ class ImageTextures:
         self._cache: dict = {}
         self._last_used: dict = {}               # key -> (frame, time) it was last shown
         self._frame = 0
+        self._mipmaps_pending: list = []
 
     def __len__(self) -> int:
         return len(self._cache)
@@ -59,9 +61,9 @@ class ImageTextures:
             pixels = to_rgba8(fit(np.asarray(make_pixels()), max_side))
             h, w = pixels.shape[:2]
             tex = self.ctx.texture((w, h), 4, pixels.tobytes())
-            tex.build_mipmaps()
-            tex.filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
+            tex.filter = (self.ctx.LINEAR, self.ctx.LINEAR)    # mipmapped in end_frame, a few a frame
             tex.repeat_x = tex.repeat_y = repeat
+            self._mipmaps_pending.append(key)
             hit = self._cache[key] = (tex, (w, h))
         return hit[0].glo, hit[1]
 
@@ -72,6 +74,14 @@ class ImageTextures:
         for key in [k for k, (f, t) in self._last_used.items() if f < self._frame and now - t > self.KEEP_SECONDS]:
             self._cache.pop(key)[0].release()
             del self._last_used[key]
+        # Mipmaps are built after the frame that shows a texture first, MIPMAPS_PER_FRAME at a time: the
+        # frame a result arrives in (a dozen new thumbnails) stays short.
+        for key in self._mipmaps_pending[:self.MIPMAPS_PER_FRAME]:
+            hit = self._cache.get(key)
+            if hit is not None:
+                hit[0].build_mipmaps()
+                hit[0].filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
+        del self._mipmaps_pending[:self.MIPMAPS_PER_FRAME]
         self._frame += 1
 
     def release(self) -> None:

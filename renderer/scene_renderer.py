@@ -90,6 +90,10 @@ class GarmentRenderer:
         self.samples = min(samples, ctx.max_samples)
         self._offscreen = None
         self.output_extent = (1.0, 1.0)    # the part of the output texture the last render_offscreen drew
+        # lazy_mipmaps: new material textures get their mipmaps at the next full-quality render_offscreen
+        # (the app's fast frames then stay short), not on upload.
+        self.lazy_mipmaps = False
+        self._mipmaps_pending: list = []
         self.resize(width, height)
 
     # ---- resources ---------------------------------------------------------------------------------
@@ -168,12 +172,24 @@ class GarmentRenderer:
         tex = self.ctx.texture((w, h), 4, np.ascontiguousarray(data).tobytes(),
                                internal_format=SRGB8_ALPHA8 if srgb else None)
         tex.repeat_x = tex.repeat_y = repeat
-        if mipmaps:
-            tex.build_mipmaps()
-            tex.filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
-            tex.anisotropy = min(self.anisotropy, self.ctx.max_anisotropy)
+        if mipmaps and self.lazy_mipmaps:
+            self._mipmaps_pending.append(tex)       # bilinear until the next full-quality frame
+        elif mipmaps:
+            self._build_mipmaps(tex)
         self.texture_uploads += 1
         return tex
+
+    def _build_mipmaps(self, tex) -> None:
+        tex.build_mipmaps()
+        tex.filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
+        tex.anisotropy = min(self.anisotropy, self.ctx.max_anisotropy)
+
+    def build_pending_mipmaps(self) -> None:
+        """The mipmaps lazy_mipmaps put off (of textures not released since)."""
+        for tex in self._mipmaps_pending:
+            if type(tex.mglo).__name__ != "InvalidObject":
+                self._build_mipmaps(tex)
+        self._mipmaps_pending.clear()
 
     def _textures_for(self, material: Material) -> _MaterialTextures:
         cached = self._material_textures.get(material.uid)
@@ -435,6 +451,8 @@ class GarmentRenderer:
         (output_extent says how much; the viewport stretches it over its area while the view moves)."""
         color_ms, depth_ms, fbo_ms, resolved, fbo_resolved, _, fbo_direct = self._offscreen
         w, h = self.size
+        if multisample:
+            self.build_pending_mipmaps()
         if multisample and self.samples > 0:
             self.render(fbo_ms, camera, settings, viewport=(0, 0, w, h), unlit=unlit)
             self.ctx.copy_framebuffer(fbo_resolved, fbo_ms)

@@ -41,6 +41,13 @@ def settle(d, timeout=120):
 
 
 def viewport_pixels(d) -> np.ndarray:
+    """The viewport's full-quality frame (after a change it first shows a fast one for SETTLE_S)."""
+    import time
+    deadline = time.monotonic() + 5.0
+    while not d.app.viewport_settled and time.monotonic() < deadline:
+        time.sleep(0.05)
+        d.frame()
+    assert d.app.viewport_settled, "the viewport was not redrawn in full"
     tex = d.app.renderer.output_texture
     w, h = tex.size
     if tex.dtype == "f1":
