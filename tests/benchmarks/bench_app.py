@@ -104,17 +104,22 @@ def box_drag(d, seconds: float) -> dict:
     return out
 
 
+def sample_desktop(wait_s: float = 180.0):
+    """The desktop app at 1280x800 on the bundled sample, its first capture done."""
+    from app.desktop import DesktopApp
+    d = DesktopApp(1280, 800, state_dir=Path(tempfile.mkdtemp()), sample=True)
+    for _ in range(5):
+        d.frame()
+    d.app.worker.wait_idle(wait_s)
+    return d
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=6.0)
     args = ap.parse_args()
-    from app.desktop import DesktopApp
-
-    d = DesktopApp(1280, 800, state_dir=Path(tempfile.mkdtemp()), sample=True)
+    d = sample_desktop()
     app = d.app
-    for _ in range(5):
-        d.frame()
-    app.worker.wait_idle(120)
     for _ in range(5):
         d.frame()
     vw, vh = d.ui.viewport_rect[2:]

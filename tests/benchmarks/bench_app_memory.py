@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
@@ -57,13 +56,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--captures", type=int, default=100)
     args = ap.parse_args()
-    from app.desktop import DesktopApp
-
-    d = DesktopApp(1280, 800, state_dir=Path(tempfile.mkdtemp()), sample=True)
+    from bench_app import sample_desktop
+    d = sample_desktop()
     app = d.app
-    for _ in range(5):
-        d.frame()
-    app.worker.wait_idle(180)
     gl = GLObjectCount(d.window.ctx)
     for _ in range(3):
         d.frame()
