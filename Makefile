@@ -1,5 +1,5 @@
 # The two commands of the README, plus the benchmarks (long; not part of the tests).
-.PHONY: setup run test test-fast fuzz bench bench-app bench-cycles
+.PHONY: setup run test test-fast fuzz bench bench-app bench-memory bench-cycles
 
 setup:
 	@bash .ci/setup.sh
@@ -33,6 +33,9 @@ bench: setup
 
 bench-app: setup
 	@xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python tests/benchmarks/bench_app.py
+
+bench-memory: setup
+	@xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python tests/benchmarks/bench_app_memory.py --captures 100
 
 bench-cycles: setup
 	@test -x .venv-bpy/bin/python || (python3.11 -m venv .venv-bpy && .venv-bpy/bin/pip install -q "bpy==5.0.1" "numpy<2")
