@@ -34,3 +34,18 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     .venv/bin/python -m pip install -q -e ".[test]"
     echo "$want" > "$stamp"
 fi
+
+# The Khronos glTF-Validator for the export tests (npm package, pinned; into .tools/, not tracked).
+GLTF_VALIDATOR=gltf-validator@2.0.0-dev.3.10
+if command -v npm >/dev/null 2>&1; then
+    if [ "$(cat .tools/.validator 2>/dev/null)" != "$GLTF_VALIDATOR" ]; then
+        echo "setup: installing $GLTF_VALIDATOR"
+        if npm install --silent --no-audit --no-fund --prefix .tools "$GLTF_VALIDATOR" >/dev/null; then
+            echo "$GLTF_VALIDATOR" > .tools/.validator
+        else
+            echo "setup: could not install $GLTF_VALIDATOR (npm registry unreachable?)" >&2
+        fi
+    fi
+else
+    echo "setup: npm not found: the glTF-Validator tests will say the machine cannot run them" >&2
+fi
