@@ -40,7 +40,8 @@ def add_parser(sub) -> None:
                                    "environment, written to out/renders/.")
     p.add_argument("--garment", type=path, help="OBJ/GLB/glTF/PLY garment (default: the bundled T-shirt)")
     p.add_argument("--units", help="garment units: m, dm, cm, mm, in (default: detected)")
-    p.add_argument("--maps", type=path, help="texture-set folder: albedo/basecolor, normal, roughness, metallic (default: Fabric048)")
+    p.add_argument("--maps", type=path, help="texture-set folder: albedo/basecolor, normal, roughness, metallic (default: "
+                                            "a .glb garment's own materials, else Fabric048)")
     p.add_argument("--env", action="append",
                    help="environment .hdr/.exr or bundled name; repeat for several; 'all' for every bundled one "
                         "(default: all)")
@@ -77,7 +78,13 @@ def run(args) -> int:
     for e in env_args:
         env_paths += bundled_environments() if e == "all" else [resolve_environment(e)]
     garment = load_garment(args.garment or DEFAULT_GARMENT, units=args.units)
-    material = load_texture_set(args.maps or DEFAULT_MATERIAL)
+    own_looks = None
+    if args.garment and not args.maps and Path(args.garment).suffix.lower() == ".glb":
+        from renderer.glb_materials import read_glb_looks
+        own_looks, notes = read_glb_looks(args.garment, garment)
+        for note in notes:
+            print(f"note: {note}")
+    material = load_texture_set(args.maps or DEFAULT_MATERIAL) if own_looks is None else own_looks[0].material
     if args.normal_dx:
         material.normal_convention = "directx"
     tile = args.tile_cm or (_recorded_tile_cm(args.maps) if args.maps else None) or DEFAULT_TILE_CM
@@ -92,13 +99,19 @@ def run(args) -> int:
     ctx = create_headless_context()
     renderer = GarmentRenderer(ctx, *args.size)
     renderer.set_garment(garment)
-    renderer.set_look_all(look)
+    if own_looks is None:
+        renderer.set_look_all(look)
+    else:
+        for i, panel_look in enumerate(own_looks):
+            renderer.set_look(i, panel_look)
     linear = out.suffix.lower() == ".exr"
     settings = RenderSettings(exposure=args.exposure, tone_mapper="none" if linear else args.tonemap,
                               encode_srgb=not linear, env_rotation_deg=args.env_rotation,
                               background=args.background)
+    wearing = (f"its own materials ({len({lk.material.name for lk in own_looks})})" if own_looks is not None
+               else f"{material.name}, tiles {tile[0]:g}x{tile[1]:g} cm")
     print(f"rendering {garment.name} ({len(garment.faces):,} triangles, {len(garment.panels)} panels) in "
-          f"{material.name}, tiles {tile[0]:g}x{tile[1]:g} cm, on {describe(ctx)}")
+          f"{wearing}, on {describe(ctx)}")
     written = []
     t0 = time.perf_counter()
     for env_path in env_paths:

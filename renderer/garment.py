@@ -237,6 +237,11 @@ def _mesh_parts(loaded) -> list:
                 g = geom.copy()
                 g.apply_transform(transform)
                 parts.append((str(geom_name), g))
+        # glTF primitives are named after their mesh (tee, tee_1, ...); their materials, when each has its
+        # own name, name the panels better (a GLB this project exported names each panel's material so)
+        materials = [str(getattr(getattr(g.visual, "material", None), "name", "") or "") for _, g in parts]
+        if len(parts) > 1 and all(materials) and len(set(materials)) == len(materials):
+            parts = [(m, g) for m, (_, g) in zip(materials, parts)]
         return parts
     return []
 

@@ -59,3 +59,68 @@ def test_version_prints_the_package_version():
     assert result.returncode == 0
     version = re.search(r'^version\s*=\s*"([^"]+)"', (ROOT / "pyproject.toml").read_text(), re.M).group(1)
     assert result.stdout.strip() == f"fabricdiffusion {version}"
+
+
+@pytest.mark.parametrize("mode", ["transform", "baked"])
+def test_render_of_an_exported_glb_wears_its_own_materials(tmp_path, capsys, mode):
+    """A GLB exported from the viewer, rendered with no --maps, looks as it did when exported (transform: its
+    metric tiles and turned normals come back from the material extras; baked: the atlas at the mesh's UVs,
+    at the atlas's lower resolution), with its panels named after its materials. The same fabric at 8 cm
+    instead of 5 is several times further from the exported look."""
+    import cv2
+    from app.export import export_glb
+    from renderer.assets import DEFAULT_GARMENT, DEFAULT_MATERIAL, resolve_environment
+    from renderer.camera import orbit_camera
+    from renderer.context import create_headless_context
+    from renderer.environment import load_environment
+    from renderer.garment import load_garment
+    from renderer.material import PanelLook, TilingTransform
+    from renderer.render_settings import RenderSettings
+    from renderer.scene_renderer import GarmentRenderer
+    from renderer.texture_set import load_texture_set
+    garment = load_garment(DEFAULT_GARMENT)
+    fabric = load_texture_set(DEFAULT_MATERIAL, max_size=256)
+    quadrants = np.zeros((64, 64, 3), np.float32)               # a colour per quarter tile: where texels land shows
+    quadrants[:32, :32], quadrants[:32, 32:], quadrants[32:, :32], quadrants[32:, 32:] = (
+        (0.8, 0.2, 0.2), (0.2, 0.7, 0.3), (0.2, 0.3, 0.8), (0.9, 0.8, 0.3))
+    fabric.albedo = quadrants
+    fabric.sheen_color = (0.3, 0.28, 0.25)
+
+    def looks(tile_cm):
+        return [PanelLook(fabric, TilingTransform(tile_cm, tile_cm, rotation_deg=90.0 * (i % 2), offset_cm=(1.0, 2.0)))
+                for i in range(len(garment.panels))]
+    glb = tmp_path / "tee.glb"
+    export_glb(glb, garment, looks(5.0), mode=mode, bake_size=1024)
+    assert [p.name for p in load_garment(glb).panels] == [p.name for p in garment.panels]
+
+    r = GarmentRenderer(create_headless_context(), 192, 192)
+    r.set_garment(garment)
+    r.set_environment(load_environment(resolve_environment("studio_small_03")))
+
+    def viewer(panel_looks, shown=garment, view="lit"):
+        r.set_garment(shown)
+        for i, look in enumerate(panel_looks):
+            r.set_look(i, look)
+        return np.clip(r.render_image(orbit_camera(*shown.bounds), RenderSettings(debug_view=view)), 0, 1)
+    expected = viewer(looks(5.0))
+    # where each panel samples which texel: the base colour seen alone, through the reader
+    from renderer.glb_materials import read_glb_looks
+    loaded = load_garment(glb)
+    own, notes = read_glb_looks(glb, loaded)
+    assert notes == []
+    albedo = viewer(own, loaded, "albedo")
+    albedo_expected, albedo_other = viewer(looks(5.0), view="albedo"), viewer(looks(8.0), view="albedo")
+    r.release()
+    assert main(["render", "--size", "192x192", "--env", "studio_small_03", "--garment", str(glb),
+                 "--out", str(tmp_path / "glb.png")]) == 0
+    assert "its own materials" in capsys.readouterr().out
+    body = (slice(60, 150), slice(60, 132))                     # the tee's front: cloth only
+
+    def far(a, b):                                               # at the bake's detail: blur out what it cannot hold
+        return float(np.abs(cv2.GaussianBlur(a, (0, 0), 1.0) - cv2.GaussianBlur(b, (0, 0), 1.0))[body].mean())
+    # exact with tiles; a bake resamples the texels into its atlas (0.017 here against 0.17 for the wrong size)
+    assert far(albedo, albedo_expected) < (0.002 if mode == "transform" else 0.03)
+    assert far(albedo_other, albedo_expected) > 5 * far(albedo, albedo_expected)
+    # lit through the CLI: as exported with tiles; a bake's resampled colour edges and normals give 0.03 here
+    got = read_image(tmp_path / "glb.png")
+    assert far(got, expected) < (0.004 if mode == "transform" else 0.05), far(got, expected)
