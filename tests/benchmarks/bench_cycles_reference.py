@@ -7,7 +7,9 @@ Run with the PROJECT venv (Cycles is driven as a subprocess in .venv-bpy):
         [--noise-floor] [--prefilter-samples N]
 
 Scenes: {plane, sphere} x {Fabric030 (ambientCG: Color / NormalGL / Roughness), Leather_008 (3dtextures.me:
-Base Color / Normal / Roughness), smooth gold (constant maps)} x {studio_small_03, venice_sunset}.
+Base Color / Normal / Roughness), smooth gold (constant maps), Fabric030 with KHR_materials_sheen (Charlie
+here; Blender's Principled sheen, weight 1 and the colour as tint, as its glTF importer maps it)} x
+{studio_small_03, venice_sunset}.
 The geometry is the renderer's own make_plane / make_uv_sphere, written to OBJ (positions, UVs, normals,
 full float precision) for Cycles, so both render the same triangles.  Tiling: the renderer's metric
 TilingTransform is converted to Cycles' uv_scale through the panel's cm_per_uv; the panel's grain angle is
@@ -84,10 +86,13 @@ GEOMETRIES = {
 MATERIALS = {
     "fabric030": {"folder": DATA / "materials" / "Fabric030"},
     "leather008": {"folder": DATA / "materials" / "3dtextures_me" / "Leather_008"},
+    # Fabric030 with KHR_materials_sheen (the velvet-like rim): Charlie here, Blender's microfiber sheen there.
+    "sheen030": {"folder": DATA / "materials" / "Fabric030", "sheen": ((0.55, 0.45, 0.5), 0.45)},
     # Constant maps; albedo is sRGB-encoded 8-bit (as the renderer uploads it), roughness 51/255 = 0.2.
     "gold": {"albedo_u8": (255, 196, 86), "roughness_u8": 51, "metallic_u8": 255},
 }
 DEFAULT_SCENES = [f"{g}_{m}_{e}" for g in GEOMETRIES for m in MATERIALS for e in ENVS]
+SHEEN_SCENES = [s for s in DEFAULT_SCENES if "sheen" in s]
 
 
 def parse_scene(name: str):
@@ -165,6 +170,8 @@ def cycles_material(key: str, work: Path) -> dict:
             m["metallic"] = str(files["metallic"])
         else:
             m["metallic_value"] = 0.0
+        if "sheen" in spec:
+            m["sheen_color"], m["sheen_roughness"] = list(spec["sheen"][0]), float(spec["sheen"][1])
         return m
     from PIL import Image
     work.mkdir(parents=True, exist_ok=True)
@@ -185,6 +192,8 @@ def renderer_material(key: str, cache: dict):
     spec = MATERIALS[key]
     if "folder" in spec:
         mat = load_texture_set(spec["folder"])
+        if "sheen" in spec:
+            mat.sheen_color, mat.sheen_roughness = tuple(spec["sheen"][0]), float(spec["sheen"][1])
     else:
         mat = Material(key, np.full((1, 1, 3), spec["albedo_u8"], np.uint8),
                        roughness=np.full((1, 1), spec["roughness_u8"], np.uint8),

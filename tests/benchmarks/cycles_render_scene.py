@@ -238,6 +238,11 @@ def make_material(mat_cfg: dict, base: Path, uv_map: str, distribution: str = "G
                       ("Anisotropic", 0.0), ("Thin Film Thickness", 0.0)]:
         p.inputs[name].default_value = val
     p.inputs["Specular Tint"].default_value = (1.0, 1.0, 1.0, 1.0)
+    if "sheen_color" in mat_cfg:
+        # KHR_materials_sheen as Blender's glTF importer maps it: weight 1, the colour as the tint
+        p.inputs["Sheen Weight"].default_value = 1.0
+        p.inputs["Sheen Tint"].default_value = tuple(float(c) for c in mat_cfg["sheen_color"]) + (1.0,)
+        p.inputs["Sheen Roughness"].default_value = float(mat_cfg["sheen_roughness"])
 
     uv = nt.nodes.new("ShaderNodeUVMap")
     uv.uv_map = uv_map
