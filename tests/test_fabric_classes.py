@@ -1,7 +1,8 @@
 """Fabric classes the analytic backend must handle, each on a synthetic case: stripes (any angle, bent by
 folds) become a tile of their own stripes that repeats exactly; fine ribs whose phase drifts are registered;
 plaids, checks and prints are not taken for stripes; an irregular print keeps its content instead of being
-quilted; white inside a print on a white shirt stays opaque."""
+quilted; white inside a print on a white shirt stays opaque; a stochastic pile loses its fold shading and keeps
+its grain, while prints keep the pattern-safe delighting."""
 
 import math
 
@@ -146,3 +147,55 @@ def test_white_inside_a_print_on_a_white_shirt_stays_opaque():
     centre, corner = (h // 2, w // 2 + 15), (3, 3)                    # the face's white, the shirt
     assert filled[centre] > 0.99 and open_[centre] < 0.01
     assert filled[corner] < 0.01 and open_[corner] < 0.01
+
+
+def _velvet(size=256, seed=0, shading=0.5):
+    """A wine-red pile (fine grain and a little crush, one dye) under fold shading of a period about half the
+    crop, and the same pile unshaded."""
+    import cv2
+    rng = np.random.default_rng(seed)
+    fine = cv2.GaussianBlur(rng.normal(0, 1, (size, size)).astype(np.float32), (0, 0), 1.2)
+    crush = cv2.GaussianBlur(rng.normal(0, 1, (size, size)).astype(np.float32), (0, 0), 6)
+    pile = np.float32([0.45, 0.08, 0.12]) * np.exp(0.22 * fine / fine.std() + 0.10 * crush / crush.std())[..., None]
+    ys, xs = np.mgrid[0:size, 0:size].astype(np.float32)
+    fold = np.sin(2 * np.pi * (xs * 0.8 + ys * 0.3) / 150 + 0.7) * np.cos(2 * np.pi * ys / 210)
+    shade = np.exp(shading * fold + 0.25 * (xs / size - 0.5))[..., None]
+    photo = linear_to_srgb(np.clip(pile * shade, 0, 1)).astype(np.float32)
+    return photo, linear_to_srgb(np.clip(pile, 0, 1)).astype(np.float32)
+
+
+def _slow_shading(img):
+    """The std of the log-luminance at scales above a sixteenth of the image (what 2x2 tiling shows as blotches)."""
+    import cv2
+    from inference.lattice import resize_periodic
+    img = resize_periodic(img, (256, 256))
+    log_l = np.log(np.maximum(srgb_to_linear(img).mean(axis=2), 1e-4))
+    return float(cv2.GaussianBlur(log_l, (0, 0), 16.0).std())
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_velvet_folds_are_taken_out_and_its_grain_kept(seed):
+    """A stochastic pile under folds: the shading (a fifth in log luminance here) leaves the tile, the fine
+    grain stays, and the tile repeats without a seam, where the pattern-safe delighting kept most of the folds."""
+    photo, pile = _velvet(seed=seed)
+    candidates, details = AnalyticBackend().flatten(photo, samples=2)
+    tile = candidates[0]
+    assert details["stochastic"] and details["method"] == "periodic"
+    assert _slow_shading(tile) < 0.35 * _slow_shading(photo), (_slow_shading(tile), _slow_shading(photo))
+    assert metrics.detail_ratio(tile, pile) > -0.3
+    assert wrap_seam_ratio(tile) <= 1.10
+
+
+def test_prints_keep_the_pattern_safe_delighting():
+    """Zebra-like black and white bands and a leopard-like print are not taken for a stochastic fabric, so
+    the finer delighting cannot flatten their large shapes."""
+    import cv2
+    from inference.backends.analytic import is_stochastic
+    from inference.synth.textiles import generate_textile
+    rng = np.random.default_rng(0)
+    ys, xs = np.mgrid[0:256, 0:256].astype(np.float32)
+    warp = cv2.GaussianBlur(rng.normal(0, 1, (256, 256)).astype(np.float32), (0, 0), 20) * 60
+    zebra = np.repeat((0.08 + 0.82 * (np.sin((xs + warp) / 9.0) > 0.1))[..., None], 3, axis=2).astype(np.float32)
+    animal = np.asarray(generate_textile("animal", 7, 256).albedo, np.float32)[:, :, :3]
+    assert not is_stochastic(zebra) and not is_stochastic(animal)
+    assert is_stochastic(_velvet()[0])

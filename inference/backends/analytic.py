@@ -3,7 +3,8 @@
 Texture: delight -> stripes (one orientation: inference.stripes registers the repeats onto one period and
 rebuilds a tile that repeats exactly) -> else find the repeat lattice -> when there is one, resample a whole number of cells into an
 axis-aligned tile (rotation/shear rectified) and cut its wrap-around seam where the next period agrees best
-(so drift between repeats does not show); when there is none, the delit crop's periodic component (the whole crop, its
+(so drift between repeats does not show); when there is none, a stochastic fabric (is_stochastic: one dye, an
+even grain, no mid-scale structure) is delit again at a finer scale, since its slow variation is shading; then the delit crop's periodic component (the whole crop, its
 wrap-around seam closed by a smooth correction) as the first candidate and seam-cut quilting for the others.
 Candidates differ by seed: the lattice cut's phase (where in the crop the tile is read), or the quilting's
 window, overlap and period choice; with three or more, a lattice's last candidate is the whole crop made
@@ -52,6 +53,35 @@ def output_size(h: int, w: int, min_px: int = 128, max_px: int = 1024) -> tuple[
     if max(h, w) * s > max_px:
         s = max_px / max(h, w)
     return max(1, int(round(h * s))), max(1, int(round(w * s)))
+
+
+STOCHASTIC_SIGMA = 0.05            # the finer delighting of a stochastic fabric, in crop sizes
+STOCHASTIC_MAX_CHROMA = 0.03       # slow chroma variation (log units) a stochastic fabric may show
+STOCHASTIC_MAX_UNEVENNESS = 0.12   # how unevenly its fine texture may spread over the crop
+STOCHASTIC_MAX_MIDBAND = 0.2       # log-luminance std between the fine grain and the shading's scale
+
+
+def is_stochastic(img: np.ndarray) -> bool:
+    """A stochastic fabric (pile, velvet, heather, a plain weave): one dye, so its slow variation is in
+    luminance alone; a fine texture of even strength across the crop; and little structure between the
+    grain's scale (2 px) and the shading's (0.05 of the crop). Multiplicative shading changes none of these:
+    it leaves chroma alone, it does not move the log-luminance's fine band, and it is smooth. An irregular
+    print fails at least one (a leopard's spots change chroma, a zebra's sharp black and white fill the
+    middle band), so it keeps the pattern-safe delighting."""
+    h, w = img.shape[:2]
+    if min(h, w) < 48:
+        return False
+    lin = srgb_to_linear(np.asarray(img, np.float32)[..., :3])
+    log_l = np.log(np.maximum(lin.mean(axis=2), 1e-4))
+    fine = log_l - cv2.GaussianBlur(log_l, (0, 0), 2.0)
+    blocks = [fine[i * h // 4:(i + 1) * h // 4, j * w // 4:(j + 1) * w // 4].std() for i in range(4) for j in range(4)]
+    unevenness = float(np.std(blocks) / max(float(np.mean(blocks)), 1e-6))
+    chroma = np.log(np.maximum(lin, 1e-4)) - log_l[..., None]
+    slow = 0.05 * min(h, w)
+    slow_chroma = float(cv2.GaussianBlur(chroma, (0, 0), slow).reshape(-1, 3).std(axis=0).max())
+    middle = float((cv2.GaussianBlur(log_l, (0, 0), 2.0) - cv2.GaussianBlur(log_l, (0, 0), slow)).std())
+    return (unevenness < STOCHASTIC_MAX_UNEVENNESS and slow_chroma < STOCHASTIC_MAX_CHROMA
+            and middle < STOCHASTIC_MAX_MIDBAND)
 
 
 class AnalyticBackend:
@@ -113,6 +143,11 @@ class AnalyticBackend:
             analytic_delit = delight(img) if analytic_delit is None else analytic_delit
             lattice = find_lattice(analytic_delit, min_confidence=self.lattice_confidence)
         cancel.raise_if_cancelled()
+        stochastic = lattice is None and self.delighter is None and is_stochastic(delit)
+        if stochastic:
+            # No repeat and no print-like structure: what varies slowly is shading (folds, crush), which
+            # the pattern-safe delighting (sigma 0.15 of the crop) leaves mostly in place.
+            delit = delight(delit, sigma=STOCHASTIC_SIGMA * min(delit.shape[:2]))
         candidates, scores, extras = [], [], []
         cache: dict = {}
         for i in range(samples):
@@ -144,6 +179,7 @@ class AnalyticBackend:
             "confidence": float(max(scores)),
             "scores": scores,
             "method": "lattice" if lattice is not None else extras[0].get("method", "quilting"),
+            "stochastic": bool(stochastic),
             "lattice": lattice.as_list() if lattice is not None else None,
             "lattice_confidence": float(lattice.confidence) if lattice is not None else 0.0,
             "candidates": extras,
