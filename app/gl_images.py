@@ -34,6 +34,7 @@ def fit(image: np.ndarray, max_side: int) -> np.ndarray:
 
 class ImageTextures:
     MIPMAPS_PER_FRAME = 4
+    UPLOADS_PER_FRAME = 4
     KEEP_SECONDS = 5.0       # a texture not shown for this long is released (made again if shown again)
 
     def __init__(self, ctx):
@@ -42,6 +43,8 @@ class ImageTextures:
         self._last_used: dict = {}               # key -> (frame, time) it was last shown
         self._frame = 0
         self._mipmaps_pending: list = []
+        self._uploads = 0                        # textures made this frame
+        self._placeholder = None                 # shown for a texture whose upload waits for the next frame
 
     def __len__(self) -> int:
         return len(self._cache)
@@ -54,10 +57,17 @@ class ImageTextures:
         return False
 
     def get(self, key, make_pixels, max_side: int = MAX_SIDE, repeat: bool = False) -> tuple[int, tuple[int, int]]:
-        """(GL texture name, (width, height)) for key; make_pixels() is called only on a miss."""
-        self._last_used[key] = (self._frame, time.monotonic())
+        """(GL texture name, (width, height)) for key; make_pixels() is called only on a miss. At most
+        UPLOADS_PER_FRAME textures are made a frame (a result brings a dozen): the others show a grey
+        placeholder, (1, 1), until a later frame makes them."""
         hit = self._cache.get(key)
+        if hit is None and self._uploads >= self.UPLOADS_PER_FRAME:
+            if self._placeholder is None:
+                self._placeholder = self.ctx.texture((1, 1), 4, bytes((64, 64, 64, 255)))
+            return self._placeholder.glo, (1, 1)
+        self._last_used[key] = (self._frame, time.monotonic())
         if hit is None:
+            self._uploads += 1
             pixels = to_rgba8(fit(np.asarray(make_pixels()), max_side))
             h, w = pixels.shape[:2]
             tex = self.ctx.texture((w, h), 4, pixels.tobytes())
@@ -82,10 +92,14 @@ class ImageTextures:
                 hit[0].build_mipmaps()
                 hit[0].filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
         del self._mipmaps_pending[:self.MIPMAPS_PER_FRAME]
+        self._uploads = 0
         self._frame += 1
 
     def release(self) -> None:
         for tex, _ in self._cache.values():
             tex.release()
+        if self._placeholder is not None:
+            self._placeholder.release()
+            self._placeholder = None
         self._cache.clear()
         self._last_used.clear()
