@@ -13,6 +13,7 @@ from .window import AppWindow  # imports imgui_bundle before glfw
 
 from imgui_bundle import imgui  # noqa: E402
 
+from .export.texture_set import PRESETS  # noqa: E402
 from .fabric_app import GARMENT_EXTENSIONS, PHOTO_EXTENSIONS, SETTLE_S, FabricApp  # noqa: E402
 from .gl_images import ImageTextures  # noqa: E402
 from .ui_environment import draw_environment_pane  # noqa: E402
@@ -198,8 +199,7 @@ class DesktopApp:
                 if imgui.menu_item_simple("Garment as GLB..."):
                     open_dialog(d, "glb", "Export GLB", (".glb",), name="garment.glb")
                 imgui.separator()
-                _, self.ui.export_preset = self._choice("Texture names", self.ui.export_preset,
-                                                        ("blender", "unreal", "unity", "unity_hdrp"))
+                _, self.ui.export_preset = self._choice("Texture names", self.ui.export_preset, PRESETS)
                 _, self.ui.export_bits = self._choice("PNG bits", self.ui.export_bits, (8, 16))
                 _, self.ui.export_size = self._choice("Map size", self.ui.export_size, (512, 1024, 2048, 4096))
                 _, self.ui.export_format = self._choice("Format", self.ui.export_format, ("png", "exr"))

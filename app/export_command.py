@@ -21,7 +21,8 @@ def add_parser(sub) -> None:
     p.add_argument("--texture-set", type=path, help="write every finished fabric as a texture set, and every print "
                                                     "as a decal (RGBA and its size in cm), in this folder")
     p.add_argument("--capture", help="only this fabric (its name in the app, e.g. 'Fabric 1')")
-    p.add_argument("--preset", choices=("blender", "unreal", "unity", "unity_hdrp"), default="blender")
+    # app.export.texture_set.PRESETS (named here: importing the export package would slow every command)
+    p.add_argument("--preset", choices=("blender", "unreal", "unity", "unity_hdrp", "gltf"), default="blender")
     p.add_argument("--size", type=int, choices=(0, 512, 1024, 2048, 4096), default=1024,
                    help="texture-set map size in px (0: the maps' own size)")
     p.add_argument("--format", choices=("png", "exr"), default="png")

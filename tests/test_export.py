@@ -416,6 +416,7 @@ def set_material(**kw):
     ("unreal", ["T_F_BC.png", "T_F_N.png", "T_F_ORM.png"]),
     ("unity", ["F_Albedo.png", "F_Normal.png", "F_MetallicSmoothness.png"]),
     ("unity_hdrp", ["F_BaseMap.png", "F_Normal.png", "F_MaskMap.png"]),
+    ("gltf", ["F_baseColor.png", "F_normal.png", "F_occlusionRoughnessMetallic.png"]),
 ])
 def test_texture_set_file_names(tmp_path, preset, names):
     report = export_texture_set(tmp_path / "set", "F", set_material(), preset=preset)
@@ -667,7 +668,7 @@ def test_ambient_occlusion_from_the_height_map(tmp_path):
     assert (read_image(tmp_path / "n" / "T_F_ORM.png")[..., 0] == 1).all()
 
 
-@pytest.mark.parametrize("preset", ["blender", "unreal", "unity", "unity_hdrp"])
+@pytest.mark.parametrize("preset", ["blender", "unreal", "unity", "unity_hdrp", "gltf"])
 @pytest.mark.parametrize("fmt", ["png", "exr"])
 def test_every_exported_set_reads_back(tmp_path, preset, fmt):
     """The project reads its own sets whatever the preset and format: packed channels unpacked, EXR colour
@@ -695,7 +696,7 @@ def test_data_maps_carry_no_colour_tags(tmp_path):
     cHRM chunk, so no importer decodes them as colour."""
     m = set_material()
     m.height = np.full(m.albedo.shape[:2], 0.5, np.float32)
-    for preset in ("blender", "unreal", "unity", "unity_hdrp"):
+    for preset in ("blender", "unreal", "unity", "unity_hdrp", "gltf"):
         export_texture_set(tmp_path / preset, "F", m, preset=preset)
         info = json.loads((tmp_path / preset / "F_material.json").read_text())
         for role, name in info["maps"].items():
@@ -741,3 +742,14 @@ def test_sheen_prior_follows_the_roughness_and_the_fabrics_hue():
     assert 0 < max(mid) < max(colour)
     with pytest.raises(ValueError, match="sheen_color"):
         Material("bad", red, sheen_color=(2.0, 0.0, 0.0))
+
+
+def test_the_export_command_offers_every_preset():
+    import argparse
+    from app import export_command
+    from app.export.texture_set import PRESETS
+    sub = argparse.ArgumentParser().add_subparsers()
+    export_command.add_parser(sub)
+    parser = sub.choices["export"]
+    preset = next(a for a in parser._actions if "--preset" in a.option_strings)
+    assert tuple(preset.choices) == PRESETS

@@ -20,7 +20,7 @@ from .occlusion import occlusion_from_height
 from .report import ExportError, ExportReport
 from .sampling import decode_normal, encode_normal, normalize
 
-PRESETS = ("blender", "unreal", "unity", "unity_hdrp")
+PRESETS = ("blender", "unreal", "unity", "unity_hdrp", "gltf")
 SIZES = (512, 1024, 2048, 4096)           # power-of-two map sizes a texture set can be written at
 _TEMPORARY = re.compile(r"\.(.+)\.(tmp|old)-\d+-[0-9a-f]+")     # common.atomic_files' leftovers
 MAX_FOLDER_FILES = 1000
@@ -34,9 +34,13 @@ _PRESET_FILES = {
     "unity": ("opengl", {"base_color": "{name}_Albedo", "normal": "{name}_Normal",
                          "metallic_smoothness": "{name}_MetallicSmoothness"}),
     "unity_hdrp": ("opengl", {"base_color": "{name}_BaseMap", "normal": "{name}_Normal", "mask": "{name}_MaskMap"}),
+    # glTF 2.0's own maps: occlusion, roughness and metallic packed in R, G, B, as occlusionTexture and
+    # metallicRoughnessTexture may share one image.
+    "gltf": ("opengl", {"base_color": "{name}_baseColor", "normal": "{name}_normal",
+                        "orm": "{name}_occlusionRoughnessMetallic"}),
 }
 _HEIGHT_NAMES = {"blender": "{name}_Height", "unreal": "T_{name}_H", "unity": "{name}_Height",
-                 "unity_hdrp": "{name}_Height"}
+                 "unity_hdrp": "{name}_Height", "gltf": "{name}_height"}
 # A separate occlusion map where the preset has no packed channel for it (Unreal's ORM and HDRP's mask map do).
 _OCCLUSION_NAMES = {"blender": "{name}_AO", "unity": "{name}_Occlusion"}
 _CHANNELS = {"height": "grey height, 0.5 = the mean surface; import without sRGB",
@@ -194,7 +198,7 @@ def _texture_set_maps(material: Material, preset: str, convention: str, linear_c
     maps = {"base_color": color, "normal": np.clip(encode_normal(n), 0, 1).astype(np.float32)}
     if preset == "blender":
         maps.update(roughness=rough, metallic=metal)
-    elif preset == "unreal":
+    elif preset in ("unreal", "gltf"):
         maps["orm"] = np.stack([_occlusion(material, rough.shape), rough, metal], axis=-1)
     elif preset == "unity_hdrp":
         maps["mask"] = np.stack([metal, _occlusion(material, rough.shape), np.ones_like(rough), 1.0 - rough], axis=-1)
