@@ -155,6 +155,18 @@ class Document:
         self.photo, self.photo_id = ref.path, ref.id
         self.strokes = MaskStrokes(copy.deepcopy(ref.strokes))
 
+    def claim_unassigned(self, photo_id: str) -> None:
+        """A document from before projects told their photos apart names its one photo without an id, and its
+        captures with none: they belong to that photo, whose content hash is photo_id."""
+        ref = self.photo_ref(self.photo_id)
+        if not self.photo_id:
+            self.photo_id = photo_id
+        if ref is not None and not ref.id:
+            ref.id = photo_id
+        for c in self.captures:
+            if not c.photo_id:
+                c.photo_id = self.photo_id
+
     def remove_photo(self, photo_id: str) -> None:
         """Drop a photo and the captures drawn on it; the open photo becomes the next one (or none)."""
         for c in self.captures_on(photo_id):

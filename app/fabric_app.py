@@ -1028,10 +1028,23 @@ class FabricApp:
                 self._show_garment(read.garment)
             else:
                 self.say(f"Could not open the garment: {read.garment_error}", "error")
+        self._claim_unassigned_captures()
         self.selection = Selection()
         self.history.reset(self.doc)
         if not saved:
             self.history.mark_unsaved()
+
+    def _claim_unassigned_captures(self) -> None:
+        """Captures saved before photos were told apart are tied to the document's photo (else they would
+        show over, and re-run on, every photo opened later)."""
+        from .project_files import file_identity
+        if not self.doc.photo or (self.doc.photo_id and all(c.photo_id for c in self.doc.captures)):
+            return
+        try:
+            photo_id = self.doc.photo_id or file_identity(self.resolve_path(self.doc.photo))
+        except OSError:
+            return
+        self.doc.claim_unassigned(photo_id)
 
     def export_glb(self, path: str | Path, mode: str = "auto", bake_size: int = 2048):
         from .export import ExportError, export_glb

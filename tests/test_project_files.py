@@ -642,3 +642,15 @@ def _one_run_store(run, result):
     s = ResultStore()
     s.put(run, result)
     return s
+
+
+def test_a_document_from_before_photo_ids_ties_its_captures_to_its_photo():
+    """An old file: its photo has no id and neither do its captures. Claimed with the photo's hash, the
+    captures belong to that photo and no longer show over another one."""
+    doc = Document.from_dict({"photo": "photo.png", "captures": [
+        {"id": "c1", "name": "Fabric 1", "corners": [[0, 0], [4, 0], [4, 4], [0, 4]]}]})
+    assert doc.photos[0].id == "" and doc.on_current_photo(doc.captures[0])
+    doc.claim_unassigned("abc123")
+    assert doc.photo_id == doc.photos[0].id == doc.captures[0].photo_id == "abc123"
+    doc.show_photo(PhotoRef("def456", "/elsewhere/other.png"))
+    assert not doc.on_current_photo(doc.captures[0])
