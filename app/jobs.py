@@ -58,6 +58,7 @@ class Worker:
         # their defaults). The app sets 1 while the user drags, so the UI thread keeps a core to itself.
         self.thread_limit: Optional[int] = None
         self._default_threads: Optional[tuple[int, Optional[int]]] = None
+        self._blas_limits = None               # threadpoolctl limits in force for the current job, if any
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
@@ -134,9 +135,16 @@ class Worker:
                 self._progress = None
 
     def _use_threads(self, limit: Optional[int]) -> None:
-        """OpenCV's and (once imported) torch's thread counts for the next job, set on this thread between
-        jobs: both are process-wide and only the worker runs them."""
+        """OpenCV's, the BLAS's (numpy's matrix products: the PBR estimator's numpy pass) and, once imported,
+        torch's thread counts for the next job, set on this thread between jobs: all are process-wide and
+        only the worker runs them."""
         import cv2
+        from threadpoolctl import threadpool_limits
+        if self._blas_limits is not None:
+            self._blas_limits.restore_original_limits()
+            self._blas_limits = None
+        if limit:
+            self._blas_limits = threadpool_limits(limits=limit, user_api="blas")
         torch = sys.modules.get("torch")
         if self._default_threads is None:
             self._default_threads = (cv2.getNumThreads(), torch.get_num_threads() if torch else None)

@@ -86,9 +86,12 @@ def warm_up(options: ExtractOptions) -> threading.Thread:
         try:
             get_backend(options)
             if options.pbr and options.kind == "texture" and options.pbr_estimator in ("auto", "compact"):
-                from .backends.compact import _device, is_installed, load_compact
+                from .backends.compact import _device, pbr_runs_in_torch, is_installed, load_compact, load_pbr_numpy
                 if is_installed("pbr", None):
-                    load_compact("pbr", None, _device(options.device))
+                    if pbr_runs_in_torch(options.device):
+                        load_compact("pbr", None, _device(options.device))
+                    else:
+                        load_pbr_numpy(None)
         except Exception:            # extract itself reports whatever fails here, in its own words
             pass
     thread = threading.Thread(target=load, name="warm-up", daemon=True)

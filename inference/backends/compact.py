@@ -5,6 +5,7 @@ pbr_estimator); a run folder from `fabricdiffusion train` (model.safetensors + m
 
 from __future__ import annotations
 
+import sys
 import threading
 from pathlib import Path
 
@@ -83,22 +84,51 @@ class CompactBackend:
                      "base": config.residual, "analytic_method": method}
 
 
+def load_pbr_numpy(folder=None):
+    """(numpy PBR estimator, card) with the checksum verified; cached per folder."""
+    from ..compact.pbr_numpy import load_pbr_numpy as load
+    from ..compact.weights import WeightsError
+    folder = Path(folder) if folder else MODELS_DIR
+    key = (str(folder), "pbr", "numpy")
+    with _lock:
+        if key not in _cache:
+            try:
+                _cache[key] = load(folder)
+            except WeightsError as exc:
+                raise ExtractionError(str(exc)) from exc
+        return _cache[key]
+
+
+def pbr_runs_in_torch(device: str) -> bool:
+    """Whether the PBR estimator runs through torch: where torch is loaded already (the compact backend,
+    training) or a GPU is asked for. Elsewhere the numpy pass (compact/pbr_numpy.py) gives the same maps
+    without the import, which costs more than the pass itself."""
+    return "torch" in sys.modules or device not in ("auto", "cpu")
+
+
 def estimate_pbr_compact(texture: np.ndarray, options: ExtractOptions) -> PBRMaps | None:
     """PBR maps from the compact estimator in options.checkpoint (default assets/models); None when none is
     installed there. Damaged or mismatched weights raise ExtractionError rather than pass for missing."""
-    import torch
     if not is_installed("pbr", options.checkpoint):
         return None
-    model, config, _ = load_compact("pbr", options.checkpoint, _device(options.device))
     from ..lattice import resize_periodic
+    in_torch = pbr_runs_in_torch(options.device)
+    if in_torch:
+        model, _, _ = load_compact("pbr", options.checkpoint, _device(options.device))
+    else:
+        model, _ = load_pbr_numpy(options.checkpoint)
     h, w = texture.shape[:2]
     m = model.multiple
     size = (max(m, round(h / m) * m), max(m, round(w / m) * m))       # the net's grid; periodic resizes
     x = resize_periodic(np.asarray(texture, np.float32), size) if size != (h, w) else np.asarray(texture, np.float32)
-    device = next(model.parameters()).device
-    with torch.inference_mode():      # no autograd bookkeeping: a quarter faster at 1024² than no_grad
-        out = model(torch.from_numpy(np.ascontiguousarray(x.transpose(2, 0, 1)))[None].to(device))
-    maps = {k: v[0].float().cpu().numpy().transpose(1, 2, 0) for k, v in out.items()}
+    if in_torch:
+        import torch
+        device = next(model.parameters()).device
+        with torch.inference_mode():      # no autograd bookkeeping: a quarter faster at 1024² than no_grad
+            out = model(torch.from_numpy(np.ascontiguousarray(x.transpose(2, 0, 1)))[None].to(device))
+        maps = {k: v[0].float().cpu().numpy().transpose(1, 2, 0) for k, v in out.items()}
+    else:
+        maps = model(x)
     if size != (h, w):
         maps = {k: np.clip(resize_periodic(v, (h, w)), 0, 1).reshape(h, w, -1) for k, v in maps.items()}
     n = maps["normal"] * 2 - 1

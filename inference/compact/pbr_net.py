@@ -8,48 +8,17 @@ and the network runs at any size that is a multiple of 16.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
 from ..pbr_analytic import LUMA
 from .albedo_prior import analytic_albedo, linear_to_srgb, srgb_to_linear
-from .config_dict import config_from_dict, config_to_dict
+from .pbr_config import PBRConfig
 from .res_block import conv, run_unet, unet_levels
 
 _LUMA = torch.from_numpy(LUMA).float().view(1, 3, 1, 1)
 MAPS = (("albedo", 3), ("normal", 3), ("roughness", 1), ("metallic", 1))
-
-
-@dataclass
-class PBRConfig:
-    patch: int = 4                        # 4x unshuffle: a 256² texture becomes a 64² x 48 grid
-    widths: tuple = (32, 64, 96)          # channels per level; each level halves the grid
-    blocks_per_level: int = 1
-    # Albedo as a base plus a learnt correction: the point-lit flat render is already close to albedo (using
-    # it unchanged scored better than the first direct-prediction run did). albedo_base: 'texture' (the
-    # input itself) or 'analytic' (inference.pbr_analytic's albedo, which divides out some relief shading).
-    albedo_residual: bool = False
-    albedo_base: str = "texture"
-    # The flat render's brightness is albedo times a fixed point-light irradiance plus a specular sheen whose
-    # strength follows roughness (the light and the orthographic view are both overhead), so its ratio to
-    # the albedo is one number per material, 0.1 to 4 in linear light on the training set, that no local
-    # window sees. albedo_gain: a per-channel linear gain, log-linear in five statistics (the estimator's own
-    # mean roughness, its square, the texture's log mean linear luminance, their product, the spread of log
-    # luminance), and the local correction made zero-mean so that only the gain moves the mean colour.
-    # Eighteen numbers cannot memorise a material; a gain from pooled deep features could, and did (albedo
-    # MSE 0.0110 on the test split against the analytic 0.0078, 0.0024 on training targets). Needs
-    # albedo_residual.
-    albedo_gain: bool = False
-
-    @classmethod
-    def from_dict(cls, values: dict) -> "PBRConfig":
-        return config_from_dict(cls, values)
-
-    def to_dict(self) -> dict:
-        return config_to_dict(self)
 
 
 def gain_statistics(texture: torch.Tensor, roughness: torch.Tensor) -> torch.Tensor:

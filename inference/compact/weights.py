@@ -124,13 +124,19 @@ def load_model(kind: str, model_dict: dict, state: dict, device="cpu"):
     return model.to(device).eval(), mc
 
 
-def load_verified(folder: Path, kind: str, device="cpu"):
-    """(model, config, card) after the checksum is checked; WeightsError on anything wrong."""
+def verified_card_and_weights(folder: Path, kind: str) -> tuple[dict, Path]:
+    """card_and_weights, after the weights' sha256 is checked against the card's."""
     card, weights = card_and_weights(folder, kind)
     digest = sha256(weights)
     if digest != card.get("sha256"):
         raise WeightsError(f"{weights}: checksum {digest[:12]}… does not match its model card "
                            f"({str(card.get('sha256'))[:12]}…); the file is damaged or was replaced")
+    return card, weights
+
+
+def load_verified(folder: Path, kind: str, device="cpu"):
+    """(model, config, card) after the checksum is checked; WeightsError on anything wrong."""
+    card, weights = verified_card_and_weights(folder, kind)
     state = load_state_dict(weights)
     try:
         model, config = load_model(kind, card["model"], state, device)

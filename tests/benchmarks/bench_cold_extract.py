@@ -39,7 +39,7 @@ def main() -> int:
         extract_cmd = [sys.executable, "-m", "app.cli", "extract", str(PHOTO), "--box", box, "--timings",
                        "-o", str(Path(tmp) / "out")]
         if args.garment:
-            extract_cmd += ["--garment", str(ROOT / "assets" / "garments" / "gpg_mit" / "tee_sim.obj")]
+            extract_cmd += ["--garment", str(ROOT / "assets" / "garments" / "gpg_tee" / "tee_sim.obj")]
         wall(baseline_cmd)                                  # page cache warm for both
         wall(extract_cmd)
         base, ext, last = [], [], ""

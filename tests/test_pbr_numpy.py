@@ -1,0 +1,122 @@
+"""The compact PBR estimator's numpy forward pass (inference/compact/pbr_numpy.py) against the torch network it
+mirrors, and a cold analytic extraction that never imports torch."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import ROOT
+
+CONFIGS = [
+    {"widths": (16, 32, 48), "albedo_residual": False},
+    {"widths": (16, 16, 24), "albedo_residual": True, "albedo_base": "texture"},
+    {"widths": (16, 32, 32), "albedo_residual": True, "albedo_base": "analytic", "albedo_gain": True},
+    {"widths": (8, 16), "blocks_per_level": 2, "patch": 2},
+]
+
+
+def _randomised(net):
+    g = torch.Generator().manual_seed(3)
+    with torch.no_grad():
+        for p in net.parameters():         # zero-initialised heads would hide a wrong head layout
+            p.copy_(torch.randn(p.shape, generator=g) * 0.2)
+    return net.eval()
+
+
+@pytest.mark.parametrize("values", CONFIGS)
+def test_numpy_forward_gives_the_torch_networks_maps(values):
+    from inference.compact.pbr_net import PBREstimator
+    from inference.compact.pbr_config import PBRConfig
+    from inference.compact.pbr_numpy import NumpyPBREstimator
+    cfg = PBRConfig(**values)
+    net = _randomised(PBREstimator(cfg))
+    mirror = NumpyPBREstimator(cfg, {k: v.numpy() for k, v in net.state_dict().items()})
+    assert mirror.multiple == net.multiple
+    x = np.random.default_rng(0).random((2 * net.multiple, 3 * net.multiple, 3)).astype(np.float32)
+    with torch.inference_mode():
+        want = net(torch.from_numpy(x.transpose(2, 0, 1).copy())[None])
+    got = mirror(x)
+    for name, value in want.items():
+        expected = value[0].numpy().transpose(1, 2, 0)
+        assert got[name].shape == expected.shape, name
+        assert np.abs(got[name] - expected).max() < 1e-4, name
+
+
+def test_shipped_estimator_in_numpy_matches_torch_and_refuses_a_changed_file(tmp_path):
+    from inference.compact.pbr_numpy import load_pbr_numpy
+    from inference.compact.weights import WeightsError, load_verified
+    models = ROOT / "assets" / "models"
+    mirror, card = load_pbr_numpy(models)
+    net, _, _ = load_verified(models, "pbr")
+    x = np.random.default_rng(1).random((64, 96, 3)).astype(np.float32)
+    with torch.inference_mode():
+        want = net(torch.from_numpy(x.transpose(2, 0, 1).copy())[None])
+    got = mirror(x)
+    for name, value in want.items():
+        assert np.abs(got[name] - value[0].numpy().transpose(1, 2, 0)).max() < 1e-4, name
+
+    for name in ("pbr_estimator.json", card["weights"]):
+        shutil.copy(models / name, tmp_path / name)
+    weights = tmp_path / card["weights"]
+    data = bytearray(weights.read_bytes())
+    data[-1] ^= 1
+    weights.write_bytes(bytes(data))
+    with pytest.raises(WeightsError, match="checksum"):
+        load_pbr_numpy(tmp_path)
+    narrower = {**card, "model": {**card["model"], "widths": [16, 32, 48]}}
+    weights.write_bytes((models / card["weights"]).read_bytes())
+    (tmp_path / "pbr_estimator.json").write_text(json.dumps(narrower))
+    with pytest.raises(WeightsError, match="does not fit"):
+        load_pbr_numpy(tmp_path)
+
+
+def test_cold_analytic_extract_with_auto_pbr_does_not_import_torch(tmp_path):
+    """A fresh process running the CLI's extraction (analytic backend, auto PBR with the compact roughness)
+    leaves torch unimported: the numpy pass stands in for it, and the maps say the compact estimator ran."""
+    script = f"""
+import sys
+from app.cli import main
+code = main(["extract", {str(ROOT / 'assets' / 'photos' / 'sample_tee_check.png')!r}, "--box", "460,620,262,262",
+             "-o", {str(tmp_path / 'out')!r}])
+assert code in (0, None), code
+print("torch" in sys.modules)
+"""
+    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "False"
+    meta = json.loads((tmp_path / "out" / "meta.json").read_text())
+    assert "compact roughness" in json.dumps(meta)
+
+
+def test_worker_limits_opencv_and_blas_threads_only_while_a_limit_is_set():
+    """The app sets Worker.thread_limit = 1 while the user drags: the next job runs OpenCV and the BLAS behind
+    numpy's matrix products (the numpy PBR pass) on one thread, and the defaults come back after."""
+    import cv2
+    from threadpoolctl import threadpool_info
+    from app.jobs import Job, Worker
+
+    def counts(progress, cancel):
+        blas = [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+        return cv2.getNumThreads(), max(blas)
+
+    worker = Worker("test-worker")
+    try:
+        seen = []
+        for limit in (None, 1, None):
+            worker.thread_limit = limit
+            worker.submit(Job("extract", "count", counts))
+            assert worker.wait_idle(10)
+            (outcome,) = worker.collect()
+            assert outcome.status == "done", outcome.message
+            seen.append(outcome.result)
+        (cv_free, blas_free), (cv_one, blas_one), again = seen
+        assert (cv_one, blas_one) == (1, 1)
+        assert again == (cv_free, blas_free)
+        assert cv_free > 1 and blas_free > 1         # this machine has 2 cores: the limit does something
+    finally:
+        worker.stop()
