@@ -50,6 +50,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from inference.candidate_notes import candidate_notes
     from inference.extraction import ExtractOptions
     from inference.extraction_files import extraction_meta, write_extraction
     from inference.pipeline import extract, warm_up
@@ -93,6 +94,9 @@ def run(args: argparse.Namespace) -> int:
     if isinstance(result.info.get("garment_fit"), str):
         size += f"; {result.info['garment_fit']}"
     print(f"{len(files)} files in {args.out} ({options.backend}, confidence {result.confidence:.2f}{size})")
+    if options.kind == "texture":
+        for k, note in enumerate(candidate_notes(result.info)):
+            print(f"  {'texture.png' if k == 0 else f'texture_{k}.png'}: {note}")
     if args.timings:
         stages = ", ".join(f"{k} {v:.3f}" for k, v in result.timings.items())
         print(f"timings (s): {stages}; total {sum(result.timings.values()):.3f}")

@@ -11,6 +11,7 @@ import numpy as np
 from imgui_bundle import imgui
 
 from inference.extraction import BACKENDS, DELIGHTINGS, PBR_ESTIMATORS
+from inference.candidate_notes import candidate_notes
 
 from .fabric_app import FabricApp
 from .gl_images import ImageTextures, fit
@@ -199,6 +200,7 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
             how += f", {result.info['delighting']} delighting"
         imgui.text_disabled(f"flattened by {result.info.get('backend', '')}: {how}")
     imgui.text("Samples (click to pick):")
+    notes = candidate_notes(result.info) if c.kind == "texture" else []
     for k in range(len(result.candidates)):
         if k:
             imgui.same_line()
@@ -215,7 +217,8 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
         if clicked:
             app.choose_candidate(c.id, k)
         if imgui.is_item_hovered():
-            imgui.set_tooltip("the sample in use" if chosen else "click to use this sample")
+            what = notes[k] + "\n" if k < len(notes) else ""
+            imgui.set_tooltip(what + ("the sample in use" if chosen else "click to use this sample"))
     if c.kind == "texture":
         _pbr_and_tiling_preview(app, textures, c, result)
     else:

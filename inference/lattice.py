@@ -38,6 +38,8 @@ from .tileability import wrap_seam_ratio
 _WORK_PX = 512          # the autocorrelation runs on a copy whose longer side is at most this
 _PEAK_FLOOR = 0.25      # peaks below this correlation are not considered at all
 _MIN_SHIFT = 2.0        # shorter shifts are the central lobe
+_MAX_MULTIPLE = 8       # the whole repeat is looked for up to this many sub-periods along each vector
+_SUPER_MARGIN = 0.08    # how much better a multiple of the basis must correlate to be the repeat
 
 
 @dataclass
@@ -228,6 +230,28 @@ def _refine(ncc: _Ncc, a, b, floor: float):
     return a, b
 
 
+def _full_repeat(ncc: _Ncc, a, b, score: float):
+    """The lattice of the whole repeat where (a, b) is a sub-period of it: a gingham's small check under a larger
+    over-check correlates well at one check's shift, and better at the over-check's. The shortest peaks
+    (where the bases come from) are all multiples of the small check there, so multiples m a, n b that fit
+    in the window are scored too; one that correlates clearly better (SUPER_MARGIN) than the basis replaces
+    it, the smallest cell among near-ties. A plainly periodic pattern scores alike at every multiple, and one
+    distorted by folds scores lower at the longer shifts, so neither is replaced."""
+    best = (score, 1, a, b)
+    for m in range(1, _MAX_MULTIPLE + 1):
+        for n in range(1, _MAX_MULTIPLE + 1):
+            if m * n == 1 or not (ncc.inside(m * a) and ncc.inside(n * b)):
+                continue
+            s = _score(ncc, m * a, n * b)
+            if s > best[0] + 0.02 or (s > best[0] - 0.02 and m * n < best[1] and s > score + _SUPER_MARGIN):
+                best = (s, m * n, m * a, n * b)
+    if best[0] < score + _SUPER_MARGIN:
+        return a, b, score
+    _, _, a2, b2 = best
+    a2, b2 = _refine(ncc, a2, b2, floor=max(_PEAK_FLOOR, 0.5 * best[0]))
+    return a2, b2, best[0]
+
+
 def _confidence(ncc: _Ncc, a, b) -> float:
     values = []
     for v in (a, b, a + b, a - b):
@@ -295,6 +319,7 @@ def find_lattice(image: np.ndarray, min_confidence: float = 0.5, max_fraction: f
     score, _, a, b, one_d = min(near, key=lambda s: s[1])
     if not one_d:
         a, b = _refine(ncc, a, b, floor=max(_PEAK_FLOOR, 0.5 * score))
+        a, b, score = _full_repeat(ncc, a, b, score)
     conf = _confidence(ncc, a, b)
     if one_d:
         conf = min(conf, ncc.peak_near(a, radius=1)[1])

@@ -302,8 +302,11 @@ def test_backend_lattice_path_on_a_tiled_material():
     for c, info in zip(candidates[:-1], details["candidates"][:-1]):
         assert info["cut_ratio"] < 1.2               # the repeats agree where the wrap seam was cut
         assert min(c.shape[:2]) >= 128
-        k1, k2 = info["periods"]                      # whole 20 px grid cells out of the 300 px crop
-        np.testing.assert_allclose(info["tile_fraction"], [k1 * 20 / 300, k2 * 20 / 300], rtol=0.02)
+        # Whole 20 px grid cells out of the 300 px crop: the lattice is the grid's cell, or a multiple of it
+        # where the material's variation repeats only there (its 160 px tile holds 8 x 8 cells).
+        cells = np.asarray(info["tile_fraction"]) * 300 / 20
+        np.testing.assert_allclose(cells, np.round(cells), rtol=0.02)
+        assert np.all(np.round(cells) >= info["periods"])
     assert details["tile_fraction"] == details["candidates"][0]["tile_fraction"]
     # Printed only: on this grid (flat white cells, thin grey lines) a border along a grid line reads 1.5-2.5
     # and one through the white 0.2-0.4, whatever the tile's quality.

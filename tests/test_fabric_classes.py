@@ -199,3 +199,50 @@ def test_prints_keep_the_pattern_safe_delighting():
     animal = np.asarray(generate_textile("animal", 7, 256).albedo, np.float32)[:, :, :3]
     assert not is_stochastic(zebra) and not is_stochastic(animal)
     assert is_stochastic(_velvet()[0])
+
+
+def gingham_crop(size=256, check=18, over_check=None, band=0.25, fold=0.0, seed=0):
+    """Red-and-white gingham with a `check`-px repeat; with over_check, a navy over-check band (band of each
+    over_check-px repeat) across both directions, under an optional smooth shading; thread noise."""
+    ys, xs = np.mgrid[0:size, 0:size] + 0.5
+    red, white = srgb_to_linear(np.float32([0.7, 0.15, 0.2])), srgb_to_linear(np.float32([0.95, 0.95, 0.93]))
+    wx, wy = ((xs / check) % 1) < 0.5, ((ys / check) % 1) < 0.5
+    lin = np.where((wx & wy)[..., None], red, np.where((wx ^ wy)[..., None], 0.5 * (red + white), white))
+    if over_check:
+        cover = ((((xs / over_check) % 1) < band) | (((ys / over_check) % 1) < band))[..., None]
+        lin = np.where(cover, 0.5 * lin + 0.5 * srgb_to_linear(np.float32([0.1, 0.12, 0.35])), lin)
+    shade = 1 - fold * (0.5 + 0.5 * np.sin(xs / size * 5 + ys / size * 2))
+    out = linear_to_srgb(lin * shade[..., None]) + np.random.default_rng(seed).normal(0, 0.015, (size, size, 3))
+    return np.clip(out, 0, 1).astype(np.float32)
+
+
+@pytest.mark.parametrize("fold", [0.0, 0.4])
+def test_a_check_under_an_over_check_tiles_at_the_whole_repeat(fold):
+    """A gingham whose 18 px check carries a 90 px over-check, about three repeats in the crop: the lattice is
+    the over-check's, not the small check's (which correlates well too), and the tile is one whole repeat. A
+    plain gingham keeps its own 18 px repeat."""
+    from inference.lattice import find_lattice
+    lattice = find_lattice(delight(gingham_crop(over_check=90, fold=fold)))
+    assert lattice.periods_px == pytest.approx((90.0, 90.0), rel=0.02)
+    candidates, details = AnalyticBackend().flatten(gingham_crop(over_check=90, fold=fold), samples=3)
+    assert details["method"] == "lattice"
+    assert details["tile_fraction"] == pytest.approx([90 / 256, 90 / 256], rel=0.03)
+    plain = find_lattice(delight(gingham_crop(fold=fold)))
+    assert plain.periods_px == pytest.approx((18.0, 18.0), rel=0.02)
+
+
+def test_each_sample_says_what_it_is():
+    """The notes the app shows on a sample's tooltip and the CLI prints: a lattice's tiles, and the whole crop
+    offered for a repeat larger than the one found; stripes; quilting where no repeat is found."""
+    from inference.candidate_notes import candidate_notes
+    _, details = AnalyticBackend().flatten(gingham_crop(over_check=200), samples=3)
+    notes = candidate_notes(details)
+    assert len(notes) == 3 and "repeats of the pattern" in notes[0] and "another phase" in notes[1]
+    assert notes[2].startswith("the whole crop made tileable: for a repeat larger")
+    _, details = AnalyticBackend().flatten(striped_crop(), samples=2)
+    assert candidate_notes(details)[0] == "one repeat of the stripes"
+    noise = np.random.default_rng(2).random((128, 128, 3)).astype(np.float32)
+    _, details = AnalyticBackend().flatten(noise, samples=2)
+    assert candidate_notes(details)[0] == "the whole crop made tileable"
+    assert candidate_notes(details)[1].startswith("patches of the crop quilted")
+    assert candidate_notes({}) == []
