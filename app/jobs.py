@@ -58,7 +58,8 @@ class Worker:
         # their defaults). The app sets 1 while the user drags, so the UI thread keeps a core to itself.
         self.thread_limit: Optional[int] = None
         self._default_threads: Optional[tuple[int, Optional[int]]] = None
-        self._blas_limits = None               # threadpoolctl limits in force for the current job, if any
+        self._blas = None                      # threadpoolctl's view of the loaded BLAS, made when first needed
+        self._blas_limits = None               # its limits in force for the current job, if any
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
@@ -139,12 +140,14 @@ class Worker:
         torch's thread counts for the next job, set on this thread between jobs: all are process-wide and
         only the worker runs them."""
         import cv2
-        from threadpoolctl import threadpool_limits
         if self._blas_limits is not None:
             self._blas_limits.restore_original_limits()
             self._blas_limits = None
         if limit:
-            self._blas_limits = threadpool_limits(limits=limit, user_api="blas")
+            if self._blas is None:           # finding the loaded BLAS scans every library: once, not per job
+                from threadpoolctl import ThreadpoolController
+                self._blas = ThreadpoolController()
+            self._blas_limits = self._blas.limit(limits=limit, user_api="blas")
         torch = sys.modules.get("torch")
         if self._default_threads is None:
             self._default_threads = (cv2.getNumThreads(), torch.get_num_threads() if torch else None)

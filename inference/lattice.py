@@ -236,20 +236,30 @@ def _full_repeat(ncc: _Ncc, a, b, score: float):
     (where the bases come from) are all multiples of the small check there, so multiples m a, n b that fit
     in the window are scored too; one that correlates clearly better (SUPER_MARGIN) than the basis replaces
     it, the smallest cell among near-ties. A plainly periodic pattern scores alike at every multiple, and one
-    distorted by folds scores lower at the longer shifts, so neither is replaced."""
-    best = (score, 1, a, b)
+    distorted by folds scores lower at the longer shifts, so neither is replaced.
+
+    Every multiple's lattice points are points of the basis's lattice: the correlation is sampled once at
+    those (coefficients i, j), and multiple (m, n) averages the ones with m | i and n | j."""
+    reach = int(np.ceil(max(ncc.limit) / max(min(np.hypot(*a), np.hypot(*b)), 1e-6)))
+    i, j = np.meshgrid(np.arange(-reach, reach + 1), np.arange(0, reach + 1), indexing="ij")
+    i, j = i.ravel(), j.ravel()
+    pts = i[:, None] * np.asarray(a, np.float64) + j[:, None] * np.asarray(b, np.float64)
+    keep = ((j > 0) | (i > 0)) & (np.abs(pts[:, 0]) <= ncc.limit[0]) & (np.abs(pts[:, 1]) <= ncc.limit[1])
+    i, j, values = i[keep], j[keep], ncc.values(pts[keep])
+    best = (score, 1, 1, 1)
     for m in range(1, _MAX_MULTIPLE + 1):
         for n in range(1, _MAX_MULTIPLE + 1):
-            if m * n == 1 or not (ncc.inside(m * a) and ncc.inside(n * b)):
+            if m * n == 1 or not (ncc.inside(m * np.asarray(a)) and ncc.inside(n * np.asarray(b))):
                 continue
-            s = _score(ncc, m * a, n * b)
+            on = (i % m == 0) & (j % n == 0)
+            s = float(values[on].mean())
             if s > best[0] + 0.02 or (s > best[0] - 0.02 and m * n < best[1] and s > score + _SUPER_MARGIN):
-                best = (s, m * n, m * a, n * b)
+                best = (s, m * n, m, n)
     if best[0] < score + _SUPER_MARGIN:
         return a, b, score
-    _, _, a2, b2 = best
-    a2, b2 = _refine(ncc, a2, b2, floor=max(_PEAK_FLOOR, 0.5 * best[0]))
-    return a2, b2, best[0]
+    s, _, m, n = best
+    a2, b2 = _refine(ncc, m * np.asarray(a), n * np.asarray(b), floor=max(_PEAK_FLOOR, 0.5 * s))
+    return a2, b2, s
 
 
 def _confidence(ncc: _Ncc, a, b) -> float:
