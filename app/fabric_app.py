@@ -618,11 +618,13 @@ class FabricApp:
 
     @staticmethod
     def _run_result(ex, key: dict) -> RunResult:
+        from inference.candidate_notes import candidate_notes
         kind = key["options"].kind
         result = RunResult(kind=kind, candidates=ex.candidates, crop=ex.crop,
                            info={"timings": ex.timings, "confidence": ex.confidence, "backend": key["options"].backend,
                                  "candidate_tile_cm": ex.info.get("candidate_tile_cm"),
-                                 "method": ex.info.get("method"), "delighting": ex.info.get("delighting")})
+                                 "method": ex.info.get("method"), "delighting": ex.info.get("delighting"),
+                                 "candidate_notes": candidate_notes(ex.info) if kind == "texture" else []})
         if kind == "texture" and ex.pbr is not None:
             result.pbr[ex.chosen] = ex.pbr
         if kind == "print":

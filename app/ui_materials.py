@@ -11,7 +11,6 @@ import numpy as np
 from imgui_bundle import imgui
 
 from inference.extraction import BACKENDS, DELIGHTINGS, PBR_ESTIMATORS
-from inference.candidate_notes import candidate_notes
 
 from .fabric_app import FabricApp
 from .gl_images import ImageTextures, fit
@@ -200,7 +199,8 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
             how += f", {result.info['delighting']} delighting"
         imgui.text_disabled(f"flattened by {result.info.get('backend', '')}: {how}")
     imgui.text("Samples (click to pick):")
-    notes = candidate_notes(result.info) if c.kind == "texture" else []
+    notes = result.info.get("candidate_notes")                  # saved in the run's info.json: any JSON
+    notes = [str(n) for n in notes] if isinstance(notes, list) and c.kind == "texture" else []
     for k in range(len(result.candidates)):
         if k:
             imgui.same_line()
@@ -217,7 +217,7 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
         if clicked:
             app.choose_candidate(c.id, k)
         if imgui.is_item_hovered():
-            what = notes[k] + "\n" if k < len(notes) else ""
+            what = notes[k].replace("; ", "\n") + "\n" if k < len(notes) else ""     # the size on a line of its own
             imgui.set_tooltip(what + ("the sample in use" if chosen else "click to use this sample"))
     if c.kind == "texture":
         _pbr_and_tiling_preview(app, textures, c, result)

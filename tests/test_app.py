@@ -125,6 +125,8 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
     # is the box's (one 8 cm map repeat spans crop_tile_px_at_centre there); picking a sample takes its size
     sizes = result.info["candidate_tile_cm"]
     assert c.scale_cm[:2] == pytest.approx(sizes[0][:2])
+    notes = result.info["candidate_notes"]                  # each sample's tooltip says what it is
+    assert len(notes) == 3 and notes[2].startswith("the whole crop made tileable")
     crop_cm = w * meta["tile_cm"] / meta["crop_tile_px_at_centre"]
     assert abs(sizes[2][0] / crop_cm - 1) < 0.10, (sizes, crop_cm)
     app.choose_candidate(c.id, 2)
