@@ -35,26 +35,39 @@ def _sheen_table() -> np.ndarray:
 
 
 class ImageBasedLighting:
-    def __init__(self, ctx, config: PrefilterConfig = PrefilterConfig()):
+    """One environment's prefiltered maps, with the lookup tables and programs they need. Instances made
+    with `shared_with` reuse that one's BRDF and sheen tables and programs (the data builder keeps one per
+    HDRI: the tables are the same for all, and each costs a draw of 128x128x512 samples); the instance
+    that made them releases them."""
+
+    def __init__(self, ctx, config: PrefilterConfig = PrefilterConfig(),
+                 shared_with: "ImageBasedLighting | None" = None):
         self.ctx = ctx
         self.config = config
-        self._prefilter = load_program(ctx, "prefilter_ggx.glsl")
-        self._lut_program = load_program(ctx, "brdf_lut.glsl")
+        self._owns_shared = shared_with is None
+        if shared_with is None:
+            self._prefilter = load_program(ctx, "prefilter_ggx.glsl")
+            self._lut_program = load_program(ctx, "brdf_lut.glsl")
+            self._irradiance_program = load_program(ctx, "irradiance.glsl")
+            self.brdf_lut = self._make_brdf_lut()
+            self.sheen_lut = self._make_sheen_lut()
+        else:
+            self._prefilter, self._lut_program = shared_with._prefilter, shared_with._lut_program
+            self._irradiance_program = shared_with._irradiance_program
+            self.brdf_lut, self.sheen_lut = shared_with.brdf_lut, shared_with.sheen_lut
         self._prefilter_vao = ctx.vertex_array(self._prefilter, [])
-        self._irradiance_program = load_program(ctx, "irradiance.glsl")
         self._irradiance_vao = ctx.vertex_array(self._irradiance_program, [])
         iw = config.irradiance_width
         self.irradiance = ctx.texture((iw, iw // 2), 4, dtype="f2")
         self.irradiance.repeat_x, self.irradiance.repeat_y = True, False
         self._irradiance_fbo = ctx.framebuffer(color_attachments=[self.irradiance])
-        self.brdf_lut = self._make_brdf_lut()
-        self.sheen_lut = self._make_sheen_lut()
         self.source = None
         self.specular = None
         self.environment: Environment | None = None
 
     def release(self) -> None:
-        for obj in (self.source, self.specular, self.irradiance, self._irradiance_fbo, self.brdf_lut, self.sheen_lut,
+        shared = (self.brdf_lut, self.sheen_lut) if self._owns_shared else ()
+        for obj in (self.source, self.specular, self.irradiance, self._irradiance_fbo, *shared,
                     self._prefilter_vao, self._irradiance_vao):
             if obj is not None:
                 obj.release()

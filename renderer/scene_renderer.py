@@ -27,7 +27,7 @@ MAX_MATERIAL_TEXTURE = 4096  # larger maps are area-downsampled on upload: a vie
 GBUFFER_TARGETS_KEPT = 3     # geometry-buffer sizes kept allocated at once
 
 # Texture units, fixed for the whole program (set once, as moderngl-window examples do).
-UNIT_ALBEDO, UNIT_NORMAL, UNIT_MR, UNIT_SPECULAR, UNIT_LUT, UNIT_SOURCE, UNIT_IRRADIANCE = 0, 1, 2, 3, 4, 5, 10
+UNIT_ALBEDO, UNIT_NORMAL, UNIT_SPECULAR, UNIT_LUT, UNIT_SOURCE, UNIT_IRRADIANCE = 0, 1, 3, 4, 5, 10
 UNIT_SHEEN_LUT = 11
 UNIT_PRINTS = (6, 7, 8, 9)
 
@@ -48,9 +48,12 @@ class GeometryBuffer:
 
 @dataclass
 class _MaterialTextures:
-    albedo: object
-    normal: object
-    metallic_roughness: object
+    albedo_roughness: object       # sRGB RGB albedo, linear A roughness
+    normal_metallic: object        # RGB tangent-space normal, A metallic
+
+    def release(self) -> None:
+        self.albedo_roughness.release()
+        self.normal_metallic.release()
 
 
 class GarmentRenderer:
@@ -65,10 +68,12 @@ class GarmentRenderer:
         # glTF-Sample-Viewer does): software GL runs both sides of a uniform `if`, so a print slot, a light
         # or a debug view that is off must not be in the program at all.
         self._programs: dict[tuple, object] = {}
+        self._solid_backgrounds: dict[tuple, tuple[float, float, float]] = {}
         self._program_vaos: dict[int, object] = {}
         self.unlit = load_program(ctx, "unlit.glsl")
         self.gbuffer = load_program(ctx, "gbuffer.glsl")
-        self.ibl = ImageBasedLighting(ctx, prefilter)
+        self.ibl = ImageBasedLighting(ctx, prefilter,
+                                      shared_with=share_textures_with.ibl if share_textures_with else None)
         self.ibl.set_environment(uniform_environment(1.0))
         self.max_texture_size = min(MAX_MATERIAL_TEXTURE, int(ctx.info["GL_MAX_TEXTURE_SIZE"]))
         # Anisotropic filtering sharpens fabric at grazing angles but costs ~4x per sample on llvmpipe:
@@ -129,7 +134,7 @@ class GarmentRenderer:
         program = self._programs.get(key)
         if program is None:
             program = load_program(self.ctx, name, {k: str(int(v)) for k, v in defines.items()})
-            units = {"u_albedoMap": UNIT_ALBEDO, "u_normalMap": UNIT_NORMAL, "u_metallicRoughnessMap": UNIT_MR,
+            units = {"u_albedoMap": UNIT_ALBEDO, "u_normalMap": UNIT_NORMAL,
                      "u_sourceEnv": UNIT_SOURCE, "u_specularEnv": UNIT_SPECULAR, "u_brdfLUT": UNIT_LUT,
                      "u_irradianceEnv": UNIT_IRRADIANCE, "u_sheenLUT": UNIT_SHEEN_LUT,
                      **{f"u_printMap{i}": unit for i, unit in enumerate(UNIT_PRINTS)}}
@@ -192,19 +197,16 @@ class GarmentRenderer:
         self._mipmaps_pending.clear()
 
     def _textures_for(self, material: Material) -> _MaterialTextures:
+        """Two textures per material: sRGB albedo with roughness in its (linear) alpha, and the normal map with
+        metallic in its alpha. Each fabric sample is then two texture fetches, not three: on software GL a
+        fetch is about a tenth of a garment pixel's shading."""
         cached = self._material_textures.get(material.uid)
         if cached is not None:
             return cached
-        albedo = self._texture(material.albedo, srgb=True)
         normal_px = material.normal if material.normal is not None else np.array([[[0.5, 0.5, 1.0]]], np.float32)
-        normal = self._texture(normal_px, srgb=False)
-        rough, metal = material.roughness, material.metallic
-        if rough.shape != metal.shape:   # glTF packs them in one texture: bring both to the larger size
-            h, w = max(rough.shape[0], metal.shape[0]), max(rough.shape[1], metal.shape[1])
-            rough = cv2.resize(rough, (w, h), interpolation=cv2.INTER_LINEAR)
-            metal = cv2.resize(metal, (w, h), interpolation=cv2.INTER_LINEAR)
-        mr = np.stack([np.zeros_like(rough), rough, metal], axis=-1).astype(np.float32)
-        textures = _MaterialTextures(albedo, normal, self._texture(mr, srgb=False))
+        albedo = self._texture(_with_alpha(material.albedo, material.roughness), srgb=True)
+        normal = self._texture(_with_alpha(normal_px, material.metallic), srgb=False)
+        textures = _MaterialTextures(albedo, normal)
         self._material_textures[material.uid] = textures
         return textures
 
@@ -220,9 +222,7 @@ class GarmentRenderer:
         used = {look.material.uid for look in self.looks}
         for uid in list(self._material_textures):
             if uid not in used:
-                t = self._material_textures.pop(uid)
-                for tex in (t.albedo, t.normal, t.metallic_roughness):
-                    tex.release()
+                self._material_textures.pop(uid).release()
         used_prints = {d.uid for look in self.looks for d in look.prints}
         for uid in list(self._print_textures):
             if uid not in used_prints:
@@ -285,18 +285,23 @@ class GarmentRenderer:
         view_projection = camera.view_projection(aspect)
         ctx.disable(ctx.BLEND | ctx.CULL_FACE)
 
-        # 1. Background: full-screen, no depth.
+        # 1. Background: a solid colour is a clear (its display-transformed value, found once); an
+        # environment is a full-screen pass with no depth.
         ctx.disable(ctx.DEPTH_TEST)
-        fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
         display = {"TONE_MAPPER": TONE_MAPPERS[settings.tone_mapper], "ENCODE_SRGB": settings.encode_srgb}
-        b = self._program("background.glsl", BACKGROUND_MODE=BACKGROUNDS[settings.background], **display)
-        self.ibl.source.use(location=UNIT_SOURCE)
-        self.ibl.bind(b, UNIT_SPECULAR, UNIT_LUT, settings.env_rotation_deg, 2.0 ** settings.env_exposure)
-        _set(b, "u_inverseViewProjection", np.linalg.inv(view_projection).T.astype(np.float32).tobytes())
-        _set(b, "u_backgroundBlur", float(np.clip(settings.background_blur, 0.0, 1.0)))
-        _set(b, "u_backgroundColor", tuple(float(c) for c in settings.background_color))
-        _set(b, "u_exposure", float(settings.exposure))
-        self._background_vao(b).render(vertices=3)
+        if settings.background == "color":
+            colour = self._solid_background(settings, display)
+            fbo.use()
+            fbo.clear(*colour, 1.0, depth=1.0)
+        else:
+            fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+            b = self._program("background.glsl", BACKGROUND_MODE=BACKGROUNDS[settings.background], **display)
+            self.ibl.source.use(location=UNIT_SOURCE)
+            self.ibl.bind(b, UNIT_SPECULAR, UNIT_LUT, settings.env_rotation_deg, 2.0 ** settings.env_exposure)
+            _set(b, "u_inverseViewProjection", np.linalg.inv(view_projection).T.astype(np.float32).tobytes())
+            _set(b, "u_backgroundBlur", float(np.clip(settings.background_blur, 0.0, 1.0)))
+            _set(b, "u_exposure", float(settings.exposure))
+            self._background_vao(b).render(vertices=3)
 
         if self.garment is None:
             return
@@ -304,7 +309,7 @@ class GarmentRenderer:
         ctx.enable(ctx.DEPTH_TEST)
         if unlit:
             self.unlit["u_viewProjection"].write(view_projection.T.astype(np.float32).tobytes())
-            self._textures_for(self.looks[0].material).albedo.use(location=UNIT_ALBEDO)
+            self._textures_for(self.looks[0].material).albedo_roughness.use(location=UNIT_ALBEDO)
             self._unlit_vao.render()
             return
         light = settings.light
@@ -323,6 +328,33 @@ class GarmentRenderer:
             self._panel_uniforms(p, panel, look)
             _set(p, "u_highlight", 1.0 if i == settings.highlight_panel else 0.0)
             self._pbr_vao(p).render(first=panel.face_start * 3, vertices=panel.face_count * 3)
+
+    def _solid_background(self, settings: RenderSettings, display: dict) -> tuple[float, float, float]:
+        """A solid background's colour after the display transform, from the background shader drawn into
+        one float pixel: clearing with it costs nothing per pixel, where a full-screen pass shades every
+        pixel (on software GL about a sixth of a garment crop's time) to the same value."""
+        colour = tuple(float(c) for c in settings.background_color)
+        key = (colour, float(settings.exposure), tuple(sorted(display.items())))
+        cached = self._solid_backgrounds.get(key)
+        if cached is not None:
+            return cached
+        b = self._program("background.glsl", BACKGROUND_MODE=BACKGROUNDS["color"], **display)
+        _set(b, "u_backgroundColor", colour)
+        _set(b, "u_exposure", float(settings.exposure))
+        target = self.ctx.texture((1, 1), 4, dtype="f4")
+        fbo = self.ctx.framebuffer(color_attachments=[target])
+        try:
+            fbo.use()
+            fbo.viewport = (0, 0, 1, 1)
+            self._background_vao(b).render(vertices=3)
+            value = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32)[:3]
+        finally:
+            fbo.release()
+            target.release()
+        if len(self._solid_backgrounds) > 64:
+            self._solid_backgrounds.clear()
+        cached = self._solid_backgrounds[key] = tuple(float(v) for v in value)
+        return cached
 
     def _background_vao(self, program):
         vao = self._program_vaos.get(program.glo)
@@ -354,9 +386,8 @@ class GarmentRenderer:
     def _panel_uniforms(self, p, panel, look: PanelLook) -> None:
         m = look.material
         tex = self._textures_for(m)
-        tex.albedo.use(location=UNIT_ALBEDO)
-        tex.normal.use(location=UNIT_NORMAL)
-        tex.metallic_roughness.use(location=UNIT_MR)
+        tex.albedo_roughness.use(location=UNIT_ALBEDO)
+        tex.normal_metallic.use(location=UNIT_NORMAL)
         t = look.tiling
         a = tile_angle(panel, t)
         for name, value in (("u_albedoFactor", (1.0, 1.0, 1.0)), ("u_roughnessFactor", float(m.roughness_factor)),
@@ -483,8 +514,7 @@ class GarmentRenderer:
 
     def release(self) -> None:
         for t in self._material_textures.values() if self._owns_material_textures else ():
-            for tex in (t.albedo, t.normal, t.metallic_roughness):
-                tex.release()
+            t.release()
         for tex in self._print_textures.values():
             tex.release()
         if self._owns_material_textures:
@@ -499,6 +529,21 @@ class GarmentRenderer:
                     *(obj for kept in self._gbuffer_targets.values() for obj in kept)):
             if obj is not None:
                 obj.release()
+
+
+def _with_alpha(rgb: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """HxWx3 and HxW maps as one HxWx4 array at the larger of their sizes (a constant map is broadcast, a
+    smaller one resampled bilinearly)."""
+    (h, w), (ah, aw) = rgb.shape[:2], alpha.shape[:2]
+    if (h, w) != (ah, aw):
+        if ah * aw > h * w:
+            h, w = ah, aw
+            rgb = np.broadcast_to(rgb, (h, w, 3)) if rgb.shape[:2] == (1, 1) else \
+                cv2.resize(rgb, (w, h), interpolation=cv2.INTER_LINEAR)
+        else:
+            alpha = np.broadcast_to(alpha, (h, w)) if alpha.shape == (1, 1) else \
+                cv2.resize(alpha, (w, h), interpolation=cv2.INTER_LINEAR)
+    return np.concatenate([rgb, alpha[:, :, None]], axis=2).astype(np.float32, copy=False)
 
 
 def to_uint8(image: np.ndarray) -> np.ndarray:

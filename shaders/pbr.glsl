@@ -60,11 +60,10 @@ uniform vec3 u_cameraPosition;
 uniform bool u_orthographic;
 uniform vec3 u_cameraForward;      // for orthographic views: every view ray is parallel to it
 
-// Material maps (repeat-wrapped): albedo is SRGB8_ALPHA8, decoded by the sampler; normal tangent-space;
-// metallicRoughness as glTF packs it (G = roughness, B = metallic), linear.
+// Material maps (repeat-wrapped), two fetches per sample: albedo as SRGB8_ALPHA8 (RGB decoded by the
+// sampler) with linear roughness in alpha; the tangent-space normal with metallic in alpha.
 uniform sampler2D u_albedoMap;
 uniform sampler2D u_normalMap;
-uniform sampler2D u_metallicRoughnessMap;
 uniform vec3 u_albedoFactor;
 uniform float u_roughnessFactor;
 uniform float u_metallicFactor;
@@ -120,16 +119,17 @@ vec2 tileCoordinates(vec2 cm) { return rotate2(cm - u_tileOffsetCm, u_tileRotati
 
 MaterialSample sampleFabric(vec2 t) {
     MaterialSample m;
-    m.baseColor = texture(u_albedoMap, t).rgb * u_albedoFactor;
-    vec3 n = texture(u_normalMap, t).rgb * 2.0 - 1.0;
+    vec4 albedoRoughness = texture(u_albedoMap, t);
+    vec4 normalMetallic = texture(u_normalMap, t);
+    m.baseColor = albedoRoughness.rgb * u_albedoFactor;
+    vec3 n = normalMetallic.rgb * 2.0 - 1.0;
     if (u_normalDirectX) n.y = -n.y;
     n.xy *= u_normalScale;
     // The map's axes are the tile's; turn them back into the panel's UV axes.
     n.xy = rotate2(n.xy, vec2(u_tileRotation.x, -u_tileRotation.y));
     m.normalTS = normalize(n);
-    vec3 mr = texture(u_metallicRoughnessMap, t).rgb;
-    m.perceptualRoughness = clamp(mr.g * u_roughnessFactor, 0.0, 1.0);
-    m.metallic = clamp(mr.b * u_metallicFactor, 0.0, 1.0);
+    m.perceptualRoughness = clamp(albedoRoughness.a * u_roughnessFactor, 0.0, 1.0);
+    m.metallic = clamp(normalMetallic.a * u_metallicFactor, 0.0, 1.0);
     return m;
 }
 

@@ -116,3 +116,21 @@ def test_sheen_albedo_table():
     assert sheen_directional_albedo(0.9, 0.9) > sheen_directional_albedo(0.9, 0.3)
     for nov, r in [(0.3, 0.4), (0.7, 0.8), (0.95, 0.5)]:
         assert abs(sheen_directional_albedo(nov, r, 32) - sheen_directional_albedo(nov, r, 128)) < 0.01
+
+
+def test_solid_background_is_the_colour_through_the_display_transform(renderer):
+    """A solid background is a clear with the colour the background shader gives it: exposure and sRGB
+    encoding apply as they do to the garment, and changing the colour or exposure changes the clear."""
+    from common.image_io import linear_to_srgb
+    from renderer.render_settings import RenderSettings
+
+    renderer.set_garment(make_uv_sphere(0.1))
+    cam = Camera(np.array([0.0, 0.0, 2.5]), np.zeros(3), np.array([0.0, 1.0, 0.0]), yfov_deg=30)
+    for colour, exposure in (((0.2, 0.05, 0.6), 0.0), ((0.2, 0.05, 0.6), 1.5), ((0.9, 0.4, 0.0), -1.0)):
+        linear = renderer.render_image(cam, linear_measurement_settings(background_color=colour, exposure=exposure))
+        np.testing.assert_allclose(linear[0, 0], np.array(colour) * 2.0 ** exposure, atol=2e-3)
+        encoded = renderer.render_image(cam, RenderSettings(tone_mapper="none", background="color",
+                                                            background_color=colour, exposure=exposure))
+        np.testing.assert_allclose(encoded[0, 0], linear_to_srgb(np.clip(np.array(colour) * 2.0 ** exposure, 0, 1)),
+                                   atol=2e-3)
+        assert np.allclose(encoded[:4, :4], encoded[0, 0], atol=1e-6)      # every background pixel, not one

@@ -158,7 +158,7 @@ class PairRenderer:
         if key not in self._lighting:
             env = load_environment(path, white_balance=True)
             env = _desaturated(env, self.config.environment_saturation)   # the paper's white-light maps
-            ibl = ImageBasedLighting(self.ctx)
+            ibl = ImageBasedLighting(self.ctx, shared_with=self._own_lighting)
             ibl.set_environment(env)
             self._lighting[key] = (env, ibl)
         return self._lighting[key]

@@ -1,8 +1,10 @@
 """Synthetic-pair throughput and disk use (issue goal: >= 30 pairs/s at 256² with 2 workers).
 
 Builds texture (and print) pairs into a temporary folder with 1 and then 2 workers in the same run, and
-prints pairs/s (whole command, start-up included, and steady state from the shard timings), the 2-worker
-over 1-worker ratio, and the disk used per 10k pairs.
+prints pairs/s (whole command, start-up included, and steady state from the timings of the shards after
+each worker's first), the 2-worker over 1-worker ratio, and the disk used per 10k pairs. A worker's start-up
+(imports, GL context, the first use of each environment and garment) is a few seconds, so the whole-command
+rate approaches the steady one as the build grows (--pairs 2048, or a real 8000-pair build).
 
     PYTHONPATH=. .venv/bin/python tests/benchmarks/bench_synth.py [--pairs 512] [--kind texture]
 """
@@ -23,13 +25,16 @@ def run(kind: str, pairs: int, workers: int, per_shard: int) -> dict:
         index = build(Path(tmp) / "data", pairs, kind=kind, split="train", workers=workers, seed=123,
                       pairs_per_shard=per_shard, show_progress=False, contact_sheet=False)
         wall = time.perf_counter() - t0
-        shards = list(index["shards"].values())
+        shards = [index["shards"][k] for k in sorted(index["shards"])]
         made = sum(s["pairs"] for s in shards)
         size = sum(s["bytes"] for s in shards)
-        # Steady state: pairs over the busiest worker's shard time (shards run in parallel).
-        shard_seconds = sum(s["seconds"] for s in shards) / workers
+        # Steady state: the shards after each worker's first (workers take shards in order, and a worker's
+        # first shard also loads the environments and garments it meets), over the workers' shard time.
+        later = shards[workers:] or shards
+        steady_seconds = sum(s["seconds"] for s in later) / workers
         return {"kind": kind, "workers": workers, "pairs": made, "wall_s": wall, "rate_wall": made / wall,
-                "rate_steady": made / shard_seconds, "mb_per_10k": size / made * 10_000 / 1e6}
+                "rate_steady": sum(s["pairs"] for s in later) / steady_seconds,
+                "mb_per_10k": size / made * 10_000 / 1e6}
 
 
 def main() -> None:
