@@ -73,8 +73,13 @@ class DesktopApp:
             self.app.open_any(path, wait=False, on_opened=lambda p=path: self.recent.add(p))
         self.window.dropped_files.clear()
         self.app.update()
-        # Passthru: the host window paints no background under the panes (software GL pays for every pixel twice).
+        # The dockspace paints no background of its own: the window is cleared to the panes' background colour
+        # (AppWindow.end_frame), the panes paint theirs and the viewport is drawn under the UI. A passthru
+        # dockspace fills WindowBg over everything but an empty central node, which on software GL is one
+        # more blended pass over the whole window, and over the 3D view.
+        imgui.push_style_color(imgui.Col_.window_bg, imgui.ImVec4(0, 0, 0, 0))
         dock_id = imgui.dock_space_over_viewport(0, None, imgui.DockNodeFlags_.passthru_central_node)
+        imgui.pop_style_color()
         if not self._layout_done:
             self._default_layout(dock_id)
         self._menu_bar()
@@ -89,7 +94,7 @@ class DesktopApp:
         self._recovery_popup()
         if self.ui.show_demo:
             self.ui.show_demo = imgui.show_demo_window(True) is not False
-        pixels = self.window.end_frame(capture=capture)
+        pixels = self.window.end_frame(capture=capture, underlay=self.ui.viewport_underlay)
         self.textures.end_frame()
         self._autosave()
         title = self._title()

@@ -52,6 +52,9 @@ class UiState:
     viewport_drag: Drag = field(default_factory=Drag)
     quad_points: list = field(default_factory=list)
     viewport_rect: tuple = (0.0, 0.0, 0.0, 0.0)   # x, y, w, h on screen (last frame)
+    # This frame's 3D view to draw straight into the window under the UI (AppWindow.end_frame), or None when
+    # the pane shows it as an image: (GL texture, (x, y, w, h) on screen, (u, v) extent of the texture used).
+    viewport_underlay: tuple | None = None
     place_print: bool = False         # viewport clicks move the selected print there
     dialog: FileDialogState = field(default_factory=FileDialogState)
     export_mode: str = "auto"

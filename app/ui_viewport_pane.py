@@ -23,8 +23,13 @@ def capture_payload_id(capture_id: str) -> int:
 
 def draw_viewport_pane(app: FabricApp, ui: UiState, dt: float) -> None:
     imgui.push_style_var(imgui.StyleVar_.window_padding, imgui.ImVec2(0, 0))
-    imgui.begin("Viewport", None, imgui.WindowFlags_.no_background | imgui.WindowFlags_.no_scrollbar)
+    imgui.set_next_window_bg_alpha(0.0)
+    visible, _ = imgui.begin("Viewport", None, imgui.WindowFlags_.no_background | imgui.WindowFlags_.no_scrollbar)
     imgui.pop_style_var()
+    ui.viewport_underlay = None
+    if not visible:                                  # another tab of its dock node is in front
+        imgui.end()
+        return
     avail = imgui.get_content_region_avail()
     w, h = max(int(avail.x), 16), max(int(avail.y), 16)
     if app.doc.view.turntable:
@@ -41,8 +46,14 @@ def draw_viewport_pane(app: FabricApp, ui: UiState, dt: float) -> None:
     hovered = imgui.is_item_hovered()
     dl = imgui.get_window_draw_list()
     ex, ey = app.renderer.output_extent           # a moving view is drawn in part of the texture, smaller
-    dl.add_image(imgui.ImTextureRef(texture.glo), origin, imgui.ImVec2(origin.x + w, origin.y + h),
-                 imgui.ImVec2(0, ey), imgui.ImVec2(ex, 0))
+    if imgui.is_window_docked():
+        # Docked panes never overlap, and this one paints no background: the view goes into the window
+        # first, opaque, and the UI over it. As an image in the UI it would be blended, which on software
+        # GL costs about four times as much per pixel, over the largest pane.
+        ui.viewport_underlay = (texture, (origin.x, origin.y, w, h), (ex, ey))
+    else:
+        dl.add_image(imgui.ImTextureRef(texture.glo), origin, imgui.ImVec2(origin.x + w, origin.y + h),
+                     imgui.ImVec2(0, ey), imgui.ImVec2(ex, 0))
     _accept_drops(app, origin, w, h)
     _handle_mouse(app, ui, origin, w, h, hovered)
     sel = panel_label(app.selection.panel) if app.selection.panel else "none"

@@ -17,6 +17,7 @@ from imgui_bundle import imgui  # before glfw: imgui-bundle points pyglfw at the
 import glfw  # noqa: E402
 
 from renderer.context import MIN_GL_VERSION, RendererError
+from renderer.shader_library import load_program
 
 
 class _GlfwLoader:
@@ -70,6 +71,7 @@ class AppWindow:
         self.dropped_files: list[str] = []
         glfw.set_drop_callback(self.handle, lambda _w, paths: self.dropped_files.extend(paths))
         self._closed = False
+        self._underlay_vao = None
 
     @property
     def should_close(self) -> bool:
@@ -96,14 +98,19 @@ class AppWindow:
         imgui.backends.glfw_new_frame()
         imgui.new_frame()
 
-    def end_frame(self, capture: bool = False) -> np.ndarray | None:
-        """Draw the UI into the window; with capture=True also return the frame (HxWx3 uint8, row 0 on top)."""
+    def end_frame(self, capture: bool = False, underlay: tuple | None = None) -> np.ndarray | None:
+        """Draw the UI into the window; with capture=True also return the frame (HxWx3 uint8, row 0 on top).
+        underlay: (texture, (x, y, w, h) in window coordinates, (u, v) extent) drawn opaque under the UI."""
         imgui.render()
         w, h = self.framebuffer_size
         screen = self.ctx.screen
         screen.use()
         screen.viewport = (0, 0, w, h)
-        self.ctx.clear(0.09, 0.09, 0.1, 1.0)
+        bg = imgui.get_style().color_(imgui.Col_.window_bg)       # what shows between the panes
+        self.ctx.clear(bg.x, bg.y, bg.z, 1.0)
+        if underlay is not None:
+            self._draw_underlay(*underlay)
+            screen.viewport = (0, 0, w, h)
         imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
         pixels = None
         if capture:
@@ -112,10 +119,33 @@ class AppWindow:
         glfw.swap_buffers(self.handle)
         return pixels
 
+    def _draw_underlay(self, texture, rect, extent) -> None:
+        """The texture's lower-left extent[0] x extent[1] part over rect (window coordinates, y down), with no
+        blending: a textured rectangle in the window's framebuffer pixels."""
+        import moderngl
+
+        if self._underlay_vao is None:
+            self._underlay_vao = self.ctx.vertex_array(load_program(self.ctx, "underlay.glsl"), [])
+        scale = imgui.get_io().display_framebuffer_scale
+        _, fb_h = self.framebuffer_size
+        x, y, w, h = rect
+        self.ctx.screen.viewport = (round(x * scale.x), round(fb_h - (y + h) * scale.y),
+                                    round(w * scale.x), round(h * scale.y))
+        self.ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        texture.use(location=0)
+        program = self._underlay_vao.program
+        for name, value in (("u_texture", 0), ("u_extent", (float(extent[0]), float(extent[1])))):
+            if name in program:
+                program[name] = value
+        self._underlay_vao.render(moderngl.TRIANGLES, vertices=3)
+
     def close(self) -> None:
         if self._closed:
             return
         self._closed = True
+        if self._underlay_vao is not None:
+            self._underlay_vao.program.release()
+            self._underlay_vao.release()
         imgui.backends.opengl3_shutdown()
         imgui.backends.glfw_shutdown()
         imgui.destroy_context()
