@@ -10,8 +10,9 @@ orientation (coherence near 1, even where folds bend them), checks and plaids tw
 pile none (on the Cycles dev set, at blurs of 0.7 and 1.5 px: stripes and corduroy 0.86-0.99, everything
 else at most 0.72). The
 dominant gradient direction is the stripes' normal; the period is the shortest strong peak of the
-autocorrelation of the crop averaged along the stripes; angle and period are then refined by maximising the
-share of the luminance variance a binned 1-D profile explains (R²).
+autocorrelation of the crop averaged along the stripes, refined to the nearby peak of the crop's Fourier
+magnitude (the crop's mean frequency, which the tile must repeat at); straight stripes are then refined by
+maximising the share of the luminance variance a binned 1-D profile explains (R²).
 
 stripe_tile registers every repeat the crop shows onto one period (every pixel falls in a bin of frac(f · x)),
 takes the per-bin median colour (what noise, shading left over and small folds do not share), and renders a
@@ -34,7 +35,8 @@ MIN_PERIODS = 2.0            # a stripe period must fit at least this often acro
 MIN_COHERENCE = 0.85         # structure-tensor coherence for a crop to count as striped
 MIN_EXPLAINED = 0.55         # R² of the 1-D profile it must reach too (a wrong period explains less)
 MIN_LAG_SIGMA_PX = 3.0       # the local phase is averaged over at least this (px): finer, it follows noise
-MIN_REGISTERED_EXPLAINED = 0.75   # registering fits some profile to anything striped: it must fit well
+MIN_REGISTERED_EXPLAINED = 0.65   # registering fits some profile to anything striped: it must fit well
+MIN_RAMP = 0.05             # a phase ramp of the local lag above this share of |f|: a sideband, not the mean
 GLOBAL_EXPLAINED = 0.6       # a period whose straight profile explains this much is chosen without registering
 
 
@@ -187,6 +189,27 @@ def _candidate_periods(sig: np.ndarray, ok: np.ndarray, step: float, max_period:
     return [i * step for i in kept]
 
 
+def _fourier_peak(grey: np.ndarray, f, span_bins: float = 1.0, rounds: int = 4, points: int = 7) -> tuple[float, float]:
+    """The wave vector near f where the crop's Fourier magnitude peaks (Hann window, mean removed): the
+    straight wave that fits the whole crop best. A grid search, coarse to fine, of the DFT evaluated
+    directly (separable in x and y), starting span_bins Fourier bins either side of f."""
+    g = np.asarray(grey, np.float64)
+    h, w = g.shape
+    g = (g - g.mean()) * np.outer(np.hanning(h), np.hanning(w))
+    xs, ys = np.arange(w) + 0.5, np.arange(h) + 0.5
+    fx, fy = float(f[0]), float(f[1])
+    dx, dy = span_bins / w, span_bins / h
+    for _ in range(rounds):
+        gx = fx + np.linspace(-dx, dx, points)
+        gy = fy + np.linspace(-dy, dy, points)
+        row = g @ np.exp(-2j * np.pi * np.outer(xs, gx))              # (h, points): the sum over x
+        mags = np.abs(np.exp(-2j * np.pi * np.outer(gy, ys)) @ row)   # (points, points): then over y
+        iy, ix = np.unravel_index(int(np.argmax(mags)), mags.shape)
+        fx, fy = float(gx[ix]), float(gy[iy])
+        dx, dy = 2 * dx / (points - 1), 2 * dy / (points - 1)
+    return fx, fy
+
+
 def _refine_period(sig: np.ndarray, step: float, period: float, span: float = 0.04) -> float:
     """The period near `period` where the signal's Fourier magnitude peaks (fine search over ±span)."""
     s = np.arange(len(sig)) * step
@@ -218,12 +241,15 @@ def find_stripes(image: np.ndarray, min_coherence: float = MIN_COHERENCE,
     sig, ok = _projected_signal(grey, normal, step)
     scored = []
     for period in _candidate_periods(sig, ok, step, max(grey.shape))[:candidates]:
-        period = _refine_period(sig, step, period)
-        f = (normal[0] / period, normal[1] / period)
+        period = _refine_period(sig, step, period, span=max(0.04, 0.75 * step / period))
+        # The tile repeats at 1/|f|, so f must be the crop's mean frequency (a 2 % error drifts by a whole
+        # period over 50 of them). Where folds bend the stripes a little, that is the peak of the crop's
+        # Fourier magnitude. Where they bend them much, the peak is a sideband; the local lag then shows a
+        # ramp, which goes into f.
+        f = _fourier_peak(grey, (normal[0] / period, normal[1] / period))
         lag = local_phase(grey, f)
-        # The lag also absorbs a small error of f (a phase ramp): take the ramp into f and demodulate again.
         gx, gy = _mean_slope(lag)
-        if math.hypot(gx, gy) < 0.25 * math.hypot(*f):
+        if MIN_RAMP * math.hypot(*f) < math.hypot(gx, gy) < 0.25 * math.hypot(*f):
             f = (f[0] - gx, f[1] - gy)
             lag = local_phase(grey, f)
         scored.append((_explained(grey, f, _bins(f)), _explained(grey, f, _bins(f), lag), 1 / math.hypot(*f), f,

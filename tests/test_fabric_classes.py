@@ -101,6 +101,24 @@ def test_fine_ribs_whose_phase_drifts_are_registered():
     assert float(tile.std()) > 0.1                    # the ribs keep their contrast after registration
 
 
+def test_worn_corduroy_with_uneven_wales_is_found_at_its_period():
+    """Fine wales whose brightness varies from wale to wale (worn pile), bent by folds and shaded: the locally
+    registered profile fits less well than clean ribs do, and the period comes from the crop's Fourier peak,
+    not from the step-quantised autocorrelation lag."""
+    rng = np.random.default_rng(1)
+    size, period = 216, 4.65
+    ys, xs = np.mgrid[0:size, 0:size].astype(np.float64) + 0.5
+    t = ys / period + 0.25 * np.sin(xs / 37.0) + 0.3 * np.sin(ys / 29.0)
+    wale = np.floor(t).astype(int) - int(np.floor(t).min())
+    amp = 0.6 + 0.8 * rng.random(wale.max() + 2)
+    grey = 0.45 + 0.18 * amp[wale] * (0.5 + 0.5 * np.cos(2 * np.pi * t)) + 0.04 * rng.random((size, size))
+    grey *= 0.75 + 0.25 * np.cos(xs / 70.0 + ys / 90.0)
+    found = find_stripes(delight(np.repeat(grey[:, :, None], 3, axis=2).astype(np.float32)))
+    assert found is not None and found.lag is not None
+    assert abs(found.period_px - period) / period < 0.04
+    assert abs(found.angle_deg - 90.0) < 2.0
+
+
 @pytest.mark.parametrize("family", ["plaid", "gingham", "animal", "tweed"])
 def test_two_dimensional_patterns_are_not_stripes(family):
     from inference.synth.textiles import generate_textile
