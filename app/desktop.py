@@ -295,12 +295,12 @@ class DesktopApp:
     def _status_bar(self) -> None:
         vp = imgui.get_main_viewport()
         height = imgui.get_frame_height() + 6
-        imgui.set_next_window_pos(imgui.ImVec2(vp.pos.x, vp.pos.y + vp.size.y - height))
-        imgui.set_next_window_size(imgui.ImVec2(vp.size.x, height))
         flags = (imgui.WindowFlags_.no_decoration | imgui.WindowFlags_.no_move | imgui.WindowFlags_.no_docking
                  | imgui.WindowFlags_.no_saved_settings | imgui.WindowFlags_.no_focus_on_appearing
                  | imgui.WindowFlags_.no_nav)
-        imgui.begin("##status", None, flags)
+        # A side bar of the main viewport: the panes' dockspace ends above it instead of under it, so the
+        # bottom of the 3D view and of the photo is not hidden behind the bar.
+        imgui.internal.begin_viewport_side_bar("##status", vp, imgui.Dir.down, height, flags)
         if self.app.opening_status:
             imgui.text(self.app.opening_status)
             imgui.same_line()

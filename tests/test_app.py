@@ -204,7 +204,8 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
 
 def test_the_window_shows_the_3d_view_as_rendered(desk):
     """The docked viewport is drawn into the window under the UI, opaque: the screen inside the pane holds the
-    renderer's image pixel for pixel, and the UI still draws over it (the pane's hint line)."""
+    renderer's image pixel for pixel down to its bottom edge (the status bar does not cover it), and the UI
+    still draws over it (the pane's hint line)."""
     d = desk
     frames(d, 3)                                       # the docked layout is in place
     view = viewport_pixels(d)
@@ -212,7 +213,8 @@ def test_the_window_shows_the_3d_view_as_rendered(desk):
     x, y, w, h = (int(round(v)) for v in d.ui.viewport_rect)
     assert d.ui.viewport_underlay is not None and view.shape[:2] == (h, w)
     shown = screen[y:y + h, x:x + w]
-    below_hint = slice(30, h - 40)                     # the hint line on top, the status bar at the bottom
+    below_hint = slice(30, h)                          # the hint line is text drawn over the view; the
+    #                                                    status bar lies below the pane, not over it
     difference = np.abs(shown[below_hint] - view[below_hint])
     assert difference.max() <= 1.5 / 255, f"{difference.max() * 255:.0f} levels, {(difference > 2 / 255).mean():.1%} of pixels"
     assert np.abs(shown[:20] - view[:20]).max() > 0.2, "the pane's text is not drawn over the view"
