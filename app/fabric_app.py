@@ -169,6 +169,7 @@ class FabricApp:
         default.name = "Fabric048 (bundled)"
         self.looks = SceneLooks(default)
         self.garment: Optional[Garment] = None
+        self._bounds_of, self._bounds = None, None       # camera(): the garment's bounds, per positions array
         self.garment_profile = None          # its silhouette profile, for the tile size (inference.garment_profile)
         self.render_count = 0
         self.saved_listeners: list = []               # called after a save or an open (the autosaver resets)
@@ -881,7 +882,12 @@ class FabricApp:
         return float(de)
 
     def camera(self):
-        return self.view.camera(*self.garment.bounds)
+        # The garment's bounds, kept per positions array: a min and max over every vertex each frame the
+        # camera is built costs about a millisecond.
+        positions = self.garment.positions
+        if self._bounds_of is not positions:
+            self._bounds_of, self._bounds = positions, self.garment.bounds
+        return self.view.camera(*self._bounds)
 
     def render_viewport(self, width: int, height: int, force: bool = False, moving: bool = False):
         """Bring the renderer up to date and draw if anything visible changed; returns the image texture.
