@@ -82,6 +82,7 @@ class DesktopApp:
         imgui.pop_style_color()
         if not self._layout_done:
             self._default_layout(dock_id)
+        self.ui.underlays = []
         self._menu_bar()
         self._shortcuts()
         draw_image_pane(self.app, self.ui, self.textures)
@@ -94,7 +95,7 @@ class DesktopApp:
         self._recovery_popup()
         if self.ui.show_demo:
             self.ui.show_demo = imgui.show_demo_window(True) is not False
-        pixels = self.window.end_frame(capture=capture, underlay=self.ui.viewport_underlay)
+        pixels = self.window.end_frame(capture=capture, underlays=self.ui.underlays)
         self.textures.end_frame()
         self._autosave()
         title = self._title()

@@ -77,6 +77,11 @@ class ImageTextures:
             hit = self._cache[key] = (tex, (w, h))
         return hit[0].glo, hit[1]
 
+    def texture(self, key):
+        """The moderngl texture made for key by get() this frame, or None (its upload waits)."""
+        hit = self._cache.get(key)
+        return None if hit is None else hit[0]
+
     def end_frame(self) -> None:
         """Release what has not been shown for KEEP_SECONDS (a deleted capture, a replaced photo, a capture
         no longer selected)."""

@@ -10,6 +10,7 @@ from imgui_bundle import imgui
 from .document import BACKGROUNDS
 from .fabric_app import FabricApp
 from .gl_images import ImageTextures
+from .ui_pane import begin_pane
 from .ui_state import UiState
 
 
@@ -24,7 +25,7 @@ def environment_thumbnail(path: Path) -> np.ndarray:
 
 
 def draw_environment_pane(app: FabricApp, ui: UiState, textures: ImageTextures) -> None:
-    imgui.begin("Lighting")
+    begin_pane(ui, "Lighting")
     v = app.doc.view
     per_row = max(1, int(imgui.get_content_region_avail().x // 104))
     for i, path in enumerate(app.environments):

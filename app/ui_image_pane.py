@@ -3,16 +3,20 @@ garment mask as an overlay with refine strokes, and every capture drawn with its
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 from imgui_bundle import IM_COL32, imgui
 
 from .fabric_app import FabricApp
-from .gl_images import ImageTextures
-from .ui_state import TOOL_LABELS, TOOLS, UiState
+from .gl_images import ImageTextures, to_rgba8
+from .ui_pane import begin_pane
+from .ui_state import TOOL_LABELS, TOOLS, Underlay, UiState
 
 _CLAMP = imgui.SliderFlags_.always_clamp          # a drag never leaves its range
 
 HANDLE_PX = 6.0
+MASK_DIM = 150 / 255                      # what is not garment is dimmed this much towards MASK_DIM_COLOUR
+MASK_DIM_COLOUR = (10, 10, 30)
 COLOURS = {"texture": (90, 200, 255), "print": (255, 170, 60)}
 
 
@@ -88,7 +92,7 @@ def _toolbar(app: FabricApp, ui: UiState) -> None:
 
 
 def draw_image_pane(app: FabricApp, ui: UiState, textures: ImageTextures) -> None:
-    imgui.begin("Photo")
+    visible = begin_pane(ui, "Photo")
     _toolbar(app, ui)
     if app.photo is None:
         imgui.text_wrapped("Open a photo of a garment (File > Open photo, or drop a JPEG/PNG/TIFF/EXR here), then "
@@ -109,17 +113,7 @@ def draw_image_pane(app: FabricApp, ui: UiState, textures: ImageTextures) -> Non
     hovered = imgui.is_item_hovered()
     dl = imgui.get_window_draw_list()
     dl.push_clip_rect(origin, imgui.ImVec2(origin.x + area[0], origin.y + area[1]), True)
-
-    tex, _ = textures.get(("photo", app.photo_version), lambda: app.photo)
-    dl.add_image(imgui.ImTextureRef(tex), photo_to_screen(ui, origin, (0, 0)), photo_to_screen(ui, origin, (w, h)))
-    if ui.show_mask and app.mask is not None:
-        def overlay():
-            m = app.mask
-            rgba = np.zeros(m.shape + (4,), np.uint8)
-            rgba[~m] = (10, 10, 30, 150)          # dim what is not garment
-            return rgba
-        mtex, _ = textures.get(("mask", app.mask_version), overlay, max_side=1024)
-        dl.add_image(imgui.ImTextureRef(mtex), photo_to_screen(ui, origin, (0, 0)), photo_to_screen(ui, origin, (w, h)))
+    _draw_photo(app, ui, textures, dl, origin, area, docked=visible and imgui.is_window_docked())
     for s in app.doc.strokes.strokes:
         col = _col((80, 255, 120) if s["foreground"] else (255, 80, 80), 160)
         for p in s["points"]:
@@ -129,6 +123,45 @@ def draw_image_pane(app: FabricApp, ui: UiState, textures: ImageTextures) -> Non
     _handle_mouse(app, ui, origin, hovered, (w, h))
     dl.pop_clip_rect()
     imgui.end()
+
+
+def shown_photo(photo: np.ndarray, mask: np.ndarray | None, background=(0, 0, 0)) -> np.ndarray:
+    """The photo as the pane shows it, opaque RGBA8: a transparent photo over the background colour (8-bit
+    RGB), and what is not garment dimmed when the mask is given."""
+    rgba = to_rgba8(photo)
+    if (rgba[:, :, 3] < 255).any():
+        a = rgba[:, :, 3:].astype(np.float32) / 255.0
+        rgba[:, :, :3] = (rgba[:, :, :3] * a + np.asarray(background, np.float32) * (1.0 - a) + 0.5).astype(np.uint8)
+        rgba[:, :, 3] = 255
+    if mask is not None:
+        m = np.asarray(mask, bool)
+        if m.shape != rgba.shape[:2]:
+            m = cv2.resize(m.astype(np.uint8), rgba.shape[1::-1], interpolation=cv2.INTER_NEAREST) > 0
+        rgb = rgba[:, :, :3]
+        rgb[~m] = (rgb[~m] * (1.0 - MASK_DIM) + np.multiply(MASK_DIM_COLOUR, MASK_DIM) + 0.5).astype(np.uint8)
+    return rgba
+
+
+def _draw_photo(app: FabricApp, ui: UiState, textures: ImageTextures, dl, origin, area, docked: bool) -> None:
+    """The photo with the mask's dimming in one texture. Docked, it goes into the window under the UI, opaque
+    (UiState.underlays): blended in the UI it would cost a pass over the pane's area on software GL."""
+    h, w = app.photo.shape[:2]
+    mask = app.mask if ui.show_mask else None
+    key = ("photo", app.photo_version, app.mask_version if mask is not None else None)
+    bg = imgui.get_style().color_(imgui.Col_.window_bg)
+    glo, _ = textures.get(key, lambda: shown_photo(app.photo, mask, (bg.x * 255, bg.y * 255, bg.z * 255)))
+    p0, p1 = photo_to_screen(ui, origin, (0, 0)), photo_to_screen(ui, origin, (w, h))
+    texture = textures.texture(key)
+    if not docked or texture is None:
+        dl.add_image(imgui.ImTextureRef(glo), p0, p1)
+        return
+    x0, y0 = max(p0.x, origin.x), max(p0.y, origin.y)           # the part of the photo inside the canvas
+    x1, y1 = min(p1.x, origin.x + area[0]), min(p1.y, origin.y + area[1])
+    if x1 <= x0 or y1 <= y0:
+        return
+    sx, sy = max(p1.x - p0.x, 1e-6), max(p1.y - p0.y, 1e-6)
+    ui.underlays.append(Underlay(texture, (x0, y0, x1 - x0, y1 - y0), ((x0 - p0.x) / sx, (y0 - p0.y) / sy),
+                                 ((x1 - p0.x) / sx, (y1 - p0.y) / sy)))
 
 
 def _draw_captures(app: FabricApp, ui: UiState, dl, origin) -> None:

@@ -14,6 +14,7 @@ from inference.extraction import BACKENDS, DELIGHTINGS, PBR_ESTIMATORS
 
 from .fabric_app import FabricApp
 from .gl_images import ImageTextures, fit
+from .ui_pane import begin_pane
 from .ui_state import UiState
 from .ui_viewport_pane import CAPTURE_PAYLOAD, capture_payload_id
 
@@ -61,7 +62,7 @@ def _live_preview(app: FabricApp, ui: UiState, textures: ImageTextures) -> None:
 
 
 def draw_materials_pane(app: FabricApp, ui: UiState, textures: ImageTextures) -> None:
-    imgui.begin("Materials")
+    begin_pane(ui, "Materials")
     _live_preview(app, ui, textures)
     if not app.doc.captures:
         imgui.text_wrapped("No captures yet. Drag a box over fabric in the photo (tool: Box), or click four "

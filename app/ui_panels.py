@@ -7,6 +7,7 @@ from imgui_bundle import imgui
 
 from .fabric_app import FabricApp
 from .panel_labels import panel_label
+from .ui_pane import begin_pane
 from .ui_state import UiState
 from .ui_viewport_pane import CAPTURE_PAYLOAD
 
@@ -15,7 +16,7 @@ _TURN = _CLAMP | imgui.SliderFlags_.wrap_around   # an angle dragged past 180 co
 
 
 def draw_panels_pane(app: FabricApp, ui: UiState) -> None:
-    imgui.begin("Panels")
+    begin_pane(ui, "Panels")
     fabrics = [c for c in app.doc.captures if c.kind == "texture"]
     prints = [c for c in app.doc.captures if c.kind == "print"]
     names = ["default fabric"] + [c.name for c in fabrics]

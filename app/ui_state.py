@@ -41,6 +41,16 @@ class FileDialogState:
     error: str = ""
 
 
+@dataclass(frozen=True)
+class Underlay:
+    """A texture drawn opaque over a screen rectangle before the UI: texture coordinates (u, v) at the
+    rectangle's top-left and bottom-right corners, so a part of the texture, either way up, fills it."""
+    texture: object                   # moderngl.Texture
+    rect: tuple                       # x, y, w, h on screen
+    uv_top_left: tuple
+    uv_bottom_right: tuple
+
+
 @dataclass
 class UiState:
     tool: str = "select"
@@ -52,9 +62,10 @@ class UiState:
     viewport_drag: Drag = field(default_factory=Drag)
     quad_points: list = field(default_factory=list)
     viewport_rect: tuple = (0.0, 0.0, 0.0, 0.0)   # x, y, w, h on screen (last frame)
-    # This frame's 3D view to draw straight into the window under the UI (AppWindow.end_frame), or None when
-    # the pane shows it as an image: (GL texture, (x, y, w, h) on screen, (u, v) extent of the texture used).
-    viewport_underlay: tuple | None = None
+    # This frame's images drawn straight into the window under the UI, opaque (AppWindow.end_frame): the
+    # docked 3D view and photo. A pane that floats shows its image in the UI instead.
+    underlays: list = field(default_factory=list)      # of Underlay
+    docked_panes: dict = field(default_factory=dict)   # pane name -> docked last frame (app.ui_pane)
     place_print: bool = False         # viewport clicks move the selected print there
     dialog: FileDialogState = field(default_factory=FileDialogState)
     export_mode: str = "auto"

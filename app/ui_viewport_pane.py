@@ -11,7 +11,7 @@ from imgui_bundle import imgui
 
 from .fabric_app import FabricApp
 from .panel_labels import panel_label
-from .ui_state import UiState
+from .ui_state import Underlay, UiState
 
 CAPTURE_PAYLOAD = "CAPTURE"
 CLICK_SLOP_PX = 3.0
@@ -26,7 +26,6 @@ def draw_viewport_pane(app: FabricApp, ui: UiState, dt: float) -> None:
     imgui.set_next_window_bg_alpha(0.0)
     visible, _ = imgui.begin("Viewport", None, imgui.WindowFlags_.no_background | imgui.WindowFlags_.no_scrollbar)
     imgui.pop_style_var()
-    ui.viewport_underlay = None
     if not visible:                                  # another tab of its dock node is in front
         imgui.end()
         return
@@ -50,7 +49,7 @@ def draw_viewport_pane(app: FabricApp, ui: UiState, dt: float) -> None:
         # Docked panes never overlap, and this one paints no background: the view goes into the window
         # first, opaque, and the UI over it. As an image in the UI it would be blended, which on software
         # GL costs about four times as much per pixel, over the largest pane.
-        ui.viewport_underlay = (texture, (origin.x, origin.y, w, h), (ex, ey))
+        ui.underlays.append(Underlay(texture, (origin.x, origin.y, w, h), (0.0, ey), (ex, 0.0)))
     else:
         dl.add_image(imgui.ImTextureRef(texture.glo), origin, imgui.ImVec2(origin.x + w, origin.y + h),
                      imgui.ImVec2(0, ey), imgui.ImVec2(ex, 0))

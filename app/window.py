@@ -98,9 +98,9 @@ class AppWindow:
         imgui.backends.glfw_new_frame()
         imgui.new_frame()
 
-    def end_frame(self, capture: bool = False, underlay: tuple | None = None) -> np.ndarray | None:
+    def end_frame(self, capture: bool = False, underlays=()) -> np.ndarray | None:
         """Draw the UI into the window; with capture=True also return the frame (HxWx3 uint8, row 0 on top).
-        underlay: (texture, (x, y, w, h) in window coordinates, (u, v) extent) drawn opaque under the UI."""
+        underlays: app.ui_state.Underlay images drawn opaque under the UI."""
         imgui.render()
         w, h = self.framebuffer_size
         screen = self.ctx.screen
@@ -108,9 +108,9 @@ class AppWindow:
         screen.viewport = (0, 0, w, h)
         bg = imgui.get_style().color_(imgui.Col_.window_bg)       # what shows between the panes
         self.ctx.clear(bg.x, bg.y, bg.z, 1.0)
-        if underlay is not None:
-            self._draw_underlay(*underlay)
-            screen.viewport = (0, 0, w, h)
+        for underlay in underlays:
+            self._draw_underlay(underlay)
+        screen.viewport = (0, 0, w, h)
         imgui.backends.opengl3_render_draw_data(imgui.get_draw_data())
         pixels = None
         if capture:
@@ -119,22 +119,26 @@ class AppWindow:
         glfw.swap_buffers(self.handle)
         return pixels
 
-    def _draw_underlay(self, texture, rect, extent) -> None:
-        """The texture's lower-left extent[0] x extent[1] part over rect (window coordinates, y down), with no
-        blending: a textured rectangle in the window's framebuffer pixels."""
+    def _draw_underlay(self, underlay) -> None:
+        """A textured rectangle in the window's framebuffer pixels (rect in window coordinates, y down), with
+        no blending."""
         import moderngl
 
         if self._underlay_vao is None:
             self._underlay_vao = self.ctx.vertex_array(load_program(self.ctx, "underlay.glsl"), [])
         scale = imgui.get_io().display_framebuffer_scale
         _, fb_h = self.framebuffer_size
-        x, y, w, h = rect
+        x, y, w, h = underlay.rect
+        if w <= 0 or h <= 0:
+            return
         self.ctx.screen.viewport = (round(x * scale.x), round(fb_h - (y + h) * scale.y),
                                     round(w * scale.x), round(h * scale.y))
         self.ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-        texture.use(location=0)
+        underlay.texture.use(location=0)
         program = self._underlay_vao.program
-        for name, value in (("u_texture", 0), ("u_extent", (float(extent[0]), float(extent[1])))):
+        (u0, v0), (u1, v1) = underlay.uv_top_left, underlay.uv_bottom_right
+        for name, value in (("u_texture", 0), ("u_uvBottomLeft", (float(u0), float(v1))),
+                            ("u_uvTopRight", (float(u1), float(v0)))):
             if name in program:
                 program[name] = value
         self._underlay_vao.render(moderngl.TRIANGLES, vertices=3)

@@ -211,13 +211,47 @@ def test_the_window_shows_the_3d_view_as_rendered(desk):
     view = viewport_pixels(d)
     screen = d.frame(capture=True).astype(np.float32) / 255.0
     x, y, w, h = (int(round(v)) for v in d.ui.viewport_rect)
-    assert d.ui.viewport_underlay is not None and view.shape[:2] == (h, w)
+    assert d.ui.underlays and view.shape[:2] == (h, w)
     shown = screen[y:y + h, x:x + w]
     below_hint = slice(30, h)                          # the hint line is text drawn over the view; the
     #                                                    status bar lies below the pane, not over it
     difference = np.abs(shown[below_hint] - view[below_hint])
     assert difference.max() <= 1.5 / 255, f"{difference.max() * 255:.0f} levels, {(difference > 2 / 255).mean():.1%} of pixels"
     assert np.abs(shown[:20] - view[:20]).max() > 0.2, "the pane's text is not drawn over the view"
+
+
+def test_the_photo_is_drawn_under_the_ui_with_the_mask_dimmed(desk):
+    """The docked Photo pane's photo is drawn into the window under the UI (one opaque pass, the mask's dimming
+    baked in), and the capture boxes are still drawn over it. The panes paint no background of their own:
+    what shows between widgets is the colour the window is cleared to."""
+    import cv2
+    from app.ui_image_pane import shown_photo
+    d, app = desk, desk.app
+    assert app.photo is not None and app.mask is not None
+    for show_mask in (True, False):
+        d.ui.show_mask = show_mask
+        frames(d, 3)
+        screen = d.frame(capture=True).astype(np.float32)
+        vx, vy, vw, vh = d.ui.viewport_rect
+        photo_rects = [u.rect for u in d.ui.underlays if abs(u.rect[0] - vx) > 1 or abs(u.rect[1] - vy) > 1]
+        assert len(photo_rects) == 1, d.ui.underlays
+        x, y, w, h = (int(round(v)) for v in photo_rects[0])
+        expected = shown_photo(app.photo, app.mask if show_mask else None)[:, :, :3]
+        expected = cv2.resize(expected, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32)
+        shown = screen[y:y + h, x:x + w]
+        blur = lambda a: cv2.GaussianBlur(a, (0, 0), 1.5)
+        off = np.abs(blur(shown) - blur(expected)).max(axis=2)
+        assert (off > 16).mean() < 0.03, f"{(off > 16).mean():.1%} of the photo's pixels differ"   # boxes, labels
+        background = cv2.resize((~app.mask).astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+        level = float(shown[background].mean())
+        raw = float(cv2.resize(to_rgb8(app.photo), (w, h), interpolation=cv2.INTER_AREA)[background].mean())
+        assert (level < 0.6 * raw) if show_mask else abs(level - raw) < 4, (show_mask, level, raw)
+    assert all(d.ui.docked_panes.get(name) for name in ("Photo", "Materials", "Panels", "Lighting"))
+
+
+def to_rgb8(image) -> np.ndarray:
+    from app.gl_images import to_rgba8
+    return to_rgba8(image)[:, :, :3].astype(np.float32)
 
 
 def test_print_dropped_on_the_garment(desk):
