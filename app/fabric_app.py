@@ -128,6 +128,8 @@ class ProjectOpening:
 
 SETTLE_S = 0.25              # a still view is drawn in full this long after its last change
 MOVING_SCALE = 0.5           # the viewport's resolution while the view moves (a quarter of the shading)
+RESULT_BANDS = 3             # a result's fast frame is drawn over this many frames after the one it arrives in
+SETTLE_BANDS = 8             # the full-quality (multisampled) frame is drawn over this many frames
 HOT_RUNS = 8                 # runs kept in memory besides the shown ones (the rest wait in the spill)
 PREVIEW_CROP_PX = 160        # the live preview flattens the dragged region at most this large
 
@@ -140,6 +142,15 @@ class LivePreview:
     seconds: float
     arrived: float           # time.monotonic() when it arrived
     version: int
+
+
+@dataclass
+class _Bands:
+    """A viewport image drawn in bands, one a frame: the view it shows, how many bands, the next one."""
+    signature: tuple
+    count: int
+    multisample: bool
+    next: int = 0
 
 
 class FabricApp:
@@ -178,6 +189,8 @@ class FabricApp:
         self._run_counter = 1     # run numbers never go back, not even when undo rolls doc.next_run back
         self._last_signature = None
         self._last_multisampled = True
+        self._result_arrived = False      # a job's result was filed this frame (render_viewport draws it in bands)
+        self._bands: Optional[_Bands] = None     # a view being drawn in bands, one a frame
         self.opening: Optional[ProjectOpening] = None    # a project being read in the background
         self._backend_reasons: dict = {}                 # (backend, kind, checkpoint) -> why it cannot run
         self.preview: Optional[LivePreview] = None      # the flatten of the region being dragged
@@ -551,6 +564,8 @@ class FabricApp:
 
     def poll_jobs(self) -> list[JobOutcome]:
         outcomes = self.worker.collect()
+        self._result_arrived = self._result_arrived or any(o.status == "done" and o.job.kind in ("extract", "pbr")
+                                                           for o in outcomes)
         for o in outcomes:
             if o.job.key.get("epoch", self.epoch) != self.epoch:
                 continue                          # a job of the document that was open before
@@ -893,7 +908,13 @@ class FabricApp:
         """Bring the renderer up to date and draw if anything visible changed; returns the image texture.
         While the view moves (orbit, pan, turntable, a capture's live preview) frames are drawn without MSAA at
         MOVING_SCALE of the resolution (renderer.output_extent: the part drawn); once it stops, one
-        multisampled frame at full resolution replaces the last fast one."""
+        multisampled frame at full resolution replaces the last fast one.
+
+        Two kinds of frame are drawn in bands, one band a frame (renderer.render_offscreen(band=...)), the view
+        showing the image before until the last band is drawn: a change that a job's result brings (not the
+        user's hand), in RESULT_BANDS bands from the frame after the one it arrives in, which makes the result's
+        thumbnails; and the full-quality frame, in SETTLE_BANDS bands. On software GL a whole fast frame costs
+        as much as the rest of a frame, and a multisampled one several times that."""
         self._sync_environment()
         looks = self._with_preview(self.looks.looks(self.doc, self.store, self.panel_names))
         for i, look in enumerate(looks):
@@ -909,28 +930,57 @@ class FabricApp:
         moving = moving or self.previewing          # a box drag re-renders with every preview that arrives
         now = time.monotonic()
         changed = force or signature != self._last_signature
-        settle = not moving and not self._last_multisampled and now >= self._settle_at
-        if changed or settle:
-            # A change (a result, a slider) is drawn fast at once and in full once nothing changed for
-            # SETTLE_S: the frame a result arrives in stays short, and a slider drag stays fluid.
-            fast = not force and (moving or changed)
+        arrived, self._result_arrived = self._result_arrived, False
+        if self._bands is not None and (force or moving or self._bands.signature != signature):
+            self._bands = None                      # overtaken by the user's hand or by another change
+        if self._bands is not None:
+            self._draw_band(now)
+        elif changed and arrived and not moving:
+            self._bands = _Bands(signature, RESULT_BANDS, multisample=False)     # drawn from the next frame on
+        elif changed:
+            # A change by hand (a slider, the view moving) is drawn fast at once, whole: a drag stays fluid.
+            fast = not force
             self.renderer.render_offscreen(self.camera(), self.render_settings(), multisample=not fast,
                                            scale=MOVING_SCALE if fast else 1.0)
-            self.render_count += 1
-            self._last_signature = signature
-            self._last_multisampled = not fast
-            self._settle_at = now if moving else now + SETTLE_S
-            self.renderer.forget_unused_textures()
+            self._drawn(signature, multisampled=not fast, settle_at=now if moving else now + SETTLE_S)
+        elif not moving and not self._last_multisampled and now >= self._settle_at:
+            self._bands = _Bands(signature, SETTLE_BANDS, multisample=True)      # nothing changed for SETTLE_S
+            self._draw_band(now)
         return self.renderer.output_texture
+
+    def _draw_band(self, now: float) -> None:
+        b = self._bands
+        self.renderer.render_offscreen(self.camera(), self.render_settings(), multisample=b.multisample,
+                                       scale=1.0 if b.multisample else MOVING_SCALE, band=(b.next, b.count))
+        b.next += 1
+        if b.next == b.count:
+            self._bands = None
+            self._drawn(b.signature, multisampled=b.multisample, settle_at=now + SETTLE_S)
+
+    def _drawn(self, signature, multisampled: bool, settle_at: float) -> None:
+        self.render_count += 1
+        self._last_signature = signature
+        self._last_multisampled = multisampled
+        self._settle_at = settle_at
+        self.renderer.forget_unused_textures()
 
     @property
     def viewport_settled(self) -> bool:
         """The viewport shows its full-quality frame (not the fast one drawn while things change)."""
-        return self._last_multisampled
+        return self._last_multisampled and self._bands is None
+
+    @property
+    def viewport_drawing(self) -> str:
+        """What the view is drawing in bands: 'result' (a job's result, from the frame after it arrived),
+        'settle' (the full-quality frame) or '' (nothing: the view shows what it last drew)."""
+        if self._bands is None:
+            return ""
+        return "settle" if self._bands.multisample else "result"
 
     def wants_frames(self) -> bool:
-        """A fast viewport frame waits to be redrawn in full: the UI loop must not sleep past SETTLE_S."""
-        return not self._last_multisampled
+        """A fast viewport frame waits to be redrawn in full, or bands of a new one wait to be drawn: the UI
+        loop must not sleep past SETTLE_S."""
+        return not self._last_multisampled or self._bands is not None
 
     def pick(self, x: float, y: float, width: int, height: int):
         """(panel index or -1, panel name, uv) under viewport pixel (x, y)."""

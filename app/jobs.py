@@ -4,6 +4,7 @@ touches GL or imgui, and a job that fails or is cancelled reports its message in
 
 from __future__ import annotations
 
+import os
 import queue
 import sys
 import threading
@@ -120,6 +121,7 @@ class Worker:
     # ---- worker thread ---------------------------------------------------------------------------------
 
     def _loop(self) -> None:
+        _lower_priority()
         while True:
             job = self._queue.get()
             if job is None:
@@ -184,3 +186,16 @@ class Worker:
             trace = traceback.format_exc(limit=6)
             return JobOutcome(job, "failed", message=f"{type(exc).__name__}: {exc}\n{trace}",
                               seconds=time.perf_counter() - t)
+
+
+WORKER_NICE = 10       # the worker's niceness above the UI's: a frame's drawing takes the cores first
+
+
+def _lower_priority() -> None:
+    """Run this thread (and the threads it starts) at a lower priority than the UI thread. The models use
+    every core; without this, the frames drawn while a job runs wait for them (on software GL the UI's
+    drawing is CPU work too). Linux sets niceness per thread; elsewhere this does nothing."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), WORKER_NICE)
+    except (AttributeError, OSError):
+        pass

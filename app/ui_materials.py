@@ -13,7 +13,7 @@ from imgui_bundle import imgui
 from inference.extraction import BACKENDS, DELIGHTINGS, PBR_ESTIMATORS
 
 from .fabric_app import FabricApp
-from .gl_images import ImageTextures, fit
+from .gl_images import ImageTextures, fit, to_rgba8
 from .ui_pane import begin_pane
 from .ui_state import UiState
 from .ui_viewport_pane import CAPTURE_PAYLOAD, capture_payload_id
@@ -258,8 +258,9 @@ def _pbr_and_tiling_preview(app: FabricApp, textures: ImageTextures, c, result) 
             app.edit_capture(c.id, merge_key=f"rough:{c.id}", roughness_offset=float(v))
     imgui.text("Tiled 3x3 (seams show here):")
     # Tiled on the CPU: the sampler state a UI backend binds cannot turn repeats into clamped edges.
-    tex, _ = textures.get(("tiled3", app.epoch, c.run, chosen), lambda: np.tile(fit(result.candidates[chosen], 256),
-                                                                               (3, 3, 1)), max_side=768)
+    # Tiled in 8 bits: a float tile repeated 3x3 is nine times the pixels to convert.
+    tex, _ = textures.get(("tiled3", app.epoch, c.run, chosen),
+                          lambda: np.tile(to_rgba8(fit(result.candidates[chosen], 256)), (3, 3, 1)), max_side=768)
     size = min(imgui.get_content_region_avail().x, 240.0)
     imgui.image(imgui.ImTextureRef(tex), imgui.ImVec2(size, size))
     if imgui.button("Use on selected panel") and app.selection.panel:

@@ -56,6 +56,46 @@ class _MaterialTextures:
         self.normal_metallic.release()
 
 
+@dataclass
+class _Output:
+    """One output image: its texture, a framebuffer to resolve MSAA into it, one to draw into it directly."""
+    texture: object
+    fbo_resolved: object
+    fbo_direct: object
+
+    def release(self) -> None:
+        for obj in (self.fbo_direct, self.fbo_resolved, self.texture):
+            obj.release()
+
+
+@dataclass
+class _Offscreen:
+    color_ms: object
+    depth_ms: object
+    fbo_ms: object
+    depth_direct: object
+    outputs: tuple
+
+    @staticmethod
+    def make(ctx, width: int, height: int, samples: int, dtype: str) -> "_Offscreen":
+        color_ms = ctx.renderbuffer((width, height), 4, samples=samples, dtype=dtype)
+        depth_ms = ctx.depth_renderbuffer((width, height), samples=samples)
+        fbo_ms = ctx.framebuffer(color_attachments=[color_ms], depth_attachment=depth_ms)
+        depth_direct = ctx.depth_renderbuffer((width, height))
+        outputs = []
+        for _ in range(2):
+            texture = ctx.texture((width, height), 4, dtype=dtype)
+            outputs.append(_Output(texture, ctx.framebuffer(color_attachments=[texture]),
+                                   ctx.framebuffer(color_attachments=[texture], depth_attachment=depth_direct)))
+        return _Offscreen(color_ms, depth_ms, fbo_ms, depth_direct, tuple(outputs))
+
+    def release(self) -> None:
+        for output in self.outputs:
+            output.release()
+        for obj in (self.fbo_ms, self.color_ms, self.depth_ms, self.depth_direct):
+            obj.release()
+
+
 class GarmentRenderer:
     def __init__(self, ctx, width: int = 1280, height: int = 800, samples: int = 4,
                  prefilter: PrefilterConfig = PrefilterConfig(), share_textures_with: "GarmentRenderer | None" = None,
@@ -93,7 +133,9 @@ class GarmentRenderer:
         # layout pass, the app a 1x1 pick with the viewport. The oldest is freed beyond GBUFFER_TARGETS_KEPT.
         self._gbuffer_targets: dict[tuple, tuple] = {}
         self.samples = min(samples, ctx.max_samples)
-        self._offscreen = None
+        self._offscreen: _Offscreen | None = None
+        self._front = 0                    # which of the two output textures shows the last completed image
+        self._bands_drawn = None           # (band, bands, multisample, scale) of an image drawn in part
         self.output_extent = (1.0, 1.0)    # the part of the output texture the last render_offscreen drew
         # lazy_mipmaps: new material textures get their mipmaps at the next full-quality render_offscreen
         # (the app's fast frames then stay short), not on upload.
@@ -104,29 +146,23 @@ class GarmentRenderer:
     # ---- resources ---------------------------------------------------------------------------------
 
     def resize(self, width: int, height: int) -> None:
-        """(Re)create the offscreen targets: multisampled colour + depth resolved into the output texture, and
-        a single-sample depth buffer for drawing straight into it (render_offscreen(multisample=False))."""
+        """(Re)create the offscreen targets: multisampled colour + depth resolved into an output texture, and
+        a single-sample depth buffer for drawing straight into one (render_offscreen(multisample=False)). Two
+        output textures take turns: an image drawn in bands over several calls goes into the one not shown."""
         width, height = max(1, int(width)), max(1, int(height))
         if self._offscreen and self.size == (width, height):
             return
         if self._offscreen:
-            for obj in self._offscreen:
-                obj.release()
-        ctx = self.ctx
-        color_ms = ctx.renderbuffer((width, height), 4, samples=self.samples, dtype=self.output_dtype)
-        depth_ms = ctx.depth_renderbuffer((width, height), samples=self.samples)
-        fbo_ms = ctx.framebuffer(color_attachments=[color_ms], depth_attachment=depth_ms)
-        resolved = ctx.texture((width, height), 4, dtype=self.output_dtype)
-        fbo_resolved = ctx.framebuffer(color_attachments=[resolved])
-        depth_direct = ctx.depth_renderbuffer((width, height))
-        fbo_direct = ctx.framebuffer(color_attachments=[resolved], depth_attachment=depth_direct)
-        self._offscreen = (color_ms, depth_ms, fbo_ms, resolved, fbo_resolved, depth_direct, fbo_direct)
+            self._offscreen.release()
+        self._offscreen = _Offscreen.make(self.ctx, width, height, self.samples, self.output_dtype)
+        self._front = 0
+        self._bands_drawn = None
         self.size = (width, height)
 
     @property
     def output_texture(self):
-        """The resolved image of the last render_offscreen(), for the app to show or blit."""
-        return self._offscreen[3]
+        """The image of the last completed render_offscreen(), for the app to show or blit."""
+        return self._offscreen.outputs[self._front].texture
 
     def _program(self, name: str, **defines):
         """The program for shaders/<name> with these feature defines, built once, texture units set."""
@@ -475,31 +511,64 @@ class GarmentRenderer:
         return int(g.panel[0, 0]), g.position[0, 0].copy(), g.uv[0, 0].copy()
 
     def render_offscreen(self, camera: Camera, settings: RenderSettings, unlit: bool = False,
-                         multisample: bool = True, scale: float = 1.0):
+                         multisample: bool = True, scale: float = 1.0, band: tuple[int, int] = (0, 1)):
         """Render into the output texture. multisample=False draws it directly with no MSAA: what a viewport
         shows while the camera moves on software GL (MSAA doubles the PBR shading cost there). With it, a
         scale below 1 draws only the lower-left scale x scale part of the texture, at that resolution
-        (output_extent says how much; the viewport stretches it over its area while the view moves)."""
-        color_ms, depth_ms, fbo_ms, resolved, fbo_resolved, _, fbo_direct = self._offscreen
+        (output_extent says how much; the viewport stretches it over its area while the view moves).
+
+        band=(k, n) draws only the k-th of n horizontal bands of the image (top first), so that an image
+        can be spread over several frames; output_texture keeps the previous image until band n - 1 is
+        drawn. The bands of one image need the same camera, settings and options. A band drawn out of turn
+        (another image drawn in between) first draws the bands before it. Returns output_texture."""
+        k, n = int(band[0]), int(band[1])
+        if not 0 <= k < n:
+            raise ValueError(f"band {k} of {n} does not exist")
+        kind = (n, bool(multisample), float(scale))
+        if k > 0 and self._bands_drawn != (k - 1, *kind):
+            for earlier in range(k):
+                self._draw_band(camera, settings, unlit, earlier, *kind)
+        self._draw_band(camera, settings, unlit, k, *kind)
+        return self.output_texture
+
+    def _draw_band(self, camera: Camera, settings: RenderSettings, unlit: bool, k: int, n: int,
+                   multisample: bool, scale: float) -> None:
+        off = self._offscreen
+        back = off.outputs[1 - self._front]
         w, h = self.size
-        if multisample:
+        if multisample and k == 0:
             self.build_pending_mipmaps()
         if multisample and self.samples > 0:
-            self.render(fbo_ms, camera, settings, viewport=(0, 0, w, h), unlit=unlit)
-            self.ctx.copy_framebuffer(fbo_resolved, fbo_ms)
-            self.output_extent = (1.0, 1.0)
+            target, (sw, sh) = off.fbo_ms, (w, h)
+        elif multisample:
+            target, (sw, sh) = back.fbo_direct, (w, h)
         else:
+            target = back.fbo_direct
             sw, sh = (max(1, round(w * scale)), max(1, round(h * scale))) if scale < 1 else (w, h)
-            self.render(fbo_direct, camera, settings, viewport=(0, 0, sw, sh), unlit=unlit)
-            self.output_extent = (sw / w, sh / h)
-        return resolved
+        # Top first: llvmpipe's multisampled drawing under a scissor also changes the row below the box,
+        # which the next band then draws over.
+        y0, y1 = round((n - k - 1) * sh / n), round((n - k) * sh / n)
+        target.scissor = (0, y0, sw, y1 - y0) if n > 1 else None
+        try:
+            self.render(target, camera, settings, viewport=(0, 0, sw, sh), unlit=unlit)
+        finally:
+            target.scissor = None
+        if k < n - 1:
+            self._bands_drawn = (k, n, multisample, scale)
+            return
+        self._bands_drawn = None
+        if target is off.fbo_ms:
+            self.ctx.copy_framebuffer(back.fbo_resolved, off.fbo_ms)
+        self._front = 1 - self._front
+        self.output_extent = (sw / w, sh / h)
 
     def render_image(self, camera: Camera, settings: RenderSettings) -> np.ndarray:
         """Render offscreen and read back: float32 HxWx3, row 0 at the top. Values are whatever the display
         transform produced: linear radiance with tone_mapper='none' and encode_srgb=False, else sRGB."""
         self.render_offscreen(camera, settings)
         w, h = self.size
-        data = np.frombuffer(self._offscreen[4].read(components=4, dtype="f4"), np.float32).reshape(h, w, 4)
+        data = np.frombuffer(self._front_output().fbo_resolved.read(components=4, dtype="f4"),
+                             np.float32).reshape(h, w, 4)
         return np.ascontiguousarray(data[::-1, :, :3])
 
     def render_image_u8(self, camera: Camera, settings: RenderSettings) -> np.ndarray:
@@ -509,8 +578,12 @@ class GarmentRenderer:
             raise ValueError("render_image_u8 needs a renderer made with output_dtype='f1'")
         self.render_offscreen(camera, settings)
         w, h = self.size
-        data = np.frombuffer(self._offscreen[4].read(components=3, alignment=1), np.uint8).reshape(h, w, 3)
+        data = np.frombuffer(self._front_output().fbo_resolved.read(components=3, alignment=1),
+                             np.uint8).reshape(h, w, 3)
         return np.ascontiguousarray(data[::-1])
+
+    def _front_output(self) -> "_Output":
+        return self._offscreen.outputs[self._front]
 
     def release(self) -> None:
         for t in self._material_textures.values() if self._owns_material_textures else ():
@@ -524,8 +597,10 @@ class GarmentRenderer:
         for program in self._programs.values():
             program.release()
         self._programs.clear()
+        if self._offscreen is not None:
+            self._offscreen.release()
+            self._offscreen = None
         for obj in (self._unlit_vao, self._gbuffer_vao, self._vbo, self._ibo,
-                    *(self._offscreen or ()),
                     *(obj for kept in self._gbuffer_targets.values() for obj in kept)):
             if obj is not None:
                 obj.release()

@@ -3,7 +3,8 @@
 - idle: the UI redrawn with the viewport unchanged (the 3D view is re-rendered only when something in it
   changes);
 - while a job runs: the same, with extraction jobs (analytic, 3 samples) back to back on the worker thread
-  (goal: >= 30 fps);
+  (goal: >= 30 fps); apart from those, a result's frames (the one it arrives in, with its thumbnails, and
+  those that draw it into the viewport, in bands; goal: <= 50 ms) and the full-quality frame's bands after it;
 - orbiting: a mouse drag in the viewport, which re-renders it every frame (without MSAA while it moves);
 - the unlit baseline: the same drag with the trivial unlit shader, for the ratio;
 - dragging a capture box over the photo: frames per second while the live preview follows (goal: >= 20),
@@ -33,19 +34,20 @@ def summary(times: list) -> dict:
             "p95_ms": round(sorted(times)[int(0.95 * (len(times) - 1))] * 1000, 1), "frames": len(times)}
 
 
-def measure(frame, seconds: float, split=None) -> dict:
-    """Frame times; with split() (true for frames where a job's result arrived: its textures are uploaded
-    and the viewport re-rendered once), those frames are reported apart from the others."""
-    times, marked = [], []
+def measure(frame, seconds: float, classify=None) -> dict:
+    """Frame times; with classify() (called after each frame: a label for it, or None), the labelled frames
+    are reported apart from the others, per label."""
+    times, labelled = [], {}
     end = time.perf_counter() + seconds
     while time.perf_counter() < end:
         t = time.perf_counter()
         frame()
         dt = time.perf_counter() - t
-        (marked if split and split() else times).append(dt)
+        label = classify() if classify else None
+        (labelled.setdefault(label, []) if label else times).append(dt)
     out = summary(times[2:] or times)
-    if split:
-        out["result_frames"] = summary(marked)
+    for label, marked in labelled.items():
+        out[f"{label}_frames"] = summary(marked)
     return out
 
 
@@ -130,20 +132,36 @@ def main() -> None:
 
     capture = app.doc.captures[0]
     arrived = []
-    real_poll = app.poll_jobs
+    real_poll, real_render = app.poll_jobs, app.render_viewport
+    drew = set()                                 # what the viewport drew in bands this frame
 
     def poll_and_mark():
         outcomes = real_poll()
         arrived.append(bool(outcomes))
         return outcomes
-    app.poll_jobs = poll_and_mark
+
+    def render_and_mark(*args, **kwargs):
+        drew.add(app.viewport_drawing)
+        texture = real_render(*args, **kwargs)
+        drew.add(app.viewport_drawing)
+        return texture
+    app.poll_jobs, app.render_viewport = poll_and_mark, render_and_mark
 
     def busy_frame():
+        drew.clear()
         if not app.worker.busy:
             app.run_capture(capture.id)
         d.frame()
+
+    def classify():
+        # A result's frames: the one it arrives in and those that draw it into the viewport (in bands). The
+        # full-quality frame that follows, also drawn in bands, is reported apart.
+        if arrived[-1] or "result" in drew:
+            return "result"
+        return "settle" if "settle" in drew else None
     app.run_capture(capture.id)
-    results["job_running"] = measure(busy_frame, args.seconds, split=lambda: arrived[-1])
+    results["job_running"] = measure(busy_frame, args.seconds, classify=classify)
+    app.render_viewport = real_render
     app.poll_jobs = real_poll
     app.worker.wait_idle(120)
 
