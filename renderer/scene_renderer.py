@@ -225,6 +225,19 @@ class GarmentRenderer:
         tex.filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
         tex.anisotropy = min(self.anisotropy, self.ctx.max_anisotropy)
 
+    def _filter_materials(self, fast: bool) -> None:
+        """Trilinear sampling of the mipmapped fabric maps, or in a fast frame (no MSAA: the view moving)
+        bilinear from the nearest level, about a tenth of such a frame's shading on software GL. Maps whose
+        mipmaps wait (lazy_mipmaps) stay bilinear."""
+        wanted = (self.ctx.LINEAR_MIPMAP_NEAREST if fast else self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
+        for look in self.looks:
+            self._textures_for(look.material)          # a material new in this frame is uploaded first
+        waiting = {id(t) for t in self._mipmaps_pending}
+        for textures in self._material_textures.values():
+            for tex in (textures.albedo_roughness, textures.normal_metallic):
+                if id(tex) not in waiting and tex.filter != wanted:
+                    tex.filter = wanted
+
     def build_pending_mipmaps(self) -> None:
         """The mipmaps lazy_mipmaps put off (of textures not released since)."""
         for tex in self._mipmaps_pending:
@@ -538,6 +551,7 @@ class GarmentRenderer:
         w, h = self.size
         if multisample and k == 0:
             self.build_pending_mipmaps()
+        self._filter_materials(fast=not multisample)
         if multisample and self.samples > 0:
             target, (sw, sh) = off.fbo_ms, (w, h)
         elif multisample:

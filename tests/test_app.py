@@ -254,6 +254,37 @@ def to_rgb8(image) -> np.ndarray:
     return to_rgba8(image)[:, :, :3].astype(np.float32)
 
 
+def test_a_result_reaches_the_view_in_bands_and_then_in_full(desk):
+    """The frame a job's result arrives in draws nothing of it in 3D (it makes the thumbnails); the frames after
+    draw it in RESULT_BANDS bands, the view showing the image before until the last one; the full-quality frame
+    follows SETTLE_S later, in SETTLE_BANDS bands."""
+    import time
+    from app.fabric_app import RESULT_BANDS, SETTLE_BANDS, SETTLE_S
+    d, app = desk, desk.app
+    fabric = next(c for c in app.doc.captures if c.kind == "texture" and c.run)
+    app.assign(app.panel_names, fabric.id)
+    viewport_pixels(d)                                  # settled on it
+    app.edit_capture(fabric.id, seed=int(fabric.settings.seed) + 1)
+    app.run_capture(fabric.id)
+    assert app.worker.wait_idle(120)
+    before = d.app.renderer.output_texture.read()
+    d.frame()                                           # the result arrives
+    assert app.viewport_drawing == "result"
+    assert d.app.renderer.output_texture.read() == before
+    for k in range(RESULT_BANDS):
+        assert app.viewport_drawing == "result", k
+        d.frame()
+        assert (d.app.renderer.output_texture.read() == before) == (k < RESULT_BANDS - 1), k
+    assert app.viewport_drawing == "" and not app.viewport_settled
+    time.sleep(SETTLE_S + 0.05)
+    fast = d.app.renderer.output_texture.read()
+    for k in range(SETTLE_BANDS):
+        d.frame()
+        assert app.viewport_drawing == ("settle" if k < SETTLE_BANDS - 1 else ""), k
+        assert (d.app.renderer.output_texture.read() == fast) == (k < SETTLE_BANDS - 1), k
+    assert app.viewport_settled
+
+
 def test_print_dropped_on_the_garment(desk):
     d, app = desk, desk.app
     fabric = next(c for c in app.doc.captures if c.kind == "texture")         # drawn on the check tee

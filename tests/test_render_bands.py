@@ -1,0 +1,59 @@
+"""An image drawn in bands over several calls (the app's viewport spreads a frame over frames) is the image
+drawn whole, and the output shows the image before it until the last band is drawn."""
+
+import numpy as np
+import pytest
+
+from renderer.camera import orbit_camera
+from renderer.garment import load_garment
+from renderer.material import Material, PanelLook, TilingTransform
+from renderer.render_settings import RenderSettings
+
+from conftest import ASSETS, checker
+
+
+@pytest.fixture()
+def scene(gl_ctx):
+    from renderer.scene_renderer import GarmentRenderer
+    r = GarmentRenderer(gl_ctx, 200, 161, samples=4, output_dtype="f1")
+    garment = load_garment(ASSETS / "garments" / "gpg_tee" / "tee_sim.obj")
+    r.set_garment(garment)
+    r.set_look_all(PanelLook(Material("checker", checker(64, 8, a=(0.1, 0.2, 0.6))), TilingTransform(3, 3)))
+    yield r, orbit_camera(*garment.bounds), orbit_camera(*garment.bounds, azimuth_deg=50)
+    r.release()
+
+
+def _shown(r) -> np.ndarray:
+    w, h = r.output_texture.size
+    return np.frombuffer(r.output_texture.read(), np.uint8).reshape(h, w, 4).astype(np.int16)
+
+
+@pytest.mark.parametrize("multisample,scale", [(True, 1.0), (False, 0.5), (False, 1.0)])
+def test_bands_make_the_whole_image(scene, multisample, scale):
+    r, camera, other = scene
+    settings = RenderSettings()
+    r.render_offscreen(other, settings, multisample=multisample, scale=scale)
+    before = _shown(r)
+    r.render_offscreen(camera, settings, multisample=multisample, scale=scale)
+    whole = _shown(r)
+    assert np.abs(whole - before).max() > 50                # the two views differ
+    r.render_offscreen(other, settings, multisample=multisample, scale=scale)
+    for k in range(3):
+        r.render_offscreen(camera, settings, multisample=multisample, scale=scale, band=(k, 3))
+        if k < 2:
+            assert np.array_equal(_shown(r), before), f"band {k} showed before the image was complete"
+    assert np.array_equal(_shown(r), whole)
+    # A band out of turn (the others not drawn, or another image drawn in between) draws those before it.
+    r.render_offscreen(other, settings, multisample=multisample, scale=scale)
+    r.render_offscreen(camera, settings, multisample=multisample, scale=scale, band=(2, 3))
+    assert np.array_equal(_shown(r), whole)
+    r.render_offscreen(camera, settings, multisample=multisample, scale=scale, band=(0, 2))
+    r.render_offscreen(other, settings, multisample=multisample, scale=scale)
+    r.render_offscreen(camera, settings, multisample=multisample, scale=scale, band=(1, 2))
+    assert np.array_equal(_shown(r), whole)
+
+
+def test_a_band_that_does_not_exist_is_refused(scene):
+    r, camera, _ = scene
+    with pytest.raises(ValueError, match="band 3 of 3"):
+        r.render_offscreen(camera, RenderSettings(), band=(3, 3))
