@@ -10,8 +10,9 @@ Seeding:
 - strokes refine either seed: (points, radius, is_foreground) painted as definite garment / background,
   then GrabCut runs again from the current labels (GC_INIT_WITH_MASK).
 
-GrabCut runs at a reduced resolution (longer side `max_side`), one iteration at a time, stopping early when
-the labels stop changing. The result is cleaned (components much smaller than the largest are dropped, holes
+GrabCut runs at a reduced resolution (longer side `max_side`). One iteration is the default: on the sample
+photos a second one changed under 0.1 % of the labels and took the silhouette a little further from the
+mesh's. More iterations run one at a time and stop early when the labels stop changing. The result is cleaned (components much smaller than the largest are dropped, holes
 not connected to the photo border are filled so prints and logos stay inside the garment) and upsampled
 bilinearly.
 """
@@ -35,6 +36,8 @@ BG_TOLERANCE_SIGMAS = 3.0
 CONVERGED_FRACTION = 0.001       # stop iterating when fewer than this share of pixels change label
 BORDER_FRACTION = 0.01           # width of the border ring used to estimate the background colour
 WINDOW_MARGIN = 0.06             # background margin around the garment-like labels that GrabCut works on
+FAR_BACKGROUND = 0.02            # backdrop-coloured pixels this far (share of the longer side) from any
+                                 # garment-like pixel are definite background
 
 
 @dataclass
@@ -52,8 +55,8 @@ class SegmentationInfo:
 class GarmentSegmenter:
     """Interactive GrabCut session: segment once, then refine with strokes keeping the current labels."""
 
-    def __init__(self, image: np.ndarray, seed_box=None, iterations: int = 5, max_side: int = 640):
-        image = _as_rgb8(image)
+    def __init__(self, image: np.ndarray, seed_box=None, iterations: int = 1, max_side: int = 640):
+        image = _as_rgb(image)
         self.full_h, self.full_w = image.shape[:2]
         if max_side < 32:
             raise ExtractionError(f"max_side must be at least 32 px, not {max_side}")
@@ -62,15 +65,15 @@ class GarmentSegmenter:
         self.iterations = int(iterations)
         self.scale = min(1.0, max_side / max(self.full_w, self.full_h))
         if self.scale < 1.0:
+            # reduced first and converted to 8 bits after: a float photo is converted at a sixth of its pixels
             w = max(1, int(round(self.full_w * self.scale)))
             h = max(1, int(round(self.full_h * self.scale)))
-            self.small = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
-        else:
-            self.small = image
-        self.full = image
+            image = cv2.resize(image, (w, h), interpolation=cv2.INTER_AREA)
+        self.small = _to_rgb8(image)
         self.info = SegmentationInfo(work_size=(self.small.shape[1], self.small.shape[0]))
         self._bgd = np.zeros((1, 65), np.float64)
         self._fgd = np.zeros((1, 65), np.float64)
+        self._assumed_background: Optional[np.ndarray] = None    # definite background until a refinement
         self._gc = self._seed(seed_box)
         self._mask: Optional[np.ndarray] = None
 
@@ -87,6 +90,9 @@ class GarmentSegmenter:
     def refine(self, strokes: Sequence[Stroke], iterations: Optional[int] = None) -> np.ndarray:
         """Paint strokes as definite garment/background and re-run GrabCut from the current labels."""
         t0 = time.perf_counter()
+        if self._assumed_background is not None:
+            self._gc[self._assumed_background & (self._gc == cv2.GC_BGD)] = cv2.GC_PR_BGD
+            self._assumed_background = None
         self._paint(strokes)
         self._grabcut(iterations or self.iterations)
         self._mask = self._finish()
@@ -147,6 +153,12 @@ class GarmentSegmenter:
         gc[near] = cv2.GC_PR_BGD
         gc[garment_like] = cv2.GC_PR_FGD
         gc[ring & near] = cv2.GC_BGD
+        # Backdrop far from anything garment-like is taken as certain for the first run: as definite
+        # background it leaves GrabCut's graph cut less to decide (the labels come out the same on the samples,
+        # in 12-15 % less time). A refinement gives it back, so a stroke can still claim a pale part there.
+        far = cv2.distanceTransform((~garment_like).astype(np.uint8), cv2.DIST_L2, 3) > FAR_BACKGROUND * max(h, w)
+        self._assumed_background = near & far & ~ring
+        gc[self._assumed_background] = cv2.GC_BGD
         self.info.seed = "auto-background-colour"
         self.info.background_rgb8 = tuple(int(round(v)) for v in bg_mean)
         return gc
@@ -191,11 +203,12 @@ class GarmentSegmenter:
         if not ((win == cv2.GC_BGD) | (win == cv2.GC_PR_BGD)).any():
             img, win, (y0, y1, x0, x1) = self.small, gc.copy(), (0, h, 0, w)
         prev = (win == cv2.GC_FGD) | (win == cv2.GC_PR_FGD)
-        mode = cv2.GC_INIT_WITH_MASK
-        cv2.setRNGSeed(0)          # GrabCut seeds its colour models with k-means: keep runs repeatable
+        # The colour models start from k-means on a sample of the labelled pixels (GrabCut's own start runs
+        # k-means on all of them: a fifth of a run's time); every iteration then learns them from all.
+        self._bgd = _colour_model(img[~prev])
+        self._fgd = _colour_model(img[prev])
         for it in range(iterations):
-            cv2.grabCut(img, win, None, self._bgd, self._fgd, 1, mode)
-            mode = cv2.GC_EVAL
+            cv2.grabCut(img, win, None, self._bgd, self._fgd, 1, cv2.GC_EVAL)
             self.info.iterations_run = it + 1
             cur = (win == cv2.GC_FGD) | (win == cv2.GC_PR_FGD)
             changed = np.count_nonzero(cur != prev)
@@ -229,7 +242,7 @@ class GarmentSegmenter:
 
 
 def garment_mask(image: np.ndarray, seed_box=None, strokes: Optional[Sequence[Stroke]] = None,
-                 iterations: int = 5, max_side: int = 640) -> np.ndarray:
+                 iterations: int = 1, max_side: int = 640) -> np.ndarray:
     """HxW bool mask of the garment at the photo's full resolution.
 
     image: HxW(xC) float in [0, 1] (sRGB as read by common.image_io.read_image) or uint8.
@@ -245,23 +258,59 @@ def garment_mask(image: np.ndarray, seed_box=None, strokes: Optional[Sequence[St
 
 # ---- helpers ---------------------------------------------------------------------------------------------
 
-def _as_rgb8(image: np.ndarray) -> np.ndarray:
+def _as_rgb(image: np.ndarray) -> np.ndarray:
+    """HxWx3 of the image's colour channels: uint8 as it is, anything else float32 (uint16 scaled to [0, 1],
+    non-finite values to 0 or 1 by _to_rgb8)."""
     img = np.asarray(image)
     if img.ndim == 2:
         img = img[:, :, None]
     if img.ndim != 3 or img.shape[0] < 4 or img.shape[1] < 4:
         raise ExtractionError(f"cannot segment an image of shape {np.asarray(image).shape}")
     c = img.shape[2]
-    if c in (1, 2):
-        img = np.repeat(img[:, :, :1], 3, axis=2)
-    else:
-        img = img[:, :, :3]
+    img = np.repeat(img[:, :, :1], 3, axis=2) if c in (1, 2) else img[:, :, :3]
     if img.dtype == np.uint8:
         return np.ascontiguousarray(img)
     if img.dtype == np.uint16:
-        return np.ascontiguousarray((img >> 8).astype(np.uint8))
-    f = np.nan_to_num(img.astype(np.float32), nan=0.0, posinf=1.0, neginf=0.0)
+        return np.ascontiguousarray(img, np.float32) / 65535.0
+    return np.ascontiguousarray(img, np.float32)
+
+
+def _to_rgb8(img: np.ndarray) -> np.ndarray:
+    if img.dtype == np.uint8:
+        return np.ascontiguousarray(img)
+    f = np.nan_to_num(img, nan=0.0, posinf=1.0, neginf=0.0)
     return np.ascontiguousarray((np.clip(f, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8))
+
+
+GMM_COMPONENTS = 5                # OpenCV's GrabCut colour models: 5 Gaussians each
+GMM_START_SAMPLES = 20000         # pixels the k-means start of a colour model looks at
+
+
+def _colour_model(pixels: np.ndarray) -> np.ndarray:
+    """A GrabCut colour model (OpenCV's layout: 5 weights, 5 RGB means, 5 row-major 3x3 covariances) from
+    k-means on at most GMM_START_SAMPLES of the pixels, with a small variance added to a singular covariance
+    as OpenCV does."""
+    x = pixels.reshape(-1, 3).astype(np.float32)
+    if len(x) > GMM_START_SAMPLES:
+        x = x[:: len(x) // GMM_START_SAMPLES + 1]
+    model = np.zeros((1, 13 * GMM_COMPONENTS), np.float64)
+    if len(x) < GMM_COMPONENTS:
+        raise ExtractionError("segmentation needs both garment and background pixels; adjust the box or strokes")
+    cv2.setRNGSeed(0)                                   # k-means picks its start at random: repeatable runs
+    crit = (cv2.TERM_CRITERIA_MAX_ITER, 10, 0.0)
+    _, labels, _ = cv2.kmeans(x, GMM_COMPONENTS, None, crit, 1, cv2.KMEANS_PP_CENTERS)
+    labels, x = labels.ravel(), x.astype(np.float64)
+    for k in range(GMM_COMPONENTS):
+        members = x[labels == k]
+        if len(members) == 0:
+            continue
+        cov = np.cov(members.T, bias=True) if len(members) > 1 else np.zeros((3, 3))
+        if np.linalg.det(cov) <= np.finfo(np.float64).eps:
+            cov = cov + 0.01 * np.eye(3)
+        model[0, k] = len(members) / len(x)
+        model[0, GMM_COMPONENTS + 3 * k:GMM_COMPONENTS + 3 * k + 3] = members.mean(axis=0)
+        model[0, 4 * GMM_COMPONENTS + 9 * k:4 * GMM_COMPONENTS + 9 * k + 9] = cov.ravel()
+    return model
 
 
 def _box_bounds(seed_box, width: int, height: int) -> tuple[float, float, float, float]:
