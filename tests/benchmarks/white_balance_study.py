@@ -3,8 +3,10 @@ a photo set with flats (the Cycles dev set), the mean-colour ΔE after exposure 
 corrected by an illuminant estimate, and its flat: no correction; grey-world, grey-edge and max-RGB on the
 garment mask of the photo; and, given the HDRIs (--hdri), the oracle: the environment's own mean colour.
 
-    PYTHONPATH=. .venv/bin/python tests/benchmarks/white_balance_study.py --data ../shared/data/cycles_dev \\
-        [--hdri ../shared/data/hdri]
+    PYTHONPATH=. .venv/bin/python tests/benchmarks/white_balance_study.py --data CYCLES_DEV [--hdri HDRI_DIR]
+
+CYCLES_DEV is the folder of the Blender Cycles dev set and HDRI_DIR a folder holding its environments (neither
+ships with the repository).
 """
 
 from __future__ import annotations
