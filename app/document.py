@@ -87,6 +87,7 @@ class ViewState:
     background: str = "blurred"                       # one of BACKGROUNDS
     turntable: bool = False
     tone_mapper: str = "neutral"                      # renderer TONE_MAPPERS; "none" is a camera's Standard view
+    white_balance: list = field(default_factory=lambda: [1.0, 1.0, 1.0])   # the camera's linear RGB gains
 
 
 @dataclass

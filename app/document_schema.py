@@ -13,6 +13,7 @@ import math
 
 from inference.extraction import BACKENDS, DELIGHTINGS, KINDS as CAPTURE_KINDS, PBR_ESTIMATORS
 
+WHITE_BALANCE_RANGE = (0.1, 10.0)     # a camera's white-balance gain per channel
 MAX_CAPTURES = 4096
 MAX_PANELS = 512
 MAX_PRINTS_PER_PANEL = 64
@@ -61,6 +62,12 @@ def check_document(d) -> None:
         _choice(view, "background", BACKGROUNDS, "view.")
         _choice(view, "tone_mapper", TONE_MAPPERS, "view.")
         _boolean(view, "turntable", "view.")
+        wb = view.get("white_balance")
+        if wb is not None:
+            if not isinstance(wb, list) or len(wb) != 3:
+                raise DocumentError("view.white_balance: three gains [r, g, b] expected")
+            for k, g in enumerate(wb):
+                _finite(g, f"view.white_balance[{k}]", WHITE_BALANCE_RANGE[0], WHITE_BALANCE_RANGE[1])
     strokes = d.get("strokes")
     if strokes is not None:
         _object(strokes, "strokes")

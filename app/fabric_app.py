@@ -144,6 +144,15 @@ class LivePreview:
     version: int
 
 
+def white_balance_gains(values) -> tuple[float, float, float]:
+    """The view's white balance as three gains, neutral where the document holds something else."""
+    try:
+        gains = tuple(float(g) for g in values)
+    except (TypeError, ValueError):
+        return (1.0, 1.0, 1.0)
+    return gains if len(gains) == 3 and all(0.0 < g < 100.0 for g in gains) else (1.0, 1.0, 1.0)
+
+
 @dataclass
 class _Bands:
     """A viewport image drawn in bands, one a frame: the view it shows, how many bands, the next one."""
@@ -850,7 +859,7 @@ class FabricApp:
         highlight = names.index(self.selection.panel) if self.selection.panel in names else -1
         return RenderSettings(exposure=float(v.exposure), env_rotation_deg=float(v.rotation_deg),
                               env_exposure=float(v.env_exposure), background=background, tone_mapper=tone,
-                              highlight_panel=highlight)
+                              white_balance=white_balance_gains(v.white_balance), highlight_panel=highlight)
 
     def _garment_mean_linear(self, settings: RenderSettings) -> Optional[np.ndarray]:
         """Mean linear RGB of the garment's pixels in the current view (main thread: GL), or None when the
@@ -922,7 +931,8 @@ class FabricApp:
         self.renderer.resize(width, height)
         v = self.doc.view
         signature = (self.view.signature(), (width, height), self._loaded_env, v.rotation_deg, v.env_exposure,
-                     v.exposure, v.background, v.tone_mapper, self.selection.panel, id(self.garment),
+                     v.exposure, v.background, v.tone_mapper, tuple(v.white_balance), self.selection.panel,
+                     id(self.garment),
                      tuple((lk.material.uid, lk.material.normal_scale, lk.tiling.tile_width_cm, lk.tiling.tile_height_cm,
                             lk.tiling.rotation_deg, lk.tiling.offset_cm,
                             tuple((d.uid, d.center_cm, d.size_cm, d.rotation_deg, d.opacity) for d in lk.prints))

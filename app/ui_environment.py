@@ -54,6 +54,17 @@ def draw_environment_pane(app: FabricApp, ui: UiState, textures: ImageTextures) 
                              ["Khronos PBR Neutral", "Standard (as a camera)", "ACES filmic"])
     if changed:
         app.set_view(tone_mapper=tones[k])
+    gains = [float(g) for g in v.white_balance] if len(v.white_balance) == 3 else [1.0, 1.0, 1.0]
+    changed, gains = imgui.drag_float3("White balance", gains, 0.002, 0.25, 4.0, "%.3f", clamp)
+    if changed:
+        app.set_view(white_balance=[float(g) for g in gains])
+    if imgui.is_item_hovered():
+        imgui.set_tooltip("The camera's white balance: red, green and blue gains on what the view shows.\n"
+                          "To match a photo that was white-balanced after it was taken, use the same gains.")
+    if gains != [1.0, 1.0, 1.0]:
+        imgui.same_line()
+        if imgui.small_button("neutral"):
+            app.set_view(white_balance=[1.0, 1.0, 1.0])
     if imgui.button("Match photo"):
         app.match_photo()
     if imgui.is_item_hovered():

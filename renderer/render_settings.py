@@ -23,6 +23,9 @@ class PunctualLight:
 @dataclass
 class RenderSettings:
     exposure: float = 0.0                       # display exposure, stops
+    # A camera's white balance: linear gains per channel before the tone mapper, on everything the view
+    # shows (a photo white-balanced after it was taken is matched by the same gains)
+    white_balance: tuple[float, float, float] = (1.0, 1.0, 1.0)
     tone_mapper: str = "neutral"                # Khronos PBR Neutral keeps fabric colours faithful
     encode_srgb: bool = True
     env_rotation_deg: float = 0.0
@@ -41,6 +44,9 @@ class RenderSettings:
                             ("debug_view", DEBUG_VIEWS)):
             if getattr(self, name) not in table:
                 raise ValueError(f"{name} must be one of {', '.join(table)}, not '{getattr(self, name)}'")
+        wb = tuple(self.white_balance)
+        if len(wb) != 3 or not all(isinstance(g, (int, float)) and 0.0 < float(g) < 100.0 for g in wb):
+            raise ValueError(f"white_balance must be three positive gains, not {self.white_balance!r}")
         if self.light.kind not in LIGHT_KINDS:
             raise ValueError(f"light kind must be one of {', '.join(LIGHT_KINDS)}, not '{self.light.kind}'")
 

@@ -350,6 +350,7 @@ class GarmentRenderer:
             _set(b, "u_inverseViewProjection", np.linalg.inv(view_projection).T.astype(np.float32).tobytes())
             _set(b, "u_backgroundBlur", float(np.clip(settings.background_blur, 0.0, 1.0)))
             _set(b, "u_exposure", float(settings.exposure))
+            _set(b, "u_whiteBalance", tuple(float(g) for g in settings.white_balance))
             self._background_vao(b).render(vertices=3)
 
         if self.garment is None:
@@ -383,13 +384,15 @@ class GarmentRenderer:
         one float pixel: clearing with it costs nothing per pixel, where a full-screen pass shades every
         pixel (on software GL about a sixth of a garment crop's time) to the same value."""
         colour = tuple(float(c) for c in settings.background_color)
-        key = (colour, float(settings.exposure), tuple(sorted(display.items())))
+        key = (colour, float(settings.exposure), tuple(float(g) for g in settings.white_balance),
+               tuple(sorted(display.items())))
         cached = self._solid_backgrounds.get(key)
         if cached is not None:
             return cached
         b = self._program("background.glsl", BACKGROUND_MODE=BACKGROUNDS["color"], **display)
         _set(b, "u_backgroundColor", colour)
         _set(b, "u_exposure", float(settings.exposure))
+        _set(b, "u_whiteBalance", tuple(float(g) for g in settings.white_balance))
         target = self.ctx.texture((1, 1), 4, dtype="f4")
         fbo = self.ctx.framebuffer(color_attachments=[target])
         try:
@@ -424,6 +427,7 @@ class GarmentRenderer:
         _set(p, "u_lightPosition", tuple(float(c) for c in light.position))
         _set(p, "u_lightColor", tuple(float(c) * float(light.intensity) for c in light.color))
         _set(p, "u_exposure", float(settings.exposure))
+        _set(p, "u_whiteBalance", tuple(float(g) for g in settings.white_balance))
 
     def _front_to_back(self, camera: Camera) -> list[int]:
         if camera.orthographic:

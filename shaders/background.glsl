@@ -21,6 +21,7 @@ uniform float u_envIntensity;
 uniform float u_backgroundBlur;    // 0..1, as a perceptual roughness
 uniform vec3 u_backgroundColor;    // linear
 uniform float u_exposure;
+uniform vec3 u_whiteBalance;       // the camera's white balance: linear gains per channel
 
 void main() {
 #if BACKGROUND_MODE == 0
@@ -35,6 +36,6 @@ void main() {
     vec3 radiance = textureLod(u_specularEnv, equirectUV(d), u_backgroundBlur * (u_specularLevels - 1.0)).rgb * u_envIntensity;
 #endif
 #endif
-    fragColor = vec4(displayTransform(radiance, u_exposure), 1.0);
+    fragColor = vec4(displayTransform(radiance * u_whiteBalance, u_exposure), 1.0);
 }
 #endif

@@ -102,6 +102,7 @@ uniform vec3 u_lightColor;         // colour * intensity (irradiance at 1 m for 
 uniform float u_highlight;         // 1 on the picked panel
 const vec3 HIGHLIGHT_COLOR = vec3(1.0, 0.62, 0.18);
 uniform float u_exposure;          // stops
+uniform vec3 u_whiteBalance;       // the camera's white balance: linear gains per channel
 // DEBUG_VIEW: 0 lit, 1 albedo, 2 normal, 3 roughness, 4 metallic, 5 tile coordinates
 
 struct MaterialSample {
@@ -233,7 +234,7 @@ void main() {
     float d2 = max(dot(toLight, toLight), 1e-8);
     color += shadePunctual(n, v, toLight * inversesqrt(d2), u_lightColor / d2, c_diff, f0, alphaRoughness);
 #endif
-    fragColor = vec4(displayTransform(color, u_exposure), 1.0);
+    fragColor = vec4(displayTransform(color * u_whiteBalance, u_exposure), 1.0);
 #endif
     // The picked panel (u_highlight = 1): its silhouette and grazing parts glow in the selection colour and
     // the rest is tinted a little, after the display transform so exposure does not change how it looks.

@@ -149,22 +149,23 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
     # (about 0.01 with the shipped compact PBR maps, whose normals are nearly flat; 0.02 with analytic relief)
     assert np.abs(after_tile - before).mean() > 0.004, "the viewport did not change with the tile size"
 
-    # the colour round trip: under the photo's own light (its JSON: the HDRI, its rotation and strength),
-    # "Match photo" sets the Standard display and the exposure, and the garment's mean colour in the viewport
-    # lies near the photo's. 5.06 ΔE is measured here; what remains is chromatic: the photo was white-balanced
-    # after rendering (its JSON's white_balance_rgb_multiplier, R +13 %, B -14 %), which the viewport does not
-    # apply, so the bound is 6, not the 5 the app issue asks for
+    # the colour round trip: under the photo's own light and camera (its JSON: the HDRI, its rotation and
+    # strength, and the white balance applied after rendering, R +13 %, B -14 %), "Match photo" sets the
+    # Standard display and the exposure, and the garment's mean colour in the viewport lies within 5 ΔE of the
+    # photo's. Without the camera's white balance the view is bluer than the photo (5.1-5.3 ΔE).
     import math
     light = meta["hdri"]
+    gains = [float(g) ** float(light.get("white_balance_amount", 1.0)) for g in light["white_balance_rgb_multiplier"]]
     app.set_view(environment=Path(light["file"]).stem.replace("_1k", ""), rotation_deg=float(light["rotation_z_deg"]),
-                 env_exposure=math.log2(float(light["strength"])))
+                 env_exposure=math.log2(float(light["strength"])), white_balance=gains)
     frames(d, 2)
     de = app.match_photo()
     print(f"match photo: exposure {app.doc.view.exposure:+.2f} stops, mean colour dE {de:.2f}")
-    assert app.doc.view.tone_mapper == "none" and de is not None and de <= 6.0, de
+    assert app.doc.view.tone_mapper == "none" and de is not None and de <= 5.0, de
     app.undo()
     app.undo()                                     # and the photo's light: the view as it was
     assert app.doc.view.tone_mapper == "neutral" and app.doc.view.env_exposure == 0.0
+    assert app.doc.view.white_balance == [1.0, 1.0, 1.0]
 
     app.set_view(environment="venice_sunset")
     frames(d, 2)

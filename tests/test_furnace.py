@@ -134,3 +134,22 @@ def test_solid_background_is_the_colour_through_the_display_transform(renderer):
         np.testing.assert_allclose(encoded[0, 0], linear_to_srgb(np.clip(np.array(colour) * 2.0 ** exposure, 0, 1)),
                                    atol=2e-3)
         assert np.allclose(encoded[:4, :4], encoded[0, 0], atol=1e-6)      # every background pixel, not one
+
+
+def test_white_balance_scales_every_channel_of_the_view(renderer):
+    """The camera's white balance is a linear gain per channel on everything the view shows: the garment, an
+    environment background and a solid one."""
+    renderer.set_garment(make_uv_sphere(0.3))
+    renderer.set_look_all(PanelLook(Material("grey", np.full((4, 4, 3), 0.5, np.float32))))
+    cam = Camera(np.array([0.0, 0.0, 2.5]), np.zeros(3), np.array([0.0, 1.0, 0.0]), yfov_deg=30)
+    gains = np.array([1.6, 1.0, 0.55])
+    for background in ("blurred", "color"):
+        scene = dict(background=background, background_color=(0.2, 0.3, 0.4))
+        neutral = renderer.render_image(cam, linear_measurement_settings(**scene))
+        balanced = renderer.render_image(cam, linear_measurement_settings(**scene, white_balance=tuple(gains)))
+        h, w = neutral.shape[:2]
+        for y, x in ((h // 2, w // 2), (2, 2)):                       # the garment, the background
+            assert neutral[y, x].min() > 0.05, (background, y, x, neutral[y, x])
+            np.testing.assert_allclose(balanced[y, x], neutral[y, x] * gains, rtol=2e-3, atol=1e-4)
+    with pytest.raises(ValueError, match="white_balance"):
+        linear_measurement_settings(white_balance=(1.0, -1.0, 1.0))

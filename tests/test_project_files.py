@@ -536,6 +536,8 @@ def test_recent_files_order_dedup_limit_and_missing_folders(tmp_path):
     (lambda d: d["captures"][0]["settings"].update(samples=10_000_000), "captures[0].settings.samples"),
     (lambda d: d["captures"][0].update(corners=[[0, 0]] * 4 + [[1, 1]]), "captures[0].corners"),
     (lambda d: d.update(captures=[{}] * 5000), "captures"),
+    (lambda d: d["view"].update(white_balance=[1.0, 0.0, 1.0]), "view.white_balance[1]"),
+    (lambda d: d["view"].update(white_balance="warm"), "view.white_balance"),
 ])
 def test_damaged_document_fields_are_named(project, tmp_path, edit, field):
     doc, store, _ = project
