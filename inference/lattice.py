@@ -21,6 +21,8 @@ Stripes (one period direction): the other vector is put along the stripes, as lo
 'No lattice' (None) when the best basis correlates weakly (confidence below min_confidence) or a period does
 not fit twice in the crop (the search window is half the crop in each direction).
 
+combined_region: the tile made from the median of the crop's registered copies of it, not one cut.
+
 Vectors are (dx, dy) in pixels of the input: dx along columns (to the right), dy along rows (down).
 """
 
@@ -40,6 +42,10 @@ _PEAK_FLOOR = 0.25      # peaks below this correlation are not considered at all
 _MIN_SHIFT = 2.0        # shorter shifts are the central lobe
 _MAX_MULTIPLE = 8       # the whole repeat is looked for up to this many sub-periods along each vector
 _SUPER_MARGIN = 0.08    # how much better a multiple of the basis must correlate to be the repeat
+COMBINE_MAX_SHIFT = 0.15        # combined_region: a copy may drift this share of the tile from its place
+COMBINE_MIN_CORRELATION = 0.5   # and must correlate this well with the first copy to be combined
+COMBINE_MIN_COPIES = 3          # a median of fewer copies is no better than the one cut
+COMBINE_MAX_COPIES = 12         # and more than this many adds time, not much else
 
 
 @dataclass
@@ -406,48 +412,124 @@ def rectify_region(image: np.ndarray, lattice: Lattice, periods=(1, 1), phase=(0
     mirrored (which a region inside the crop never reaches).
     """
     img = np.asarray(image, np.float32)
+    cut = _Cut.of(img, lattice, periods, phase, extra, rectangular, size)
+    return cut.warp(img, cut.matrix), (cut.th, cut.tw), cut.extra
+
+
+def combined_region(image: np.ndarray, lattice: Lattice, periods=(1, 1), phase=(0.0, 0.0), extra: int = 0,
+                    rectangular: bool = True, max_shift: float = COMBINE_MAX_SHIFT
+                    ) -> tuple[np.ndarray, tuple[int, int], int, int]:
+    """rectify_region's region made from its copies a whole number of lattice vectors apart that lie inside the
+    crop (at most COMBINE_MAX_COPIES, the nearest). Each copy is registered to the first by the shift (at most
+    max_shift of the tile's shorter side) at which it correlates best with it, and the per-pixel median of the
+    registered copies replaces the single cut: noise, a blemish and the shading left in one repeat do not
+    survive it; the repeat's own pattern does. Returns (region, (th, tw), extra_used, copies): copies is 1
+    where fewer than COMBINE_MIN_COPIES fit or register, and the region is then rectify_region's."""
+    img = np.asarray(image, np.float32)
+    cut = _Cut.of(img, lattice, periods, phase, extra, rectangular, None)
+    reference = cut.warp(img, cut.matrix)
     h, w = img.shape[:2]
-    u, v = _cell(lattice, periods, rectangular)
-    if size is None:
-        tw, th = max(2, int(round(np.hypot(*u)))), max(2, int(round(np.hypot(*v))))
-    else:
-        th, tw = int(size[0]), int(size[1])
-    centre = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
-    base_shift = float(phase[0]) * np.asarray(lattice.a) + float(phase[1]) * np.asarray(lattice.b)
-    extra = max(0, int(extra))
+    step = cut.matrix[:, :2]                                       # crop pixels per region pixel
+    r = int(np.ceil(max_shift * min(cut.th, cut.tw)))
+    # A copy lies a whole number of lattice vectors away (not only whole tiles: the tile may span several
+    # periods), the nearest first.
+    a, b = np.asarray(lattice.a, np.float64), np.asarray(lattice.b, np.float64)
+    n = int(np.ceil(max(w, h) / max(min(np.hypot(*a), np.hypot(*b)), 1.0)))
+    offsets = sorted((i * a + j * b for i in range(-n, n + 1) for j in range(-n, n + 1) if i or j),
+                     key=lambda t: float(np.hypot(*t)))
+    template = _grey(reference)
+    copies = [reference]
+    for t in offsets:
+        wide = cut.matrix.copy()
+        wide[:, 2] += t - step @ np.array([r, r], np.float64)     # the copy with r pixels more on every side
+        if not cut.inside(wide, w, h, margin=2 * r):
+            continue
+        around = cut.warp(img, wide, grow=2 * r)
+        score = cv2.matchTemplate(_grey(around), template, cv2.TM_CCOEFF_NORMED)
+        _, best, _, (ox, oy) = cv2.minMaxLoc(score)
+        if best < COMBINE_MIN_CORRELATION:
+            continue
+        d = np.array([ox + _vertex(score[oy, max(ox - 1, 0)], score[oy, ox], score[oy, min(ox + 1, 2 * r)]),
+                      oy + _vertex(score[max(oy - 1, 0), ox], score[oy, ox], score[min(oy + 1, 2 * r), ox])])
+        moved = cut.matrix.copy()
+        moved[:, 2] += t + step @ (d - r)
+        copies.append(cut.warp(img, moved))
+        if len(copies) == COMBINE_MAX_COPIES:                      # the nearest ones: enough for a median
+            break
+    if len(copies) < COMBINE_MIN_COPIES:
+        return reference, (cut.th, cut.tw), cut.extra, 1
+    return np.median(np.stack(copies), axis=0).astype(np.float32), (cut.th, cut.tw), cut.extra, len(copies)
 
-    def fits(origin, ue, ve):
-        pts = np.array([[0, 0], ue, ve, ue + ve]) + origin
-        return (pts[:, 0].min() >= 0 and pts[:, 0].max() <= w - 1
-                and pts[:, 1].min() >= 0 and pts[:, 1].max() <= h - 1)
 
-    origin = None
-    while origin is None:
-        ue, ve = u * (tw + extra) / tw, v * (th + extra) / th
-        shift = base_shift
-        for _ in range(8):
-            candidate = centre - (ue + ve) / 2.0 + shift
-            if fits(candidate, ue, ve):
-                origin = candidate
-                break
-            shift = shift * 0.5
-        if origin is None:
-            if extra == 0:
-                origin = centre - (ue + ve) / 2.0       # does not fit at all: mirrored borders fill in
-            else:
-                extra //= 2
-    # dst pixel (x, y) -> src origin + x * u / tw + y * v / th
-    m = np.array([[u[0] / tw, v[0] / th, origin[0]],
-                  [u[1] / tw, v[1] / th, origin[1]]], np.float64)
-    try:
-        periodic_source = wrap_seam_ratio(img) < 1.2
-    except ValueError:
-        periodic_source = False
-    border = cv2.BORDER_WRAP if periodic_source else cv2.BORDER_REFLECT101
-    out = cv2.warpAffine(img, m, (tw + extra, th + extra), flags=cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP,
-                         borderMode=border)
-    out = np.clip(out, float(img.min()), float(img.max())).astype(np.float32)
-    return out, (th, tw), extra
+def _vertex(left: float, mid: float, right: float) -> float:
+    """Sub-pixel offset of a parabola's peak through three samples (0 where they do not bend down)."""
+    bend = left - 2.0 * mid + right
+    return float(np.clip(0.5 * (left - right) / bend, -0.5, 0.5)) if bend < 0 else 0.0
+
+
+@dataclass
+class _Cut:
+    """Where rectify_region reads a region: dst pixel (x, y) -> src matrix @ (x, y, 1); the tile vectors u, v
+    in crop pixels; the tile's size and the extra pixels kept; the border mode."""
+    matrix: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    th: int
+    tw: int
+    extra: int
+    border: int
+
+    @staticmethod
+    def of(img, lattice, periods, phase, extra, rectangular, size) -> "_Cut":
+        h, w = img.shape[:2]
+        u, v = _cell(lattice, periods, rectangular)
+        if size is None:
+            tw, th = max(2, int(round(np.hypot(*u)))), max(2, int(round(np.hypot(*v))))
+        else:
+            th, tw = int(size[0]), int(size[1])
+        centre = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
+        base_shift = float(phase[0]) * np.asarray(lattice.a) + float(phase[1]) * np.asarray(lattice.b)
+        extra = max(0, int(extra))
+
+        def fits(origin, ue, ve):
+            pts = np.array([[0, 0], ue, ve, ue + ve]) + origin
+            return (pts[:, 0].min() >= 0 and pts[:, 0].max() <= w - 1
+                    and pts[:, 1].min() >= 0 and pts[:, 1].max() <= h - 1)
+
+        origin = None
+        while origin is None:
+            ue, ve = u * (tw + extra) / tw, v * (th + extra) / th
+            shift = base_shift
+            for _ in range(8):
+                candidate = centre - (ue + ve) / 2.0 + shift
+                if fits(candidate, ue, ve):
+                    origin = candidate
+                    break
+                shift = shift * 0.5
+            if origin is None:
+                if extra == 0:
+                    origin = centre - (ue + ve) / 2.0       # does not fit at all: mirrored borders fill in
+                else:
+                    extra //= 2
+        matrix = np.array([[u[0] / tw, v[0] / th, origin[0]],
+                           [u[1] / tw, v[1] / th, origin[1]]], np.float64)
+        try:
+            periodic_source = wrap_seam_ratio(img) < 1.2
+        except ValueError:
+            periodic_source = False
+        return _Cut(matrix, u, v, th, tw, extra, cv2.BORDER_WRAP if periodic_source else cv2.BORDER_REFLECT101)
+
+    def inside(self, matrix: np.ndarray, w: int, h: int, margin: int = 0) -> bool:
+        n, m = self.tw + self.extra + margin, self.th + self.extra + margin
+        pts = np.array([[0, 0, 1], [n, 0, 1], [0, m, 1], [n, m, 1]], np.float64) @ matrix.T
+        return bool(pts[:, 0].min() >= 0 and pts[:, 0].max() <= w - 1 and pts[:, 1].min() >= 0
+                    and pts[:, 1].max() <= h - 1)
+
+    def warp(self, img: np.ndarray, matrix: np.ndarray, grow: int = 0) -> np.ndarray:
+        size = (self.tw + self.extra + grow, self.th + self.extra + grow)
+        out = cv2.warpAffine(img, matrix, size, flags=cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP,
+                             borderMode=self.border)
+        return np.clip(out, float(img.min()), float(img.max())).astype(np.float32)
 
 
 def cut_period_tile(image: np.ndarray, lattice: Lattice, periods=(1, 1), phase=(0.0, 0.0),

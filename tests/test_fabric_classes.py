@@ -249,6 +249,44 @@ def test_a_check_under_an_over_check_tiles_at_the_whole_repeat(fold):
     assert plain.periods_px == pytest.approx((18.0, 18.0), rel=0.02)
 
 
+def _check(xs, ys, period):
+    """A check of period px: two crossing bands and a small square, grey levels 0.25-0.93."""
+    a, b = ((xs % period) < 14).astype(float), ((ys % period) < 14).astype(float)
+    return 0.25 + 0.3 * a + 0.3 * b + 0.08 * ((xs % period) > 30) * ((ys % period) > 30)
+
+
+def test_a_checks_repeats_are_registered_and_combined():
+    """A 40 px check under thread noise, with a blemish over one repeat and folds that shift the repeats by
+    up to 3 px: the lattice tile is the median of its registered copies, much closer to the clean check than
+    one cut of it, which keeps the noise and, at some phases, the blemish."""
+    from inference.lattice import combined_region, find_lattice, rectify_region
+    size, period = 256, 40
+    ys, xs = np.mgrid[0:size, 0:size].astype(np.float64) + 0.5
+    drift = 2.0 * np.sin(2 * np.pi * xs / 300) + 1.5 * np.sin(2 * np.pi * ys / 230)
+    grey = _check(xs + drift, ys + 0.7 * drift, period) + np.random.default_rng(0).normal(0, 0.06, (size, size))
+    grey[100:124, 60:90] = 0.95
+    crop = np.repeat(grey[:, :, None], 3, axis=2).astype(np.float32)
+    lattice = find_lattice(crop)
+    assert lattice.periods_px == pytest.approx((40.0, 40.0), rel=0.03)
+
+    def closeness(tile):
+        th, tw = tile.shape[:2]
+        ty, tx = np.mgrid[0:th, 0:tw].astype(np.float64) + 0.5
+        ideal = np.repeat(_check(tx * period / tw, ty * period / th, period)[:, :, None], 3, axis=2).astype(np.float32)
+        first, truth = tile_frame(tile, (tw, th), 160), tile_frame(ideal, (tw, th), 160)
+        shown = tile_frame(tile, (tw, th), 160, offset=best_phase(first, truth))
+        return metrics.ssim(np.clip(shown, 0, 1), np.clip(truth, 0, 1))
+
+    for phase in ((0.0, 0.0), (0.3, -0.2)):
+        single, (th, tw), _ = rectify_region(crop, lattice, (1, 1), phase)
+        combined, _, _, copies = combined_region(crop, lattice, (1, 1), phase)
+        assert copies >= 10
+        ours, one_cut = closeness(combined[:th, :tw]), closeness(single[:th, :tw])
+        assert ours > 0.75 and ours > one_cut + 0.2, (phase, ours, one_cut)
+    _, details = AnalyticBackend().flatten(crop, samples=1)
+    assert details["method"] == "lattice" and details["candidates"][0]["copies_combined"] >= 5
+
+
 def test_each_sample_says_what_it_is():
     """The notes the app shows on a sample's tooltip and the CLI prints: a lattice's tiles, and the whole crop
     offered for a repeat larger than the one found; stripes; quilting where no repeat is found."""

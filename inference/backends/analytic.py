@@ -36,7 +36,7 @@ from common.image_io import linear_to_srgb, srgb_to_linear
 
 from ..delighting import delight
 from ..extraction import CancelToken, ExtractionError, ProgressFn, no_progress
-from ..lattice import Lattice, find_lattice, rectangular_cell, rectify_region, resize_periodic
+from ..lattice import Lattice, combined_region, find_lattice, rectangular_cell, resize_periodic
 from ..quilting import make_tileable, place_wrap_seam, quilting_confidence
 from ..stripes import find_stripes, stripe_tile
 from ..tileability import periodic_smooth
@@ -259,8 +259,11 @@ class AnalyticBackend:
         u, v, _ = rectangular_cell(lattice)
         side = min(k1 * np.hypot(*u), k2 * np.hypot(*v))
         overlap = int(np.clip(round(0.25 * side), 4, 32))
-        region, (th, tw), extra = rectify_region(img, lattice, (k1, k2), phase, extra=overlap)
-        info = {"periods": [k1, k2], "phase": [float(phase[0]), float(phase[1])], "overlap": int(extra)}
+        # Every copy of the tile that the crop holds, registered and combined by their median: noise, a blemish
+        # and the shading left in one repeat do not survive it.
+        region, (th, tw), extra, copies = combined_region(img, lattice, (k1, k2), phase, extra=overlap)
+        info = {"periods": [k1, k2], "phase": [float(phase[0]), float(phase[1])], "overlap": int(extra),
+                "copies_combined": int(copies)}
         if extra >= 5:
             # The next period's first rows/columns are next to the tile's last ones: cut the wrap seam where
             # they agree with the tile's own first ones (identical for an exact repeat, so nothing changes).
