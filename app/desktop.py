@@ -118,7 +118,7 @@ class DesktopApp:
         io = imgui.get_io()
         active = (self.app.doc.view.turntable or any(io.mouse_down[i] for i in range(3))
                   or io.want_text_input or self.ui.viewport_drag.kind or self.ui.drag.kind)
-        if active:
+        if active or self.app.viewport_drawing:      # bands of the view wait: one a frame, at once
             return 0.0
         if self.app.worker.busy or self.app.opening is not None:
             return 1 / 20

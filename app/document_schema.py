@@ -62,8 +62,8 @@ def check_document(d) -> None:
         _choice(view, "background", BACKGROUNDS, "view.")
         _choice(view, "tone_mapper", TONE_MAPPERS, "view.")
         _boolean(view, "turntable", "view.")
-        wb = view.get("white_balance")
-        if wb is not None:
+        if "white_balance" in view:
+            wb = view["white_balance"]
             if not isinstance(wb, list) or len(wb) != 3:
                 raise DocumentError("view.white_balance: three gains [r, g, b] expected")
             for k, g in enumerate(wb):

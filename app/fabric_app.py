@@ -573,8 +573,9 @@ class FabricApp:
 
     def poll_jobs(self) -> list[JobOutcome]:
         outcomes = self.worker.collect()
-        self._result_arrived = self._result_arrived or any(o.status == "done" and o.job.kind in ("extract", "pbr")
-                                                           for o in outcomes)
+        # this frame's: a result of the open document (render_viewport draws it in bands)
+        self._result_arrived = any(o.status == "done" and o.job.kind in ("extract", "pbr")
+                                   and o.job.key.get("epoch", self.epoch) == self.epoch for o in outcomes)
         for o in outcomes:
             if o.job.key.get("epoch", self.epoch) != self.epoch:
                 continue                          # a job of the document that was open before
@@ -931,7 +932,7 @@ class FabricApp:
         self.renderer.resize(width, height)
         v = self.doc.view
         signature = (self.view.signature(), (width, height), self._loaded_env, v.rotation_deg, v.env_exposure,
-                     v.exposure, v.background, v.tone_mapper, tuple(v.white_balance), self.selection.panel,
+                     v.exposure, v.background, v.tone_mapper, white_balance_gains(v.white_balance), self.selection.panel,
                      id(self.garment),
                      tuple((lk.material.uid, lk.material.normal_scale, lk.tiling.tile_width_cm, lk.tiling.tile_height_cm,
                             lk.tiling.rotation_deg, lk.tiling.offset_cm,
@@ -945,7 +946,8 @@ class FabricApp:
             self._bands = None                      # overtaken by the user's hand or by another change
         if self._bands is not None:
             self._draw_band(now)
-        elif changed and arrived and not moving:
+        elif changed and arrived and not moving and not force and self._last_signature is not None \
+                and self._last_signature[1] == (width, height):    # the view before is there to show meanwhile
             self._bands = _Bands(signature, RESULT_BANDS, multisample=False)     # drawn from the next frame on
         elif changed:
             # A change by hand (a slider, the view moving) is drawn fast at once, whole: a drag stays fluid.

@@ -8,7 +8,7 @@ import numpy as np
 from imgui_bundle import imgui
 
 from .document import BACKGROUNDS
-from .fabric_app import FabricApp
+from .fabric_app import FabricApp, white_balance_gains
 from .gl_images import ImageTextures
 from .ui_pane import begin_pane
 from .ui_state import UiState
@@ -54,7 +54,7 @@ def draw_environment_pane(app: FabricApp, ui: UiState, textures: ImageTextures) 
                              ["Khronos PBR Neutral", "Standard (as a camera)", "ACES filmic"])
     if changed:
         app.set_view(tone_mapper=tones[k])
-    gains = [float(g) for g in v.white_balance] if len(v.white_balance) == 3 else [1.0, 1.0, 1.0]
+    gains = list(white_balance_gains(v.white_balance))
     changed, gains = imgui.drag_float3("White balance", gains, 0.002, 0.25, 4.0, "%.3f", clamp)
     if changed:
         app.set_view(white_balance=[float(g) for g in gains])

@@ -8,13 +8,14 @@ import numpy as np
 from imgui_bundle import IM_COL32, imgui
 
 from .fabric_app import FabricApp
-from .gl_images import ImageTextures, to_rgba8
+from .gl_images import ImageTextures, fit, to_rgba8
 from .ui_pane import begin_pane
 from .ui_state import TOOL_LABELS, TOOLS, Underlay, UiState
 
 _CLAMP = imgui.SliderFlags_.always_clamp          # a drag never leaves its range
 
 HANDLE_PX = 6.0
+SHOWN_PHOTO_MAX_SIDE = 4096              # the pane's copy of the photo (zoomed in, it is read 1:1)
 MASK_DIM = 150 / 255                      # what is not garment is dimmed this much towards MASK_DIM_COLOUR
 MASK_DIM_COLOUR = (10, 10, 30)
 COLOURS = {"texture": (90, 200, 255), "print": (255, 170, 60)}
@@ -113,7 +114,9 @@ def draw_image_pane(app: FabricApp, ui: UiState, textures: ImageTextures) -> Non
     hovered = imgui.is_item_hovered()
     dl = imgui.get_window_draw_list()
     dl.push_clip_rect(origin, imgui.ImVec2(origin.x + area[0], origin.y + area[1]), True)
-    _draw_photo(app, ui, textures, dl, origin, area, docked=visible and imgui.is_window_docked())
+    # Under the UI only where nothing of the pane's own is drawn over it (docked now and the frame before)
+    under = visible and imgui.is_window_docked() and ui.panes_without_background.get("Photo", False)
+    _draw_photo(app, ui, textures, dl, origin, area, docked=under)
     for s in app.doc.strokes.strokes:
         col = _col((80, 255, 120) if s["foreground"] else (255, 80, 80), 160)
         for p in s["points"]:
@@ -128,7 +131,9 @@ def draw_image_pane(app: FabricApp, ui: UiState, textures: ImageTextures) -> Non
 def shown_photo(photo: np.ndarray, mask: np.ndarray | None, background=(0, 0, 0)) -> np.ndarray:
     """The photo as the pane shows it, opaque RGBA8: a transparent photo over the background colour (8-bit
     RGB), and what is not garment dimmed when the mask is given."""
-    rgba = to_rgba8(photo)
+    rgba = to_rgba8(fit(np.asarray(photo), SHOWN_PHOTO_MAX_SIDE))
+    if rgba is photo or np.shares_memory(rgba, photo):
+        rgba = rgba.copy()                            # the caller's pixels stay as they are
     if (rgba[:, :, 3] < 255).any():
         a = rgba[:, :, 3:].astype(np.float32) / 255.0
         rgba[:, :, :3] = (rgba[:, :, :3] * a + np.asarray(background, np.float32) * (1.0 - a) + 0.5).astype(np.uint8)

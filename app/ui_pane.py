@@ -15,8 +15,10 @@ from .ui_state import UiState
 
 
 def begin_pane(ui: UiState, name: str, flags: int = 0) -> bool:
-    """imgui.begin(name) for a pane that docks; returns whether its contents are visible."""
+    """imgui.begin(name) for a pane that docks; returns whether its contents are visible.
+    ui.panes_without_background[name] says whether this frame's pane paints no background."""
     docked = ui.docked_panes.get(name, False)
+    ui.panes_without_background[name] = docked
     if docked:
         bg = imgui.get_style().color_(imgui.Col_.window_bg)
         imgui.push_style_color(imgui.Col_.window_bg, imgui.ImVec4(bg.x, bg.y, bg.z, 0.0))

@@ -66,6 +66,7 @@ class UiState:
     # docked 3D view and photo. A pane that floats shows its image in the UI instead.
     underlays: list = field(default_factory=list)      # of Underlay
     docked_panes: dict = field(default_factory=dict)   # pane name -> docked last frame (app.ui_pane)
+    panes_without_background: dict = field(default_factory=dict)   # pane name -> this frame's pane paints none
     place_print: bool = False         # viewport clicks move the selected print there
     dialog: FileDialogState = field(default_factory=FileDialogState)
     export_mode: str = "auto"

@@ -46,6 +46,8 @@ COMBINE_MAX_SHIFT = 0.15        # combined_region: a copy may drift this share o
 COMBINE_MIN_CORRELATION = 0.5   # and must correlate this well with the first copy to be combined
 COMBINE_MIN_COPIES = 3          # a median of fewer copies is no better than the one cut
 COMBINE_MAX_COPIES = 12         # and more than this many adds time, not much else
+COMBINE_MAX_TRIES = 64          # the nearest copies tried at most (most fit and register)
+COMBINE_MAX_STEPS = 32          # lattice steps looked at along each vector
 
 
 @dataclass
@@ -434,9 +436,12 @@ def combined_region(image: np.ndarray, lattice: Lattice, periods=(1, 1), phase=(
     # A copy lies a whole number of lattice vectors away (not only whole tiles: the tile may span several
     # periods), the nearest first.
     a, b = np.asarray(lattice.a, np.float64), np.asarray(lattice.b, np.float64)
-    n = int(np.ceil(max(w, h) / max(min(np.hypot(*a), np.hypot(*b)), 1.0)))
-    offsets = sorted((i * a + j * b for i in range(-n, n + 1) for j in range(-n, n + 1) if i or j),
-                     key=lambda t: float(np.hypot(*t)))
+    n = int(min(np.ceil(max(w, h) / max(min(np.hypot(*a), np.hypot(*b)), 1.0)), COMBINE_MAX_STEPS))
+    ij = np.stack(np.meshgrid(np.arange(-n, n + 1), np.arange(-n, n + 1)), axis=-1).reshape(-1, 2)
+    shifts = ij[:, :1] * a + ij[:, 1:] * b
+    length = np.hypot(shifts[:, 0], shifts[:, 1])
+    keep = (length > 0) & (length <= np.hypot(w, h))
+    offsets = shifts[keep][np.argsort(length[keep], kind="stable")][:COMBINE_MAX_TRIES]
     template = _grey(reference)
     copies = [reference]
     for t in offsets:
@@ -447,8 +452,8 @@ def combined_region(image: np.ndarray, lattice: Lattice, periods=(1, 1), phase=(
         around = cut.warp(img, wide, grow=2 * r)
         score = cv2.matchTemplate(_grey(around), template, cv2.TM_CCOEFF_NORMED)
         _, best, _, (ox, oy) = cv2.minMaxLoc(score)
-        if best < COMBINE_MIN_CORRELATION:
-            continue
+        if best < COMBINE_MIN_CORRELATION or not (0 < ox < 2 * r and 0 < oy < 2 * r):
+            continue                      # unlike the first, or drifted as far as the search reaches: not it
         d = np.array([ox + _vertex(score[oy, max(ox - 1, 0)], score[oy, ox], score[oy, min(ox + 1, 2 * r)]),
                       oy + _vertex(score[max(oy - 1, 0), ox], score[oy, ox], score[min(oy + 1, 2 * r), ox])])
         moved = cut.matrix.copy()

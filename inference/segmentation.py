@@ -259,8 +259,9 @@ def garment_mask(image: np.ndarray, seed_box=None, strokes: Optional[Sequence[St
 # ---- helpers ---------------------------------------------------------------------------------------------
 
 def _as_rgb(image: np.ndarray) -> np.ndarray:
-    """HxWx3 of the image's colour channels: uint8 as it is, anything else float32 (uint16 scaled to [0, 1],
-    non-finite values to 0 or 1 by _to_rgb8)."""
+    """HxWx3 of the image's colour channels: uint8 as it is, anything else float32 (uint16 scaled to [0, 1]).
+    Floats are clipped and their NaNs zeroed by _to_rgb8 after the reduction (a sixth of the pixels), so an
+    HDR highlight brightens the reduced pixel it falls in and a NaN darkens it."""
     img = np.asarray(image)
     if img.ndim == 2:
         img = img[:, :, None]

@@ -44,9 +44,13 @@ class RenderSettings:
                             ("debug_view", DEBUG_VIEWS)):
             if getattr(self, name) not in table:
                 raise ValueError(f"{name} must be one of {', '.join(table)}, not '{getattr(self, name)}'")
-        wb = tuple(self.white_balance)
-        if len(wb) != 3 or not all(isinstance(g, (int, float)) and 0.0 < float(g) < 100.0 for g in wb):
+        try:
+            wb = tuple(float(g) for g in self.white_balance if not isinstance(g, bool))
+        except (TypeError, ValueError):
+            wb = ()
+        if len(wb) != 3 or not all(0.0 < g < 100.0 for g in wb):
             raise ValueError(f"white_balance must be three positive gains, not {self.white_balance!r}")
+        self.white_balance = wb
         if self.light.kind not in LIGHT_KINDS:
             raise ValueError(f"light kind must be one of {', '.join(LIGHT_KINDS)}, not '{self.light.kind}'")
 

@@ -7,6 +7,7 @@ print placement, lights and cameras are uniforms, so changing them costs nothing
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import cv2
@@ -582,11 +583,11 @@ class GarmentRenderer:
 
     def render_image(self, camera: Camera, settings: RenderSettings) -> np.ndarray:
         """Render offscreen and read back: float32 HxWx3, row 0 at the top. Values are whatever the display
-        transform produced: linear radiance with tone_mapper='none' and encode_srgb=False, else sRGB."""
-        self.render_offscreen(camera, settings)
-        w, h = self.size
-        data = np.frombuffer(self._front_output().fbo_resolved.read(components=4, dtype="f4"),
-                             np.float32).reshape(h, w, 4)
+        transform produced: linear radiance with tone_mapper='none' and encode_srgb=False, else sRGB. The image
+        shown before (output_texture) stays shown."""
+        with self._probe(camera, settings) as output:
+            w, h = self.size
+            data = np.frombuffer(output.fbo_resolved.read(components=4, dtype="f4"), np.float32).reshape(h, w, 4)
         return np.ascontiguousarray(data[::-1, :, :3])
 
     def render_image_u8(self, camera: Camera, settings: RenderSettings) -> np.ndarray:
@@ -594,14 +595,22 @@ class GarmentRenderer:
         of the float readback, and no conversion (the data builder's PNGs). Needs output_dtype='f1'."""
         if self.output_dtype != "f1":
             raise ValueError("render_image_u8 needs a renderer made with output_dtype='f1'")
-        self.render_offscreen(camera, settings)
-        w, h = self.size
-        data = np.frombuffer(self._front_output().fbo_resolved.read(components=3, alignment=1),
-                             np.uint8).reshape(h, w, 3)
+        with self._probe(camera, settings) as output:
+            w, h = self.size
+            data = np.frombuffer(output.fbo_resolved.read(components=3, alignment=1), np.uint8).reshape(h, w, 3)
         return np.ascontiguousarray(data[::-1])
 
-    def _front_output(self) -> "_Output":
-        return self._offscreen.outputs[self._front]
+    @contextmanager
+    def _probe(self, camera: Camera, settings: RenderSettings):
+        """Draw a whole image into the output texture not shown and yield it. output_texture and output_extent
+        stay as they were (the app's view keeps its image); an image being drawn in bands draws its earlier
+        bands again with its next one."""
+        shown, extent = self._front, self.output_extent
+        self._draw_band(camera, settings, False, 0, 1, True, 1.0)
+        try:
+            yield self._offscreen.outputs[self._front]
+        finally:
+            self._front, self.output_extent = shown, extent
 
     def release(self) -> None:
         for t in self._material_textures.values() if self._owns_material_textures else ():

@@ -538,6 +538,7 @@ def test_recent_files_order_dedup_limit_and_missing_folders(tmp_path):
     (lambda d: d.update(captures=[{}] * 5000), "captures"),
     (lambda d: d["view"].update(white_balance=[1.0, 0.0, 1.0]), "view.white_balance[1]"),
     (lambda d: d["view"].update(white_balance="warm"), "view.white_balance"),
+    (lambda d: d["view"].update(white_balance=None), "view.white_balance"),
 ])
 def test_damaged_document_fields_are_named(project, tmp_path, edit, field):
     doc, store, _ = project

@@ -57,3 +57,20 @@ def test_a_band_that_does_not_exist_is_refused(scene):
     r, camera, _ = scene
     with pytest.raises(ValueError, match="band 3 of 3"):
         r.render_offscreen(camera, RenderSettings(), band=(3, 3))
+
+
+def test_a_read_back_image_leaves_the_shown_one(scene):
+    """render_image draws into the output texture not shown: the view keeps its image (the app's Match photo
+    reads two probes of the garment), and a band sequence cut by it still ends in the whole image."""
+    r, camera, other = scene
+    settings = RenderSettings()
+    r.render_offscreen(camera, settings, multisample=False, scale=0.5)
+    shown, extent = _shown(r), r.output_extent
+    r.render_image(other, RenderSettings(background="color"))
+    assert np.array_equal(_shown(r), shown) and r.output_extent == extent
+    r.render_offscreen(other, settings, multisample=False, band=(0, 2))
+    r.render_image(camera, settings)
+    r.render_offscreen(other, settings, multisample=False, band=(1, 2))
+    banded = _shown(r)
+    r.render_offscreen(other, settings, multisample=False)
+    assert np.array_equal(banded, _shown(r))
