@@ -115,6 +115,12 @@ class GarmentRenderer:
         self.gbuffer = load_program(ctx, "gbuffer.glsl")
         self.ibl = ImageBasedLighting(ctx, prefilter,
                                       shared_with=share_textures_with.ibl if share_textures_with else None)
+        # A fast frame's garment reads the prefiltered environment from its nearest level (another twentieth
+        # of its shading on software GL; a fabric's high roughness reads it where the levels change slowly).
+        # A sampler on the garment's unit does it, so the blurred background keeps its own blur.
+        self._fast_env_sampler = ctx.sampler(repeat_x=True, repeat_y=False,
+                                             filter=(ctx.LINEAR_MIPMAP_NEAREST, ctx.LINEAR))
+        self._fast_frame = False
         self.ibl.set_environment(uniform_environment(1.0))
         self.max_texture_size = min(MAX_MATERIAL_TEXTURE, int(ctx.info["GL_MAX_TEXTURE_SIZE"]))
         # Anisotropic filtering sharpens fabric at grazing angles but costs ~4x per sample on llvmpipe:
@@ -228,9 +234,11 @@ class GarmentRenderer:
 
     def _filter_materials(self, fast: bool) -> None:
         """Trilinear sampling of the mipmapped fabric maps, or in a fast frame (no MSAA: the view moving)
-        bilinear from the nearest level, about a tenth of such a frame's shading on software GL. Maps whose
-        mipmaps wait (lazy_mipmaps) stay bilinear."""
+        bilinear from the nearest level, about a tenth of such a frame's shading on software GL. The garment's
+        reads of the prefiltered environment follow (render). Maps whose mipmaps wait (lazy_mipmaps) stay
+        bilinear."""
         wanted = (self.ctx.LINEAR_MIPMAP_NEAREST if fast else self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
+        self._fast_frame = fast
         for look in self.looks:
             self._textures_for(look.material)          # a material new in this frame is uploaded first
         waiting = {id(t) for t in self._mipmaps_pending}
@@ -366,18 +374,27 @@ class GarmentRenderer:
         light = settings.light
         features = dict(display, LIGHT_TYPE=LIGHT_KINDS[light.kind], USE_IBL=settings.ibl,
                         MULTIPLE_SCATTERING=settings.multiple_scattering, DEBUG_VIEW=DEBUG_VIEWS[settings.debug_view])
+        if self._fast_frame:
+            self._fast_env_sampler.use(location=UNIT_SPECULAR)
+        try:
+            self._draw_panels(camera, view_projection, settings, features)
+        finally:
+            self._fast_env_sampler.clear(location=UNIT_SPECULAR)
+
+    def _draw_panels(self, camera: Camera, view_projection: np.ndarray, settings: RenderSettings,
+                     features: dict) -> None:
         prepared: set[int] = set()
         # Nearest panel first: the depth test then rejects the hidden fragments (the back panel behind the
         # front) before the PBR shader runs.
         for i in self._front_to_back(camera):
             panel, look = self.garment.panels[i], self.looks[i]
             p = self._program("pbr.glsl", PRINT_COUNT=min(len(look.prints), PanelLook.MAX_PRINTS),
-                              USE_SHEEN=look.material.has_sheen, **features)
+                              USE_SHEEN=look.material.has_sheen, HIGHLIGHT=i == settings.highlight_panel,
+                              **features)
             if p.glo not in prepared:
                 self._frame_uniforms(p, camera, view_projection, settings)
                 prepared.add(p.glo)
             self._panel_uniforms(p, panel, look)
-            _set(p, "u_highlight", 1.0 if i == settings.highlight_panel else 0.0)
             self._pbr_vao(p).render(first=panel.face_start * 3, vertices=panel.face_count * 3)
 
     def _solid_background(self, settings: RenderSettings, display: dict) -> tuple[float, float, float]:
@@ -627,7 +644,7 @@ class GarmentRenderer:
         if self._offscreen is not None:
             self._offscreen.release()
             self._offscreen = None
-        for obj in (self._unlit_vao, self._gbuffer_vao, self._vbo, self._ibo,
+        for obj in (self._unlit_vao, self._gbuffer_vao, self._vbo, self._ibo, self._fast_env_sampler,
                     *(obj for kept in self._gbuffer_targets.values() for obj in kept)):
             if obj is not None:
                 obj.release()

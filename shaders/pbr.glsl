@@ -2,7 +2,8 @@
 // with per-panel metric tiling of the fabric maps and clipped print decals composited over it.
 // Composition follows Khronos glTF-Sample-Viewer's pbr.frag; the terms live in lib/. As there, features are
 // compile-time defines (PRINT_COUNT, LIGHT_TYPE, USE_IBL, DEBUG_VIEW, MULTIPLE_SCATTERING, TONE_MAPPER,
-// ENCODE_SRGB), one program per combination in use: software GL pays for every branch of a uniform `if`.
+// ENCODE_SRGB, USE_SHEEN, HIGHLIGHT), one program per combination in use: software GL pays for every branch
+// of a uniform `if`.
 #ifndef PRINT_COUNT
 #define PRINT_COUNT 0
 #endif
@@ -17,6 +18,9 @@
 #endif
 #ifndef USE_SHEEN
 #define USE_SHEEN 0
+#endif
+#ifndef HIGHLIGHT
+#define HIGHLIGHT 0
 #endif
 
 #if defined VERTEX_SHADER
@@ -99,7 +103,6 @@ uniform vec3 u_lightPosition;
 uniform vec3 u_lightColor;         // colour * intensity (irradiance at 1 m for a point light)
 
 // Output
-uniform float u_highlight;         // 1 on the picked panel
 const vec3 HIGHLIGHT_COLOR = vec3(1.0, 0.62, 0.18);
 uniform float u_exposure;          // stops
 uniform vec3 u_whiteBalance;       // the camera's white balance: linear gains per channel
@@ -236,10 +239,12 @@ void main() {
 #endif
     fragColor = vec4(displayTransform(color * u_whiteBalance, u_exposure), 1.0);
 #endif
-    // The picked panel (u_highlight = 1): its silhouette and grazing parts glow in the selection colour and
-    // the rest is tinted a little, after the display transform so exposure does not change how it looks.
+#if HIGHLIGHT
+    // The picked panel: its silhouette and grazing parts glow in the selection colour and the rest is tinted
+    // a little, after the display transform so exposure does not change how it looks.
     float rim = smoothstep(0.45, 0.9, 1.0 - abs(dot(ng, v)));
-    fragColor.rgb = mix(fragColor.rgb, HIGHLIGHT_COLOR, u_highlight * (0.08 + 0.62 * rim));
+    fragColor.rgb = mix(fragColor.rgb, HIGHLIGHT_COLOR, 0.08 + 0.62 * rim);
+#endif
 }
 
 #endif

@@ -74,3 +74,24 @@ def test_a_read_back_image_leaves_the_shown_one(scene):
     banded = _shown(r)
     r.render_offscreen(other, settings, multisample=False)
     assert np.array_equal(banded, _shown(r))
+
+
+def test_a_fast_frame_reads_the_environment_from_its_nearest_level_on_the_garment_only(scene):
+    """A fast frame (the view moving) samples the prefiltered environment without blending two levels on the
+    garment; the blurred background reads the same texture and keeps its blur exactly."""
+    from renderer.assets import bundled_environments
+    from renderer.environment import load_environment
+    r, camera, _ = scene
+    r.set_environment(load_environment(bundled_environments()[0]))
+    r.set_look_all(PanelLook(Material("satin", np.full((4, 4, 3), 0.7, np.float32),
+                                      roughness=np.full((4, 4), 0.5, np.float32)), TilingTransform(3, 3)))
+    settings = RenderSettings(background="blurred", background_blur=0.5)   # between two levels
+    garment = r.render_gbuffer(camera, *r.size).panel >= 0
+    r.render_offscreen(camera, settings, multisample=False)
+    fast = _shown(r)[::-1, :, :3]
+    r._filter_materials(fast=False)                         # the same frame with trilinear reads everywhere
+    r.render(r._offscreen.outputs[r._front].fbo_direct, camera, settings, viewport=(0, 0, *r.size))
+    still = _shown(r)[::-1, :, :3]
+    assert np.array_equal(fast[~garment], still[~garment])
+    diff = np.abs(fast[garment] - still[garment])
+    assert 0 < diff.max() <= 24 and diff.mean() < 2.0, (diff.max(), diff.mean())

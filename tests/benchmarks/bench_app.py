@@ -6,7 +6,8 @@
   (goal: >= 30 fps); apart from those, a result's frames (the one it arrives in, with its thumbnails, and
   those that draw it into the viewport, in bands; goal: <= 50 ms) and the full-quality frame's bands after it;
 - orbiting: a mouse drag in the viewport, which re-renders it every frame (without MSAA while it moves);
-- the unlit baseline: the same drag with the trivial unlit shader, for the ratio;
+- the unlit baseline: the same drag with the trivial unlit shader, for the ratio, in blocks that alternate
+  with the PBR ones over the same stretch of time;
 - dragging a capture box over the photo: frames per second while the live preview follows (goal: >= 20),
   and the time from a mouse move to the frame that shows its preview (goal: median <= 100 ms), against the
   idle frame time of the same run.
@@ -27,6 +28,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 
+ORBIT_BLOCK_S = 0.5      # the orbit's PBR and unlit frames alternate in blocks this long
+
+
 def summary(times: list) -> dict:
     if not times:
         return {"frames": 0}
@@ -34,9 +38,9 @@ def summary(times: list) -> dict:
             "p95_ms": round(sorted(times)[int(0.95 * (len(times) - 1))] * 1000, 1), "frames": len(times)}
 
 
-def measure(frame, seconds: float, classify=None) -> dict:
+def measure(frame, seconds: float, classify=None, raw: bool = False):
     """Frame times; with classify() (called after each frame: a label for it, or None), the labelled frames
-    are reported apart from the others, per label."""
+    are reported apart from the others, per label. raw=True returns the list of frame times."""
     times, labelled = [], {}
     end = time.perf_counter() + seconds
     while time.perf_counter() < end:
@@ -45,6 +49,8 @@ def measure(frame, seconds: float, classify=None) -> dict:
         dt = time.perf_counter() - t
         label = classify() if classify else None
         (labelled.setdefault(label, []) if label else times).append(dt)
+    if raw:
+        return times
     out = summary(times[2:] or times)
     for label, marked in labelled.items():
         out[f"{label}_frames"] = summary(marked)
@@ -179,18 +185,25 @@ def main() -> None:
         pointer[0] += 3.0 if pointer[0] < vx + vw * 0.7 else -vw * 0.4
         io.add_mouse_pos_event(*pointer)
         d.frame()
-    results["orbit_pbr"] = measure(orbit_frame, args.seconds)
 
     renderer = app.renderer
     real_render = renderer.render
 
     def unlit_render(fbo, camera, settings, viewport=None, unlit=False):
         return real_render(fbo, camera, settings, viewport, unlit=True)
-    renderer.render = unlit_render
-    results["orbit_unlit"] = measure(orbit_frame, args.seconds)
+    # The two shaders take turns in short blocks over the same stretch of time, so that the machine's drift
+    # (a neighbour's load, the clock) reaches both alike; each block's first frames (the switch) are left out.
+    times = {"orbit_pbr": [], "orbit_unlit": []}
+    end = time.perf_counter() + 2 * args.seconds
+    while time.perf_counter() < end:
+        for mode, render in (("orbit_pbr", real_render), ("orbit_unlit", unlit_render)):
+            renderer.render = render
+            block = measure(orbit_frame, ORBIT_BLOCK_S, raw=True)
+            times[mode] += block[2:]
     renderer.render = real_render
     io.add_mouse_button_event(0, False)
     d.frame()
+    results.update({mode: summary(t) for mode, t in times.items()})
     results["ratio_pbr_over_unlit"] = round(results["orbit_pbr"]["fps_median"]
                                             / results["orbit_unlit"]["fps_median"], 3)
     d.close(clean=True)
