@@ -33,6 +33,11 @@ def add_parser(sub) -> None:
     p.add_argument("--delighting", choices=("auto", "analytic", "learned"), default="auto",
                    help="how a texture crop's shading is removed: analytic (inference.delighting), learned (the "
                         "compact delighting network) or auto (learned where its weights are installed)")
+    p.add_argument("--photo-white", type=number(0.05, 4),
+                   help="the linear level at which the photo shows a white diffuse surface (its exposure): the "
+                        "analytic texture is put in the flat render's light, where white is 1.0; 1 keeps the "
+                        "photo's exposure (default: inference.flat_light.PHOTO_WHITE, fitted on the synthetic "
+                        "training pairs)")
     p.add_argument("--garment-width-cm", type=number(1, 1000),
                    help="the garment's width at the captured rows, for the tile size (default: an adult top)")
     p.add_argument("--garment", type=path,
@@ -61,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
                              steps=args.steps, guidance=args.guidance, checkpoint=args.checkpoint,
                              alpha_rule=args.alpha_rule, alpha_threshold=args.alpha_threshold,
                              normal_strength=args.normal_strength, pbr_estimator=args.pbr_estimator,
-                             delighting=args.delighting)
+                             delighting=args.delighting,
+                             **({} if args.photo_white is None else {"photo_white": args.photo_white}))
 
     def progress(stage, done, total):
         if sys.stderr.isatty():

@@ -31,13 +31,13 @@ _backends_lock = threading.Lock()
 def get_backend(options: ExtractOptions):
     """Backends are kept once made: the official and compact ones hold loaded networks."""
     key = (options.backend, options.checkpoint, options.device,
-           options.delighting if options.backend == "analytic" else None)
+           (options.delighting, float(options.photo_white)) if options.backend == "analytic" else None)
     with _backends_lock:
         backend = _backends.get(key)
         if backend is None:
             if options.backend == "analytic":
                 from .backends.analytic import AnalyticBackend
-                backend = AnalyticBackend(delighter=_delighter(options))
+                backend = AnalyticBackend(delighter=_delighter(options), photo_white=options.photo_white)
             elif options.backend == "official":
                 from .backends.official import OfficialBackend
                 backend = OfficialBackend(options.checkpoint, device=options.device)

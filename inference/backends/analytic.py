@@ -36,6 +36,7 @@ from common.image_io import linear_to_srgb, srgb_to_linear
 
 from ..delighting import delight
 from ..extraction import CancelToken, ExtractionError, ProgressFn, no_progress
+from ..flat_light import FLAT_WHITE, to_flat_light
 from ..lattice import Lattice, combined_region, find_lattice, rectangular_cell, resize_periodic
 from ..quilting import make_tileable, place_wrap_seam, quilting_confidence
 from ..stripes import find_stripes, stripe_tile
@@ -88,10 +89,15 @@ class AnalyticBackend:
     name = "analytic"
 
     def __init__(self, min_tile_px: int = 64, min_out_px: int = 128, max_out_px: int = 1024,
-                 lattice_confidence: float = 0.5, place_seams: bool = False, delighter=None):
+                 lattice_confidence: float = 0.5, place_seams: bool = False, delighter=None,
+                 photo_white: float = FLAT_WHITE):
         """delighter: a callable sRGB crop → delit crop (compact.learned_delighting.LearnedDelighter);
-        None: inference.delighting's analytic estimate."""
+        None: inference.delighting's analytic estimate. photo_white: the level at which the photo shows a
+        white diffuse surface; texture tiles are put in the flat render's light with it
+        (inference.flat_light). The default, FLAT_WHITE, keeps the photo's exposure; extract passes
+        ExtractOptions.photo_white."""
         self.delighter = delighter
+        self.photo_white = float(photo_white)
         self.delighting = getattr(delighter, "name", "custom") if delighter is not None else "analytic"
         self.min_tile_px = int(min_tile_px)
         self.min_out_px = int(min_out_px)
@@ -119,7 +125,9 @@ class AnalyticBackend:
         samples = max(1, int(samples))
         if kind == "print":
             return self._print(img, samples, seed, progress, cancel)
-        return self._texture(img, samples, seed, progress, cancel)
+        tiles, details = self._texture(img, samples, seed, progress, cancel)
+        details["photo_white"] = self.photo_white
+        return [to_flat_light(t, self.photo_white) for t in tiles], details
 
     # ------------------------------------------------------------------ textures
     def _texture(self, img, samples, seed, progress, cancel):
