@@ -36,8 +36,8 @@ def add_parser(sub) -> None:
     p.add_argument("--photo-white", type=number(0.05, 4),
                    help="the linear level at which the photo shows a white diffuse surface (its exposure): the "
                         "analytic texture is put in the flat render's light, where white is 1.0; 1 keeps the "
-                        "photo's exposure (default: inference.flat_light.PHOTO_WHITE, fitted on the synthetic "
-                        "training pairs)")
+                        "photo's exposure (default: read from the photo, from the garment's lit level over the crop's; "
+                        "inference.flat_light.PHOTO_WHITE where the garment is not found)")
     p.add_argument("--garment-width-cm", type=number(1, 1000),
                    help="the garment's width at the captured rows, for the tile size (default: an adult top)")
     p.add_argument("--garment", type=path,

@@ -507,7 +507,7 @@ class FabricApp:
         except ExtractionError:
             return
         self._preview_signature = signature
-        photo = self.photo
+        photo, mask = self.photo, self.mask          # the mask: the preview in the same light as the result
         # Analytic delighting: the preview must answer within a frame or two, with no model to load first.
         options = ExtractOptions(backend="analytic", samples=1, pbr=False, max_crop_px=PREVIEW_CROP_PX,
                                  delighting="analytic")
@@ -515,7 +515,7 @@ class FabricApp:
         def work(progress, cancel):
             from inference.pipeline import extract
             t = time.perf_counter()
-            r = extract(photo, region, options, cancel=cancel, estimate_scale=False)
+            r = extract(photo, region, options, cancel=cancel, estimate_scale=False, garment_mask=mask)
             return r.texture, str(r.info.get("method", "")), time.perf_counter() - t
 
         self.worker.submit(Job("preview", "Live preview", work, key={"epoch": self.epoch}))
@@ -557,7 +557,7 @@ class FabricApp:
 
     def _queue_pbr(self, c: Capture, result: RunResult, index: int) -> None:
         from inference.pipeline import estimate_pbr
-        texture = result.candidates[index]
+        texture, white = result.candidates[index], result.info.get("photo_white")
         try:
             options = ExtractOptions(backend=c.settings.backend, kind="texture",
                                      checkpoint=c.settings.checkpoint or None,
@@ -566,7 +566,7 @@ class FabricApp:
             self.say(f"{c.name}: {exc}", "error")
             return
         self.worker.submit(Job("pbr", f"{c.name}: PBR of sample {index + 1}",
-                               lambda progress, cancel: estimate_pbr(texture, options),
+                               lambda progress, cancel: estimate_pbr(texture, options, photo_white=white),
                                key={"capture": c.id, "run": c.run, "index": index, "epoch": self.epoch}))
 
     # ---- worker results ----------------------------------------------------------------------------------

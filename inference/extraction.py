@@ -12,7 +12,6 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .flat_light import PHOTO_WHITE
 
 KINDS = ("texture", "print")
 BACKENDS = ("analytic", "compact", "official")
@@ -75,8 +74,9 @@ class ExtractOptions:
     max_crop_px: int = 1024          # the rectified crop's longer side is capped here
     # The photo's exposure: the linear level at which it shows a white diffuse surface (inference.flat_light).
     # A backend that keeps the crop's exposure (the analytic one) has its texture put in the flat render's
-    # light with it; 1.0 leaves the texture at the photo's exposure.
-    photo_white: float = PHOTO_WHITE
+    # light with it; 1.0 leaves the texture at the photo's exposure. None: read from the photo, from the
+    # garment's lit level over the crop's (where the garment mask is known), else PHOTO_WHITE.
+    photo_white: Optional[float] = None
     device: str = "auto"             # 'auto', 'cpu' or 'cuda'
 
     def __post_init__(self):
@@ -101,8 +101,13 @@ class ExtractOptions:
             raise ExtractionError(f"normal strength must be a finite number in [0, 100], not {self.normal_strength}")
         if not 16 <= int(self.max_crop_px) <= 8192:
             raise ExtractionError(f"max_crop_px must be between 16 and 8192, not {self.max_crop_px}")
-        if not np.isfinite(self.photo_white) or not 0.05 <= float(self.photo_white) <= 4.0:
-            raise ExtractionError(f"photo white must be a number in [0.05, 4], not {self.photo_white}")
+        if self.photo_white is not None:
+            try:
+                white = float(self.photo_white)
+            except (TypeError, ValueError):
+                white = float("nan")
+            if not np.isfinite(white) or not 0.05 <= white <= 4.0:
+                raise ExtractionError(f"photo white must be a number in [0.05, 4], not {self.photo_white}")
         if int(self.seed) < 0:
             raise ExtractionError(f"seed must be a whole number >= 0, not {self.seed}")
 

@@ -7,6 +7,12 @@ keeps the photo's exposure; this puts its texture in the flat render's light: on
 FLAT_WHITE / photo_white, with the levels above SHOULDER_KNEE compressed smoothly towards 1 instead of
 clipped, so that a pale fabric keeps the weave its normal map is read from. Learned backends learn the flat
 light from their targets and are left alone.
+
+Where the garment's mask in the photo is known, photo_white comes from the photo itself (`crop_photo_white`):
+the garment's lit level (the 75th percentile of its linear luminance, `garment_lit_level`) is taken to show its
+fabric at LIT_WHITE, and the crop's mean over that level says how much of the light the crop receives. A crop
+in a fold's shadow then gets the larger gain it needs, and one on the lit chest a smaller one; the constant
+PHOTO_WHITE gives every crop the same.
 """
 
 from __future__ import annotations
@@ -19,6 +25,15 @@ FLAT_WHITE = 1.0       # the flat render's white Lambertian surface, linear
 # training pairs as the median ratio of the crop's mean linear luminance to its flat target's
 # (tests/benchmarks/photo_white_study.py); the Cycles dev set's renders put it lower (0.61 by the same ratio).
 PHOTO_WHITE = 0.79
+# The level at which a photo's garment shows its fabric on its lit side (the 75th percentile of the garment's
+# linear luminance over the fabric's mean albedo), fitted on the Cycles dev set, whose renders are exposed for
+# their light as a camera is for its scene (tests/benchmarks/photo_white_study.py --photos). The synthetic
+# pairs cannot fit it: each of their crops is exposed for its own centre.
+LIT_WHITE = 0.69
+LIT_PERCENTILE = 75.0
+# The range a photo's estimate is kept in: a garment mask that misses the garment must not blow the tile out.
+PHOTO_WHITE_RANGE = (0.25, 1.0)
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722], np.float32)
 
 
 def to_flat_light(texture_srgb: np.ndarray, photo_white: float = PHOTO_WHITE) -> np.ndarray:
@@ -35,6 +50,30 @@ def to_flat_light(texture_srgb: np.ndarray, photo_white: float = PHOTO_WHITE) ->
     return np.concatenate([out, img[..., 3:]], axis=-1) if img.shape[-1] > 3 else out
 
 
+def to_photo_light(texture_srgb: np.ndarray, photo_white: float) -> np.ndarray:
+    """to_flat_light undone: the texture at the photo's levels again (float32 sRGB). The relief a PBR
+    estimator reads from log-luminance is the same at any gain, but the shoulder compresses it in the
+    highlights; this gives it back."""
+    if not np.isfinite(photo_white) or photo_white <= 0:
+        raise ValueError(f"photo_white must be a positive number, not {photo_white}")
+    img = np.asarray(texture_srgb, np.float32)
+    if photo_white == FLAT_WHITE:
+        return img.copy()
+    from common.image_io import linear_to_srgb, srgb_to_linear
+    lin = shoulder_inverse(srgb_to_linear(img[..., :3])) * np.float32(photo_white / FLAT_WHITE)
+    out = linear_to_srgb(np.clip(lin, 0.0, 1.0)).astype(np.float32)
+    return np.concatenate([out, img[..., 3:]], axis=-1) if img.shape[-1] > 3 else out
+
+
+def shoulder_inverse(linear: np.ndarray, knee: float = SHOULDER_KNEE) -> np.ndarray:
+    """The level highlight_shoulder maps to `linear` (levels at 1 or above come back finite: the top of the
+    float32 range the shoulder reaches)."""
+    y = np.asarray(linear, np.float32)
+    room = np.float32(1.0 - knee)
+    left = np.maximum(1.0 - (y - knee) / room, np.float32(1e-6))
+    return np.where(y <= knee, y, knee - room * np.log(left)).astype(np.float32)
+
+
 def highlight_shoulder(linear: np.ndarray, knee: float = SHOULDER_KNEE) -> np.ndarray:
     """Identity up to knee, then an exponential shoulder with slope 1 at the knee that approaches 1: the order
     of the levels (the detail) survives where a clip at 1 would flatten it."""
@@ -42,3 +81,34 @@ def highlight_shoulder(linear: np.ndarray, knee: float = SHOULDER_KNEE) -> np.nd
     room = np.float32(1.0 - knee)
     over = np.maximum(x - knee, 0.0)
     return np.where(x <= knee, x, knee + room * (1.0 - np.exp(-over / room))).astype(np.float32)
+
+
+def garment_lit_level(photo_srgb: np.ndarray, mask: np.ndarray, max_samples: int = 200_000) -> float | None:
+    """The garment's lit level: the LIT_PERCENTILE of the linear luminance of the photo's pixels inside mask
+    (HxW bool, the photo's size), read from at most about max_samples of them. None when the mask is empty
+    or the garment is black."""
+    from common.image_io import srgb_to_linear
+    mask = np.asarray(mask, bool)
+    if mask.shape != photo_srgb.shape[:2]:
+        raise ValueError(f"the garment mask is {mask.shape[1]}x{mask.shape[0]}, the photo "
+                         f"{photo_srgb.shape[1]}x{photo_srgb.shape[0]}")
+    count = int(mask.sum())
+    if count == 0:
+        return None
+    step = max(1, int(np.sqrt(count / max_samples)))
+    pixels = np.asarray(photo_srgb, np.float32)[::step, ::step][mask[::step, ::step]][:, :3]
+    if not len(pixels):
+        return None
+    level = float(np.percentile(srgb_to_linear(pixels) @ LUMINANCE, LIT_PERCENTILE))
+    return level if level > 1e-4 else None
+
+
+def crop_photo_white(crop_srgb: np.ndarray, lit_level: float | None) -> float:
+    """The photo_white of one crop: LIT_WHITE scaled by the crop's mean linear luminance over the garment's
+    lit level, kept in PHOTO_WHITE_RANGE; PHOTO_WHITE where the level is unknown."""
+    if lit_level is None or not np.isfinite(lit_level) or lit_level <= 0:
+        return PHOTO_WHITE
+    from common.image_io import srgb_to_linear
+    crop_level = float((srgb_to_linear(np.asarray(crop_srgb, np.float32)[..., :3]) @ LUMINANCE).mean())
+    lo, hi = PHOTO_WHITE_RANGE
+    return float(np.clip(LIT_WHITE * crop_level / lit_level, lo, hi))

@@ -67,18 +67,28 @@ def normals_from_height(height: np.ndarray, slope_scale: float) -> np.ndarray:
     return (n * 0.5 + 0.5).astype(np.float32)
 
 
-def estimate_pbr(texture_srgb: np.ndarray, normal_strength: float = 1.0, roughness_offset: float = 0.0,
-                 metallic: float = 0.0) -> PBRMaps:
-    """PBR maps at the texture's size from an sRGB HxWx3 float texture in [0, 1] (see the module docstring)."""
+def _as_rgb(texture_srgb: np.ndarray) -> np.ndarray:
     img = np.clip(np.nan_to_num(np.asarray(texture_srgb, np.float32)), 0.0, 1.0)
     if img.ndim == 2:
         img = np.repeat(img[:, :, None], 3, axis=2)
-    img = img[:, :, :3]
+    return img[:, :, :3]
+
+
+def estimate_pbr(texture_srgb: np.ndarray, normal_strength: float = 1.0, roughness_offset: float = 0.0,
+                 metallic: float = 0.0, relief_srgb: np.ndarray | None = None) -> PBRMaps:
+    """PBR maps at the texture's size from an sRGB HxWx3 float texture in [0, 1] (see the module docstring).
+    relief_srgb: the same texture at other levels to read the relief (height, normal, roughness contrast)
+    from, where the texture's highlights were compressed (inference.flat_light.to_photo_light)."""
+    img = _as_rgb(texture_srgb)
     h, w = img.shape[:2]
     if h < 2 or w < 2:
         raise ValueError(f"texture too small for PBR maps: {h}x{w}")
+    relief = img if relief_srgb is None else _as_rgb(relief_srgb)
+    if relief.shape != img.shape:
+        raise ValueError(f"the relief texture is {relief.shape[1]}x{relief.shape[0]}, the texture {w}x{h}")
     lin = srgb_to_linear(img)
-    log_y = np.log(lin @ LUMA + np.float32(1e-3)).astype(np.float32)
+    relief_lin = lin if relief_srgb is None else srgb_to_linear(relief)
+    log_y = np.log(relief_lin @ LUMA + np.float32(1e-3)).astype(np.float32)
     spec = sfft.rfft2(log_y, workers=2)
 
     # Height and normals.

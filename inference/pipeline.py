@@ -31,13 +31,13 @@ _backends_lock = threading.Lock()
 def get_backend(options: ExtractOptions):
     """Backends are kept once made: the official and compact ones hold loaded networks."""
     key = (options.backend, options.checkpoint, options.device,
-           (options.delighting, float(options.photo_white)) if options.backend == "analytic" else None)
+           (options.delighting, _fixed_photo_white(options)) if options.backend == "analytic" else None)
     with _backends_lock:
         backend = _backends.get(key)
         if backend is None:
             if options.backend == "analytic":
                 from .backends.analytic import AnalyticBackend
-                backend = AnalyticBackend(delighter=_delighter(options), photo_white=options.photo_white)
+                backend = AnalyticBackend(delighter=_delighter(options), photo_white=_fixed_photo_white(options))
             elif options.backend == "official":
                 from .backends.official import OfficialBackend
                 backend = OfficialBackend(options.checkpoint, device=options.device)
@@ -195,12 +195,17 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
         timings["segment"] = time.perf_counter() - t
         cancel.raise_if_cancelled()
 
-    # 3. Flatten.
+    # 3. Flatten (the analytic backend's texture in the flat render's light, from the photo's exposure).
     t = time.perf_counter()
     backend = get_backend(options)
+    light = {}
+    if options.backend == "analytic" and options.kind == "texture":
+        light["photo_white"], photo_white_from = _photo_white(options, image, crop, garment_mask)
     candidates, details = backend.flatten(crop, kind=options.kind, samples=options.samples, seed=options.seed,
                                           steps=options.steps, guidance=options.guidance, progress=progress,
-                                          cancel=cancel)
+                                          cancel=cancel, **light)
+    if light:
+        details["photo_white_from"] = photo_white_from
     if not candidates:
         raise ExtractionError(f"the {options.backend} backend returned no candidates")
     timings["flatten"] = time.perf_counter() - t
@@ -219,7 +224,7 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
         timings["alpha"] = time.perf_counter() - t
     elif options.pbr:
         progress("pbr", 0, 1)
-        result.pbr = estimate_pbr(result.texture, options)
+        result.pbr = estimate_pbr(result.texture, options, photo_white=result.info.get("photo_white"))
         timings["pbr"] = time.perf_counter() - t
     cancel.raise_if_cancelled()
 
@@ -244,23 +249,46 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
     return result
 
 
+def _fixed_photo_white(options: ExtractOptions) -> float:
+    """The photo_white a backend is made with: the option's, or PHOTO_WHITE where it is read per photo."""
+    from .flat_light import PHOTO_WHITE
+    return PHOTO_WHITE if options.photo_white is None else float(options.photo_white)
+
+
+def _photo_white(options: ExtractOptions, image: np.ndarray, crop: np.ndarray, garment_mask) -> tuple[float, str]:
+    """(photo_white for this crop, where it came from: 'option', 'garment' or 'default')."""
+    from . import flat_light
+    if options.photo_white is not None:
+        return float(options.photo_white), "option"
+    if garment_mask is None or np.shape(garment_mask) != image.shape[:2]:
+        return flat_light.PHOTO_WHITE, "default"
+    level = flat_light.garment_lit_level(image, garment_mask)
+    if level is None:
+        return flat_light.PHOTO_WHITE, "default"
+    return flat_light.crop_photo_white(crop, level), "garment"
+
+
 AUTO_ROUGHNESS_FROM = "compact"     # `auto`: roughness from the compact estimator, every other map analytic
 
 
-def estimate_pbr(texture: np.ndarray, options: ExtractOptions):
+def estimate_pbr(texture: np.ndarray, options: ExtractOptions, photo_white: Optional[float] = None):
     """PBR maps of a flat texture, by options.pbr_estimator: 'analytic', 'compact', or 'auto', which takes
     each map from the estimator that wins it on the Cycles dev set (docs/evaluation.md): albedo, normal,
     height and metallic from the analytic estimator (its normal map has relief; the compact one's is flat),
     roughness from the compact estimator when its weights are installed. The compact weights come from the
     compact backend's checkpoint folder when that backend is chosen and the folder holds a PBR estimator,
-    else from assets/models."""
+    else from assets/models. photo_white: the level the texture was put in the flat light with
+    (Extraction.info["photo_white"]): the analytic relief is read from the texture at the photo's levels, whose
+    highlights the flat light's shoulder has not compressed."""
+    from .flat_light import to_photo_light
     from .pbr_analytic import estimate_pbr as analytic_pbr
+    relief = to_photo_light(texture, float(photo_white)) if photo_white else None
     if options.pbr_estimator == "analytic":
-        return analytic_pbr(texture, normal_strength=options.normal_strength)
+        return analytic_pbr(texture, normal_strength=options.normal_strength, relief_srgb=relief)
     compact = _compact_pbr(texture, options, required=options.pbr_estimator == "compact")
     if options.pbr_estimator == "compact":
         return compact
-    maps = analytic_pbr(texture, normal_strength=options.normal_strength)
+    maps = analytic_pbr(texture, normal_strength=options.normal_strength, relief_srgb=relief)
     if compact is not None:
         maps = replace(maps, roughness=compact.roughness, estimator="auto: analytic, compact roughness")
     else:

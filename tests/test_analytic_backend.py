@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from inference.backends.analytic import AnalyticBackend, output_size
+from inference.backends.analytic import SEAM_TO_CLOSE, AnalyticBackend, close_wrap_seam, output_size
 from inference.delighting import delight, luminance
 from inference.extraction import CancelToken, Cancelled
 from inference.lattice import Lattice, cut_period_tile, find_lattice, rectangular_cell, resize_periodic
@@ -409,6 +409,22 @@ def test_backend_progress_reports_stages():
     assert stages[0] == "delight" and "lattice" in stages and "tile" in stages
     assert calls[-1][1] == calls[-1][2]
     assert all(0 <= d <= t for _, d, t in calls)
+
+
+def test_a_residual_wrap_seam_is_closed_and_a_tileable_tile_passes_unchanged():
+    rng = np.random.default_rng(3)
+    weave = lattice_texture((16, 0), (0, 16), size=(128, 128), seed=3).astype(np.float32)
+    assert wrap_seam_ratio(weave) <= SEAM_TO_CLOSE
+    assert close_wrap_seam(weave) is weave
+    # A cut across a fold's drift: the levels ramp across the tile, so its border jumps.
+    ramp = np.linspace(0.0, 0.25, 128, dtype=np.float32)[None, :, None]
+    drifted = np.clip(weave * 0.7 + ramp + 0.01 * rng.standard_normal(weave.shape), 0, 1).astype(np.float32)
+    assert wrap_seam_ratio(drifted) > 2.0
+    closed = close_wrap_seam(drifted)
+    assert wrap_seam_ratio(closed) <= 1.1
+    # the weave inside is kept: only a smooth field changes
+    high = lambda a: a - cv2.GaussianBlur(a, (0, 0), 3)
+    assert np.abs(high(closed) - high(drifted))[8:-8, 8:-8].mean() < 0.01
 
 
 def test_output_size_policy():

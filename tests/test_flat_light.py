@@ -1,12 +1,13 @@
 """The analytic texture is put in the flat render's light: one linear gain from the photo's white level,
-with a shoulder that keeps the order of the highlights."""
+with a shoulder that keeps the order of the highlights; the level read from the garment in the photo."""
 
 import numpy as np
 import pytest
 
 from common.image_io import linear_to_srgb, srgb_to_linear
 from inference.extraction import ExtractionError, ExtractOptions
-from inference.flat_light import FLAT_WHITE, PHOTO_WHITE, SHOULDER_KNEE, highlight_shoulder, to_flat_light
+from inference.flat_light import (FLAT_WHITE, LIT_WHITE, PHOTO_WHITE, PHOTO_WHITE_RANGE, SHOULDER_KNEE,
+                                  crop_photo_white, garment_lit_level, highlight_shoulder, to_flat_light)
 
 
 def test_a_mid_grey_gains_the_ratio_of_the_whites():
@@ -38,9 +39,10 @@ def test_a_pale_weave_keeps_its_detail_where_a_clip_would_flatten_it():
     assert np.corrcoef(rank(out[..., 0]), rank(weave[..., 0]))[0, 1] > 0.999   # the weave's order kept
 
 
-def test_the_photo_white_option_is_checked_and_defaults_to_the_fitted_level():
-    assert ExtractOptions().photo_white == PHOTO_WHITE
-    for bad in (0.0, -1.0, float("nan"), 10.0):
+def test_the_photo_white_option_is_checked_and_defaults_to_the_photos_own():
+    assert ExtractOptions().photo_white is None
+    assert ExtractOptions(photo_white=np.float32(0.5)).photo_white == 0.5
+    for bad in (0.0, -1.0, float("nan"), 10.0, "bright"):
         with pytest.raises(ExtractionError, match="photo white"):
             ExtractOptions(photo_white=bad)
     with pytest.raises(ValueError, match="positive"):
@@ -59,3 +61,76 @@ def test_extract_puts_the_analytic_texture_in_the_flat_light():
     gain = srgb_to_linear(flat.texture).mean() / srgb_to_linear(as_photo.texture).mean()
     assert abs(gain - 2.0) < 0.05
     assert flat.info["photo_white"] == 0.5
+
+
+def _garment_photo(shade_of_the_fold: float):
+    """A 320x320 photo: a check fabric over the middle 240x240 (the garment), lit at 1 on its left half and
+    at shade_of_the_fold on its right; a mid-grey background. Returns (photo, mask, lit box, shaded box)."""
+    rng = np.random.default_rng(2)
+    cell = linear_to_srgb((rng.random((16, 16, 3)) * 0.3 + 0.15).astype(np.float32))
+    fabric = srgb_to_linear(np.tile(cell, (15, 15, 1)))
+    fabric[:, 120:] *= shade_of_the_fold
+    photo = np.full((320, 320, 3), 0.5, np.float32)
+    photo[40:280, 40:280] = linear_to_srgb(fabric * 0.69)      # the lit side at LIT_WHITE
+    mask = np.zeros((320, 320), bool)
+    mask[40:280, 40:280] = True
+    return photo, mask, (48, 64, 96, 96), (176, 64, 96, 96)
+
+
+def test_a_crop_in_a_folds_shadow_gets_the_gain_the_lit_side_needs_less_of():
+    from inference.pipeline import extract
+    from inference.region import Region
+    photo, mask, lit, shaded = _garment_photo(shade_of_the_fold=0.4)
+    results = [extract(photo, Region.box(*box), ExtractOptions(pbr=False), estimate_scale=False, garment_mask=mask)
+               for box in (lit, shaded)]
+    assert all(r.info["photo_white_from"] == "garment" for r in results)
+    levels = [float(srgb_to_linear(r.texture).mean()) for r in results]
+    # Both tiles show the same fabric at the same level, as the flat render does; the constant white (the
+    # crop's own exposure kept) leaves the shaded tile at 0.4 of the lit one.
+    assert abs(levels[1] / levels[0] - 1.0) < 0.05
+    constant = [extract(photo, Region.box(*box), ExtractOptions(pbr=False, photo_white=PHOTO_WHITE),
+                        estimate_scale=False) for box in (lit, shaded)]
+    assert abs(float(srgb_to_linear(constant[1].texture).mean() / srgb_to_linear(constant[0].texture).mean())
+               - 0.4) < 0.05
+    assert constant[0].info["photo_white_from"] == "option"
+    # The lit tile's level: the fabric's at FLAT_WHITE (its mean over the lit percentile's share).
+    fabric = srgb_to_linear(photo[64:160, 48:144]).mean() / LIT_WHITE
+    assert abs(levels[0] / fabric - 1.0) < 0.1
+
+
+def test_without_a_garment_mask_the_fitted_constant_is_used_and_the_range_holds():
+    from inference.pipeline import extract
+    from inference.region import Region
+    photo, mask, lit, _ = _garment_photo(shade_of_the_fold=0.4)
+    r = extract(photo, Region.box(*lit), ExtractOptions(pbr=False), estimate_scale=False)
+    assert r.info["photo_white_from"] == "default" and r.info["photo_white"] == PHOTO_WHITE
+    assert garment_lit_level(photo, np.zeros_like(mask)) is None
+    assert crop_photo_white(photo[64:160, 48:144], None) == PHOTO_WHITE
+    # A mask that misses the garment (on the bright background only) cannot blow the tile out.
+    lo, hi = PHOTO_WHITE_RANGE
+    assert crop_photo_white(photo[64:160, 48:144] * 0.01, 0.9) == lo
+    assert crop_photo_white(photo[64:160, 48:144], 1e-3) == hi
+    with pytest.raises(ValueError, match="mask"):
+        garment_lit_level(photo, mask[:10])
+
+
+def test_the_normal_map_keeps_the_relief_the_shoulder_compresses():
+    from inference.flat_light import shoulder_inverse, to_photo_light
+    from inference.pipeline import estimate_pbr
+    levels = np.linspace(0.0, 0.995, 200, dtype=np.float32)
+    assert np.allclose(highlight_shoulder(shoulder_inverse(levels)), levels, atol=1e-4)
+    rng = np.random.default_rng(4)
+    yy, xx = np.mgrid[0:128, 0:128]
+    ribs = 0.55 + 0.12 * np.sin(2 * np.pi * xx / 8) + 0.02 * rng.standard_normal((128, 128))
+    photo_tile = linear_to_srgb(np.repeat(ribs[:, :, None], 3, axis=2).astype(np.float32))
+    flat = to_flat_light(photo_tile, photo_white=0.5)            # most of the ribs above the knee
+    assert np.allclose(to_photo_light(flat, 0.5), photo_tile, atol=2e-3)
+    options = ExtractOptions(pbr_estimator="analytic")
+    # The ribs' slopes, bright crests and dark troughs alike, as the photo's levels give them: with the
+    # photo_white the texture was put in the flat light with, the normal map is the photo's; without, the
+    # shoulder flattens the crests against the troughs.
+    as_photo = estimate_pbr(photo_tile, options).normal
+    kept = estimate_pbr(flat, options, photo_white=0.5).normal
+    compressed = estimate_pbr(flat, options).normal
+    error = lambda n: float(np.abs(n[..., 0] - as_photo[..., 0]).mean())
+    assert error(kept) < 0.2 * error(compressed)

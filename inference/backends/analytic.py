@@ -40,7 +40,7 @@ from ..flat_light import FLAT_WHITE, to_flat_light
 from ..lattice import Lattice, combined_region, find_lattice, rectangular_cell, resize_periodic
 from ..quilting import make_tileable, place_wrap_seam, quilting_confidence
 from ..stripes import find_stripes, stripe_tile
-from ..tileability import periodic_smooth
+from ..tileability import periodic_smooth, wrap_seam_ratio
 
 ENCLOSED_FILL_SHARE = 0.1  # an enclosed part of a print at least this share of it is print, not a gap
 PRINT_LEVEL = 0.1        # the black level a print pixel starts from (the released rule's threshold)
@@ -85,6 +85,19 @@ def is_stochastic(img: np.ndarray) -> bool:
             and middle < STOCHASTIC_MAX_MIDBAND)
 
 
+SEAM_TO_CLOSE = 1.0     # a tile whose wrap seam ratio is above this has the smooth field carrying it removed
+
+
+def close_wrap_seam(tile: np.ndarray) -> np.ndarray:
+    """A tile with a residual seam (a lattice cut across fold drift; levels that the flat light's shoulder
+    compresses unevenly on the two sides of the border) has its smooth component (Moisan) taken away: a
+    field that is flat away from the border and closes the jump across it. Tiles that already tile pass
+    unchanged."""
+    if wrap_seam_ratio(tile) <= SEAM_TO_CLOSE:
+        return tile
+    return np.clip(periodic_smooth(tile)[0], 0.0, 1.0).astype(np.float32)
+
+
 class AnalyticBackend:
     name = "analytic"
 
@@ -94,8 +107,8 @@ class AnalyticBackend:
         """delighter: a callable sRGB crop → delit crop (compact.learned_delighting.LearnedDelighter);
         None: inference.delighting's analytic estimate. photo_white: the level at which the photo shows a
         white diffuse surface; texture tiles are put in the flat render's light with it
-        (inference.flat_light). The default, FLAT_WHITE, keeps the photo's exposure; extract passes
-        ExtractOptions.photo_white."""
+        (inference.flat_light). The default, FLAT_WHITE, keeps the photo's exposure; flatten's own
+        photo_white replaces it for one crop (extract passes the photo's estimate)."""
         self.delighter = delighter
         self.photo_white = float(photo_white)
         self.delighting = getattr(delighter, "name", "custom") if delighter is not None else "analytic"
@@ -108,8 +121,10 @@ class AnalyticBackend:
     # ------------------------------------------------------------------ entry point
     def flatten(self, crop: np.ndarray, *, kind: str = "texture", samples: int = 3, seed: int = 0,
                 steps: int = 20, guidance: float = 1.5, progress: ProgressFn = no_progress,
-                cancel: CancelToken | None = None) -> tuple[list[np.ndarray], dict]:
-        """steps and guidance are a diffusion backend's; they do not apply here and are ignored."""
+                cancel: CancelToken | None = None,
+                photo_white: float | None = None) -> tuple[list[np.ndarray], dict]:
+        """steps and guidance are a diffusion backend's; they do not apply here and are ignored.
+        photo_white: this crop's, in place of the backend's."""
         cancel = cancel or CancelToken()
         cancel.raise_if_cancelled()
         if kind not in ("texture", "print"):
@@ -126,8 +141,9 @@ class AnalyticBackend:
         if kind == "print":
             return self._print(img, samples, seed, progress, cancel)
         tiles, details = self._texture(img, samples, seed, progress, cancel)
-        details["photo_white"] = self.photo_white
-        return [to_flat_light(t, self.photo_white) for t in tiles], details
+        white = self.photo_white if photo_white is None else float(photo_white)
+        details["photo_white"] = round(white, 4)
+        return [close_wrap_seam(to_flat_light(t, white)) for t in tiles], details
 
     # ------------------------------------------------------------------ textures
     def _texture(self, img, samples, seed, progress, cancel):
