@@ -558,6 +558,8 @@ class FabricApp:
     def _queue_pbr(self, c: Capture, result: RunResult, index: int) -> None:
         from inference.pipeline import estimate_pbr
         texture, white = result.candidates[index], result.info.get("photo_white")
+        if not (isinstance(white, (int, float)) and not isinstance(white, bool) and 0.05 <= white <= 4.0):
+            white = None                   # a run from before, or an info.json edited by hand: as the texture is
         try:
             options = ExtractOptions(backend=c.settings.backend, kind="texture",
                                      checkpoint=c.settings.checkpoint or None,
@@ -650,6 +652,7 @@ class FabricApp:
                            info={"timings": ex.timings, "confidence": ex.confidence, "backend": key["options"].backend,
                                  "candidate_tile_cm": ex.info.get("candidate_tile_cm"),
                                  "method": ex.info.get("method"), "delighting": ex.info.get("delighting"),
+                                 "photo_white": ex.info.get("photo_white"),
                                  "candidate_notes": candidate_notes(ex.info) if kind == "texture" else []})
         if kind == "texture" and ex.pbr is not None:
             result.pbr[ex.chosen] = ex.pbr

@@ -9,8 +9,8 @@ clipped, so that a pale fabric keeps the weave its normal map is read from. Lear
 light from their targets and are left alone.
 
 Where the garment's mask in the photo is known, photo_white comes from the photo itself (`crop_photo_white`):
-the garment's lit level (the 75th percentile of its linear luminance, `garment_lit_level`) is taken to show its
-fabric at LIT_WHITE, and the crop's mean over that level says how much of the light the crop receives. A crop
+the garment's lit level (the 75th percentile of the linear luminance of its pixels that could be the crop's
+fabric, `garment_lit_level`) is taken to show its fabric at LIT_WHITE, and the crop's mean over that level says how much of the light the crop receives. A crop
 in a fold's shadow then gets the larger gain it needs, and one on the lit chest a smaller one; the constant
 PHOTO_WHITE gives every crop the same.
 """
@@ -25,11 +25,12 @@ FLAT_WHITE = 1.0       # the flat render's white Lambertian surface, linear
 # training pairs as the median ratio of the crop's mean linear luminance to its flat target's
 # (tests/benchmarks/photo_white_study.py); the Cycles dev set's renders put it lower (0.61 by the same ratio).
 PHOTO_WHITE = 0.79
-# The level at which a photo's garment shows its fabric on its lit side (the 75th percentile of the garment's
-# linear luminance over the fabric's mean albedo), fitted on the Cycles dev set, whose renders are exposed for
-# their light as a camera is for its scene (tests/benchmarks/photo_white_study.py --photos). The synthetic
-# pairs cannot fit it: each of their crops is exposed for its own centre.
-LIT_WHITE = 0.69
+# The level at which a photo's garment shows its fabric on its lit side (the 75th percentile of the luminance
+# of the garment's pixels of the crop's fabric, over the fabric's mean albedo). Fitted on the Cycles dev set,
+# whose renders are exposed for their light as a camera is for its scene
+# (tests/benchmarks/photo_white_study.py --photos); the synthetic pairs cannot fit it: each of their crops is
+# exposed for its own centre.
+LIT_WHITE = 0.72
 LIT_PERCENTILE = 75.0
 # The range a photo's estimate is kept in: a garment mask that misses the garment must not blow the tile out.
 PHOTO_WHITE_RANGE = (0.25, 1.0)
@@ -83,10 +84,12 @@ def highlight_shoulder(linear: np.ndarray, knee: float = SHOULDER_KNEE) -> np.nd
     return np.where(x <= knee, x, knee + room * (1.0 - np.exp(-over / room))).astype(np.float32)
 
 
-def garment_lit_level(photo_srgb: np.ndarray, mask: np.ndarray, max_samples: int = 200_000) -> float | None:
+def garment_lit_level(photo_srgb: np.ndarray, mask: np.ndarray, crop_srgb: np.ndarray | None = None,
+                      max_samples: int = 200_000) -> float | None:
     """The garment's lit level: the LIT_PERCENTILE of the linear luminance of the photo's pixels inside mask
-    (HxW bool, the photo's size), read from at most about max_samples of them. None when the mask is empty
-    or the garment is black."""
+    (HxW bool, the photo's size), read from at most about max_samples of them. With crop_srgb, only the
+    pixels of the crop's fabric count (`same_fabric`): a portrait's face, shirt or flag is not the jacket's
+    lit side. None when too few pixels are left or the garment is black."""
     from common.image_io import srgb_to_linear
     mask = np.asarray(mask, bool)
     if mask.shape != photo_srgb.shape[:2]:
@@ -96,11 +99,38 @@ def garment_lit_level(photo_srgb: np.ndarray, mask: np.ndarray, max_samples: int
     if count == 0:
         return None
     step = max(1, int(np.sqrt(count / max_samples)))
-    pixels = np.asarray(photo_srgb, np.float32)[::step, ::step][mask[::step, ::step]][:, :3]
-    if not len(pixels):
+    pixels = srgb_to_linear(np.asarray(photo_srgb, np.float32)[::step, ::step][mask[::step, ::step]][:, :3])
+    if crop_srgb is not None:
+        pixels = pixels[same_fabric(pixels, srgb_to_linear(np.asarray(crop_srgb, np.float32)[..., :3]))]
+    if len(pixels) < MIN_LIT_PIXELS:
         return None
-    level = float(np.percentile(srgb_to_linear(pixels) @ LUMINANCE, LIT_PERCENTILE))
+    level = float(np.percentile(pixels @ LUMINANCE, LIT_PERCENTILE))
     return level if level > 1e-4 else None
+
+
+MIN_LIT_PIXELS = 256
+SAME_FABRIC_LEVELS = 4.0       # a garment's shading spans about this factor either way of a crop's mean
+CHROMA_BINS = 24               # over r/(r+g+b) and g/(r+g+b) in [0, 0.6]: the crop's colours
+CHROMA_SHARE = 0.001           # a chroma bin holding this share of the crop's pixels is one of its colours
+
+
+def same_fabric(pixels_linear: np.ndarray, crop_linear: np.ndarray) -> np.ndarray:
+    """Which of the pixels (Nx3 linear RGB) could be the crop's fabric under another share of the light: a
+    colour (chromaticity) the crop holds, at a level within SAME_FABRIC_LEVELS of the crop's mean."""
+    crop = crop_linear.reshape(-1, 3)
+    crop_level = float((crop @ LUMINANCE).mean())
+
+    def bins(rgb):
+        chroma = rgb[:, :2] / (rgb.sum(axis=1, keepdims=True) + np.float32(1e-4))
+        return np.clip((chroma / 0.6 * CHROMA_BINS).astype(np.int32), 0, CHROMA_BINS - 1)
+
+    b = bins(crop)
+    share = np.zeros((CHROMA_BINS, CHROMA_BINS), np.float32)
+    np.add.at(share, (b[:, 0], b[:, 1]), 1.0 / len(b))
+    p = bins(pixels_linear)
+    level = pixels_linear @ LUMINANCE
+    return ((share[p[:, 0], p[:, 1]] > CHROMA_SHARE) & (level > crop_level / SAME_FABRIC_LEVELS)
+            & (level < crop_level * SAME_FABRIC_LEVELS))
 
 
 def crop_photo_white(crop_srgb: np.ndarray, lit_level: float | None) -> float:

@@ -262,7 +262,7 @@ def _photo_white(options: ExtractOptions, image: np.ndarray, crop: np.ndarray, g
         return float(options.photo_white), "option"
     if garment_mask is None or np.shape(garment_mask) != image.shape[:2]:
         return flat_light.PHOTO_WHITE, "default"
-    level = flat_light.garment_lit_level(image, garment_mask)
+    level = flat_light.garment_lit_level(image, garment_mask, crop)
     if level is None:
         return flat_light.PHOTO_WHITE, "default"
     return flat_light.crop_photo_white(crop, level), "garment"

@@ -120,6 +120,9 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
     assert c.status == "done", c.message
     result = app.store.get(c.run)
     assert len(result.candidates) == 3 and result.pbr_for(c.chosen) is not None
+    # the exposure it was put in the flat light with, from the photo's garment: another sample's PBR maps
+    # read their relief at the photo's levels with it
+    assert 0.25 <= result.info["photo_white"] <= 1.0
     assert c.scale_cm and c.scale_cm[0] > 0
     # the loaded garment measures the tile: the third sample is the whole crop made tileable, whose true width
     # is the box's (one 8 cm map repeat spans crop_tile_px_at_centre there); picking a sample takes its size

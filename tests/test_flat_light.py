@@ -71,7 +71,7 @@ def _garment_photo(shade_of_the_fold: float):
     fabric = srgb_to_linear(np.tile(cell, (15, 15, 1)))
     fabric[:, 120:] *= shade_of_the_fold
     photo = np.full((320, 320, 3), 0.5, np.float32)
-    photo[40:280, 40:280] = linear_to_srgb(fabric * 0.69)      # the lit side at LIT_WHITE
+    photo[40:280, 40:280] = linear_to_srgb(fabric * LIT_WHITE)    # the lit side at LIT_WHITE
     mask = np.zeros((320, 320), bool)
     mask[40:280, 40:280] = True
     return photo, mask, (48, 64, 96, 96), (176, 64, 96, 96)
@@ -96,6 +96,21 @@ def test_a_crop_in_a_folds_shadow_gets_the_gain_the_lit_side_needs_less_of():
     # The lit tile's level: the fabric's at FLAT_WHITE (its mean over the lit percentile's share).
     fabric = srgb_to_linear(photo[64:160, 48:144]).mean() / LIT_WHITE
     assert abs(levels[0] / fabric - 1.0) < 0.1
+
+
+def test_only_the_crops_fabric_gives_the_lit_level():
+    # A portrait: the mask holds the dark jacket the crop is cut from and a white shirt and a face, far
+    # brighter; the jacket's lit level is the jacket's alone.
+    photo, mask, lit, shaded = _garment_photo(shade_of_the_fold=0.4)
+    jacket = photo[64:160, 48:144]
+    alone = garment_lit_level(photo, mask, jacket)
+    portrait = photo.copy()
+    portrait[200:280, 40:280] = linear_to_srgb(np.float32([0.85, 0.85, 0.85]))    # a white shirt
+    portrait[170:200, 40:120] = linear_to_srgb(np.float32([0.60, 0.38, 0.28]))    # skin
+    x, y, w, h = shaded
+    crop = portrait[y:y + h, x:x + w]
+    assert garment_lit_level(portrait, mask, crop) == pytest.approx(alone, rel=0.05)
+    assert garment_lit_level(portrait, mask) > 3 * alone           # the whole mask's level is the shirt's
 
 
 def test_without_a_garment_mask_the_fitted_constant_is_used_and_the_range_holds():

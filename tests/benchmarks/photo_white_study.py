@@ -59,17 +59,18 @@ def photo_set(data: str, limit) -> dict:
     from inference.region import Region, rectify
     from inference.segmentation import garment_mask
     cases = read_cases(data)[:limit] if limit else read_cases(data)
-    levels, rows = {}, []
+    masks, rows = {}, []
     for case in cases:
         r = case.record
         photo = load_photo(case.folder / r["photo"])
-        if r["photo"] not in levels:
-            levels[r["photo"]] = garment_lit_level(photo, garment_mask(photo))
+        if r["photo"] not in masks:
+            masks[r["photo"]] = garment_mask(photo)
         crop = rectify(photo, Region.box(*case.box))
         flat = load_photo(case.folder / r["flat"])
         gain = mean_level(flat) / max(mean_level(crop), 1e-6)
         # FLAT_WHITE / LIT_WHITE for this box
-        rows.append((r.get("garment", ""), r.get("env", ""), gain, gain * mean_level(crop) / levels[r["photo"]]))
+        level = garment_lit_level(photo, masks[r["photo"]], crop)
+        rows.append((r.get("garment", ""), r.get("env", ""), gain, gain * mean_level(crop) / level))
     if not rows:
         raise SystemExit(f"{data}: no cases")
     gains = np.array([row[2] for row in rows])
