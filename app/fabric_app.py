@@ -179,6 +179,7 @@ class FabricApp:
         self.photo: Optional[np.ndarray] = None          # HxWx3 float32 sRGB
         self.photo_version = 0                           # bumps when the photo pixels change (UI re-uploads)
         self.mask: Optional[np.ndarray] = None           # HxW bool garment mask
+        self._fresh_previews: Optional[RunResult] = None  # the newest run, whose previews wait to be shown
         self.mask_version = 0
         self.environments = bundled_environments()
         self._env_cache: dict[str, object] = {}
@@ -470,15 +471,20 @@ class FabricApp:
         profile = self.garment_profile if width_cm is None else None
         c.status, c.message = "queued", ""
 
+        key = {"capture": c.id, "run": run, "options": options, "epoch": self.epoch}
+
         def work(progress, cancel):
             from inference.pipeline import extract, load_photo
             image = photo if not photo_path else load_photo(photo_path)
             result = extract(image, region, options, progress=progress, cancel=cancel, garment_mask=mask,
                              garment_width_cm=width_cm, garment_profile=profile)
-            return result
+            # The run as the document files it, and the pictures the Materials pane shows of it, made here:
+            # the frame the result arrives in only files and uploads them.
+            run_result = self._run_result(result, key)
+            run_result.make_previews(int(result.chosen))
+            return result, run_result
 
-        self.worker.submit(Job("extract", f"{c.name}: {options.backend}", work,
-                               key={"capture": c.id, "run": run, "options": options, "epoch": self.epoch}))
+        self.worker.submit(Job("extract", f"{c.name}: {options.backend}", work, key=key))
 
     def backend_unavailable(self, name: str, kind: str, checkpoint: str = "") -> Optional[str]:
         """Why a backend cannot run this capture (None when it can), remembered per backend, kind and
@@ -618,9 +624,11 @@ class FabricApp:
         if c is None:
             # Deleted (or undone) while it ran: file the outcome anyway, so a redo finds it finished.
             if o.status == "done":
-                self.store.put(key["run"], self._run_result(o.result, key))
+                ex, run_result = o.result
+                run_result.previews.clear()              # nothing shows it
+                self.store.put(key["run"], run_result)
                 self._set_in_history(key["capture"], run=key["run"], status="done", message="",
-                                     chosen=int(o.result.chosen))
+                                     chosen=int(ex.chosen))
             else:
                 self._set_in_history(key["capture"], status=o.status, message=o.message)
             return
@@ -633,8 +641,12 @@ class FabricApp:
                 if o.status == "cancelled":
                     self.say(f"{c.name}: cancelled")      # the status bar's "Cancelling..." is over
             return
-        ex = o.result
-        self.store.put(key["run"], self._run_result(ex, key))
+        ex, run_result = o.result
+        # Only the newest run's previews wait to be shown: the pane of a capture not shown makes its own.
+        if self._fresh_previews is not None:
+            self._fresh_previews.previews.clear()
+        self._fresh_previews = run_result
+        self.store.put(key["run"], run_result)
         scale = ex.tile_scale
         fields = dict(run=key["run"], status="done", message="", chosen=int(ex.chosen),
                       scale_cm=None if scale is None else [round(scale.width_cm, 3), round(scale.height_cm, 3),

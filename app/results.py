@@ -19,6 +19,11 @@ import numpy as np
 from inference.extraction import PBRMaps
 
 
+CANDIDATE_PREVIEW_PX = 256      # the Materials pane's samples, and the tile its 3x3 preview repeats
+THUMBNAIL_PX = 112              # the list's thumbnail (shown at 56 px)
+PBR_PREVIEW_PX = 128            # each PBR map of the picked sample
+
+
 @dataclass
 class RunResult:
     kind: str                                   # 'texture' or 'print'
@@ -27,12 +32,44 @@ class RunResult:
     prints: dict = field(default_factory=dict)  # candidate index -> HxWx4 float32 straight alpha (prints)
     crop: Optional[np.ndarray] = None           # what the backend saw
     info: dict = field(default_factory=dict)
+    # The Materials pane's pictures of the run, made on the worker thread as 8-bit RGBA at the size they are
+    # uploaded at, so that the frames a result arrives in only upload them; each is handed out once
+    # (take_preview) and not saved.
+    previews: dict = field(default_factory=dict, repr=False)
 
     def pbr_for(self, index: int) -> Optional[PBRMaps]:
         return self.pbr.get(int(index))
 
     def print_for(self, index: int) -> Optional[np.ndarray]:
         return self.prints.get(int(index))
+
+    def take_preview(self, name: tuple, make):
+        """The preview made for name (then forgotten), or make() where there is none."""
+        pixels = self.previews.pop(name, None)
+        return make() if pixels is None else pixels
+
+    def thumbnail_pixels(self, index: int) -> np.ndarray:
+        """What the list shows for a sample: the texture, or the print over a checkerboard."""
+        rgba = self.print_for(index) if self.kind == "print" else None
+        if rgba is None:
+            return self.candidates[index]
+        checker = ((np.indices(rgba.shape[:2]).sum(0) // 8) % 2 * 0.25 + 0.5)[..., None]
+        return rgba[..., :3] * rgba[..., 3:] + checker * (1 - rgba[..., 3:])
+
+    def make_previews(self, chosen: int) -> None:
+        """Every picture the Materials pane shows of the run when it arrives: the samples, the chosen one's
+        thumbnail, PBR maps and 3x3 tiling (worker thread: numpy and OpenCV only)."""
+        from .gl_images import fit, to_rgba8
+        cands = [to_rgba8(fit(np.asarray(c), CANDIDATE_PREVIEW_PX)) for c in self.candidates]
+        self.previews.update({("cand", k): c for k, c in enumerate(cands)})
+        if not 0 <= chosen < len(cands):
+            return
+        self.previews[("thumb", chosen)] = to_rgba8(fit(np.asarray(self.thumbnail_pixels(chosen)), THUMBNAIL_PX))
+        self.previews[("tiled3", chosen)] = np.tile(cands[chosen], (3, 3, 1))
+        maps = self.pbr_for(chosen)
+        if maps is not None:
+            for name in ("albedo", "normal", "roughness", "metallic"):
+                self.previews[("pbr", chosen, name)] = to_rgba8(fit(np.asarray(getattr(maps, name)), PBR_PREVIEW_PX))
 
 
 @dataclass(frozen=True)

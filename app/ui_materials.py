@@ -13,6 +13,7 @@ from imgui_bundle import imgui
 from inference.extraction import BACKENDS, DELIGHTINGS, PBR_ESTIMATORS
 
 from .fabric_app import FabricApp
+from .results import CANDIDATE_PREVIEW_PX, PBR_PREVIEW_PX, THUMBNAIL_PX
 from .gl_images import ImageTextures, fit, to_rgba8
 from .ui_pane import begin_pane
 from .ui_state import UiState
@@ -35,13 +36,8 @@ def _thumbnail(app: FabricApp, textures: ImageTextures, c) -> Optional[int]:
         if result is None or not result.candidates:
             return None
         k = min(k, len(result.candidates) - 1)
-        rgba = result.print_for(k) if result.kind == "print" else None
-        if rgba is not None:
-            checker = ((np.indices(rgba.shape[:2]).sum(0) // 8) % 2 * 0.25 + 0.5)[..., None]
-            pixels = rgba[..., :3] * rgba[..., 3:] + checker * (1 - rgba[..., 3:])
-        else:
-            pixels = result.candidates[k]
-        return textures.get(key, lambda: pixels, max_side=2 * THUMB)[0]
+        return textures.get(key, lambda: result.take_preview(("thumb", k), lambda: result.thumbnail_pixels(k)),
+                            max_side=THUMBNAIL_PX)[0]
     return textures.get(key, lambda: None)[0]
 
 
@@ -205,8 +201,9 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
     for k in range(len(result.candidates)):
         if k:
             imgui.same_line()
-        tex, _ = textures.get(("cand", app.epoch, c.run, k), lambda k=k: result.candidates[k], max_side=256,
-                              repeat=True)
+        tex, _ = textures.get(("cand", app.epoch, c.run, k),
+                              lambda k=k: result.take_preview(("cand", k), lambda: result.candidates[k]),
+                              max_side=CANDIDATE_PREVIEW_PX, repeat=True)
         # Every sample at its true colour (dimming would make it look like a darker fabric); the one picked
         # has a frame.
         chosen = k == c.chosen
@@ -244,7 +241,9 @@ def _pbr_and_tiling_preview(app: FabricApp, textures: ImageTextures, c, result) 
                                           ("roughness", maps.roughness), ("metallic", maps.metallic))):
             if i:
                 imgui.same_line()
-            tex, _ = textures.get(("pbr", app.epoch, c.run, chosen, name), lambda a=arr: a, max_side=128)
+            tex, _ = textures.get(("pbr", app.epoch, c.run, chosen, name),
+                                  lambda a=arr, n=name: result.take_preview(("pbr", chosen, n), lambda: a),
+                                  max_side=PBR_PREVIEW_PX)
             imgui.image(imgui.ImTextureRef(tex), imgui.ImVec2(64, 64))
             if imgui.is_item_hovered():
                 imgui.set_tooltip(name)
@@ -260,7 +259,9 @@ def _pbr_and_tiling_preview(app: FabricApp, textures: ImageTextures, c, result) 
     # Tiled on the CPU: the sampler state a UI backend binds cannot turn repeats into clamped edges.
     # Tiled in 8 bits: a float tile repeated 3x3 is nine times the pixels to convert.
     tex, _ = textures.get(("tiled3", app.epoch, c.run, chosen),
-                          lambda: np.tile(to_rgba8(fit(result.candidates[chosen], 256)), (3, 3, 1)), max_side=768)
+                          lambda: result.take_preview(("tiled3", chosen), lambda: np.tile(
+                              to_rgba8(fit(result.candidates[chosen], CANDIDATE_PREVIEW_PX)), (3, 3, 1))),
+                          max_side=3 * CANDIDATE_PREVIEW_PX)
     size = min(imgui.get_content_region_avail().x, 240.0)
     imgui.image(imgui.ImTextureRef(tex), imgui.ImVec2(size, size))
     if imgui.button("Use on selected panel") and app.selection.panel:

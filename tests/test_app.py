@@ -123,6 +123,8 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
     # the exposure it was put in the flat light with, from the photo's garment: another sample's PBR maps
     # read their relief at the photo's levels with it
     assert 0.25 <= result.info["photo_white"] <= 1.0
+    # the Materials pane's pictures of the run came made from the worker, and the pane took them
+    assert not [name for name in result.previews if name[0] in ("cand", "thumb")], sorted(result.previews)
     assert c.scale_cm and c.scale_cm[0] > 0
     # the loaded garment measures the tile: the third sample is the whole crop made tileable, whose true width
     # is the box's (one 8 cm map repeat spans crop_tile_px_at_centre there); picking a sample takes its size

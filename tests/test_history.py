@@ -1,5 +1,7 @@
 """Undo/redo: order, redo cleared by a new edit, slider drags as one step, the limit, labels, the runs the
-history still needs, and the unsaved-changes flag."""
+history still needs, and the unsaved-changes flag; the previews a run brings for the Materials pane."""
+
+import numpy as np
 
 from app.document import CaptureSettings, Document
 from app.history import MERGE_WINDOW_S, History
@@ -175,3 +177,22 @@ def test_rewrite_patches_every_state_without_adding_a_step():
     h.rewrite(arrived)
     assert len(h) == 2 and h.referenced_runs() == {4}
     assert h.undo().captures[0].status == "done"
+
+
+def test_a_runs_previews_are_8_bit_at_the_size_they_are_shown_and_handed_out_once():
+    from app.results import CANDIDATE_PREVIEW_PX, PBR_PREVIEW_PX, THUMBNAIL_PX, RunResult
+    from inference.extraction import PBRMaps
+    rng = np.random.default_rng(0)
+    cands = [rng.random((300, 200, 3)).astype(np.float32) for _ in range(3)]
+    maps = PBRMaps(cands[1], cands[1], cands[1][..., 0], cands[1][..., 0])
+    r = RunResult("texture", cands, pbr={1: maps})
+    r.make_previews(1)
+    assert sorted(r.previews) == sorted([("cand", 0), ("cand", 1), ("cand", 2), ("thumb", 1), ("tiled3", 1)]
+                                        + [("pbr", 1, n) for n in ("albedo", "normal", "roughness", "metallic")])
+    assert all(p.dtype == np.uint8 and p.shape[2] == 4 for p in r.previews.values())
+    assert r.previews[("cand", 0)].shape[:2] == (CANDIDATE_PREVIEW_PX, round(200 * CANDIDATE_PREVIEW_PX / 300))
+    assert max(r.previews[("thumb", 1)].shape[:2]) == THUMBNAIL_PX
+    assert max(r.previews[("pbr", 1, "normal")].shape[:2]) == PBR_PREVIEW_PX
+    assert r.previews[("tiled3", 1)].shape[0] == 3 * CANDIDATE_PREVIEW_PX
+    first = r.take_preview(("cand", 2), lambda: None)
+    assert first is not None and r.take_preview(("cand", 2), lambda: "made again") == "made again"
