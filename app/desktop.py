@@ -97,6 +97,8 @@ class DesktopApp:
             self.ui.show_demo = imgui.show_demo_window(True) is not False
         pixels = self.window.end_frame(capture=capture, underlays=self.ui.underlays)
         self.textures.end_frame()
+        if not self._input_active() and not self.app.viewport_drawing:
+            self.app.renderer.prepare_mipmaps(count=1)     # one driver compile a quiet frame, ahead of need
         self._autosave()
         title = self._title()
         if title != self._shown_title:
@@ -112,13 +114,16 @@ class DesktopApp:
         finally:
             self.close(clean=True)
 
+    def _input_active(self) -> bool:
+        """Something moves: a mouse button held (a drag), the turntable, text being typed."""
+        io = imgui.get_io()
+        return bool(self.app.doc.view.turntable or any(io.mouse_down[i] for i in range(3))
+                    or io.want_text_input or self.ui.viewport_drag.kind or self.ui.drag.kind)
+
     def _idle_wait(self) -> float:
         """How long the next frame may wait for input: not at all while something moves (a drag, the
         turntable, a key held), a little while a job reports progress, longer when nothing happens."""
-        io = imgui.get_io()
-        active = (self.app.doc.view.turntable or any(io.mouse_down[i] for i in range(3))
-                  or io.want_text_input or self.ui.viewport_drag.kind or self.ui.drag.kind)
-        if active or self.app.viewport_drawing:      # bands of the view wait: one a frame, at once
+        if self._input_active() or self.app.viewport_drawing:      # bands of the view wait: one a frame, at once
             return 0.0
         if self.app.worker.busy or self.app.opening is not None:
             return 1 / 20

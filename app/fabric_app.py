@@ -28,7 +28,7 @@ from renderer.texture_set import load_texture_set
 from .document import (BACKGROUNDS, Capture, CaptureSettings, Document, PanelState, PanelTiling, PhotoRef,
                        PrintPlacement)
 from .history import History
-from .jobs import Job, JobOutcome, Worker
+from .jobs import Job, JobOutcome, Worker, threads_beside_the_ui
 from .results import ResultStore, RunResult
 from .scene_looks import SceneLooks
 from .viewport import OrbitView
@@ -128,8 +128,8 @@ class ProjectOpening:
 
 SETTLE_S = 0.25              # a still view is drawn in full this long after its last change
 MOVING_SCALE = 0.5           # the viewport's resolution while the view moves (a quarter of the shading)
-RESULT_BANDS = 3             # a result's fast frame is drawn over this many frames after the one it arrives in
-SETTLE_BANDS = 8             # the full-quality (multisampled) frame is drawn over this many frames
+RESULT_BANDS = 6             # a result's fast frame is drawn over this many frames after the one it arrives in
+SETTLE_BANDS = 12            # the full-quality (multisampled) frame is drawn over this many frames
 HOT_RUNS = 8                 # runs kept in memory besides the shown ones (the rest wait in the spill)
 PREVIEW_CROP_PX = 160        # the live preview flattens the dragged region at most this large
 
@@ -171,6 +171,7 @@ class FabricApp:
         self._spill = None                               # RunSpill once use_spill_folder is called
         self._settle_at = 0.0                            # when the fast viewport frame is redrawn in full
         self.worker = Worker()
+        self.worker.thread_limit = threads_beside_the_ui()
         self.selection = Selection()
         self.messages: list[Message] = []
         self.view = OrbitView()
@@ -529,7 +530,7 @@ class FabricApp:
     def end_preview(self) -> None:
         """The drag ended: the viewport goes back to the document's looks (the capture's job is queued)."""
         self.previewing, self.preview_capture = False, None
-        self.worker.thread_limit = None
+        self.worker.thread_limit = threads_beside_the_ui()
 
     def _with_preview(self, looks: list) -> list:
         """The looks with the live preview on the panels it is meant for, at their tiling."""

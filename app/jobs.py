@@ -56,7 +56,7 @@ class Worker:
         self._pending: list[Job] = []
         self._next_id = 1
         # At most this many threads for the numeric libraries in the jobs that start while it is set (None:
-        # their defaults). The app sets 1 while the user drags, so the UI thread keeps a core to itself.
+        # their defaults). The app sets threads_beside_the_ui(), and 1 while the user drags.
         self.thread_limit: Optional[int] = None
         self._default_threads: Optional[tuple[int, Optional[int]]] = None
         self._blas = None                      # threadpoolctl's view of the loaded BLAS, made when first needed
@@ -125,6 +125,8 @@ class Worker:
         while True:
             job = self._queue.get()
             if job is None:
+                if self._default_threads is not None:
+                    self._use_threads(None)      # the process-wide thread counts as they were found
                 return
             with self._lock:
                 if job in self._pending:
@@ -189,6 +191,17 @@ class Worker:
 
 
 WORKER_NICE = 10       # the worker's niceness above the UI's: a frame's drawing takes the cores first
+
+
+def threads_beside_the_ui() -> int:
+    """The numeric libraries' thread count for the app's jobs: every core but one, which the UI thread keeps
+    (on software GL its drawing is CPU work). On two cores that is one thread, and a job then also finishes
+    sooner than with two that contend with the frames' drawing."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:
+        cores = os.cpu_count() or 2
+    return max(1, cores - 1)
 
 
 def _lower_priority() -> None:

@@ -26,6 +26,7 @@ from .tiling import print_angle, tile_angle
 SRGB8_ALPHA8 = 0x8C43
 MAX_MATERIAL_TEXTURE = 4096  # larger maps are area-downsampled on upload: a viewport never needs more
 GBUFFER_TARGETS_KEPT = 3     # geometry-buffer sizes kept allocated at once
+MIPMAP_VARIANT_SIZES = ((4, 4), (4, 3), (3, 4), (3, 3))    # each side a power of two or not (prepare_mipmaps)
 
 # Texture units, fixed for the whole program (set once, as moderngl-window examples do).
 UNIT_ALBEDO, UNIT_NORMAL, UNIT_SPECULAR, UNIT_LUT, UNIT_SOURCE, UNIT_IRRADIANCE = 0, 1, 3, 4, 5, 10
@@ -148,6 +149,7 @@ class GarmentRenderer:
         # (the app's fast frames then stay short), not on upload.
         self.lazy_mipmaps = False
         self._mipmaps_pending: list = []
+        self._mipmap_variants_left = [(f, size) for f in (SRGB8_ALPHA8, None) for size in MIPMAP_VARIANT_SIZES]
         self.resize(width, height)
 
     # ---- resources ---------------------------------------------------------------------------------
@@ -226,6 +228,19 @@ class GarmentRenderer:
             self._build_mipmaps(tex)
         self.texture_uploads += 1
         return tex
+
+    def prepare_mipmaps(self, count: int | None = None) -> bool:
+        """Build the mipmaps of tiny textures: each format the fabric maps use, with sides a power of two or
+        not. llvmpipe compiles its mipmap generation once per such variant, on first use (0.07-0.15 s each),
+        which would otherwise land in the first full-quality frame that shows a new material (lazy_mipmaps).
+        count: at most this many variants now (None: all). Returns whether any are left."""
+        while self._mipmap_variants_left and (count is None or count > 0):
+            internal_format, size = self._mipmap_variants_left.pop()
+            tex = self.ctx.texture(size, 4, bytes(4 * size[0] * size[1]), internal_format=internal_format)
+            tex.build_mipmaps()
+            tex.release()
+            count = None if count is None else count - 1
+        return bool(self._mipmap_variants_left)
 
     def _build_mipmaps(self, tex) -> None:
         tex.build_mipmaps()

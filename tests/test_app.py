@@ -108,9 +108,14 @@ def test_capture_extract_assign_tile_light_export(desk, tmp_path):
         frames(d, 2)
         # the viewport wears it too: no panel is picked, so every panel
         assert all(lk.material.name == "live preview" for lk in app.renderer.looks)
+        assert app.worker.thread_limit == 1              # the worker's jobs on one thread while the user drags
 
+    import os
+    cores = len(os.sched_getaffinity(0))
+    assert app.worker.thread_limit == max(1, cores - 1)  # else every core but the UI thread's
     drag_in_photo(d, (x, y), (x + w, y + h), hold=live_preview)   # the user's drag, through imgui's input
     frames(d, 1)
+    assert app.worker.thread_limit == max(1, cores - 1)
     assert not any(lk.material.name == "live preview" for lk in app.renderer.looks)   # back once it ends
     print(f"live preview: {app.preview.method}, {app.preview.seconds * 1000:.0f} ms")
     assert len(app.doc.captures) == 1

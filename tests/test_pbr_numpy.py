@@ -95,7 +95,8 @@ print("torch" in sys.modules)
 
 def test_worker_limits_opencv_and_blas_threads_only_while_a_limit_is_set():
     """The app sets Worker.thread_limit = 1 while the user drags: the next job runs OpenCV and the BLAS behind
-    numpy's matrix products (the numpy PBR pass) on one thread, and the defaults come back after."""
+    numpy's matrix products (the numpy PBR pass) on one thread, and the defaults come back after, and when the
+    worker stops."""
     import cv2
     from threadpoolctl import threadpool_info
     from app.jobs import Job, Worker
@@ -118,5 +119,9 @@ def test_worker_limits_opencv_and_blas_threads_only_while_a_limit_is_set():
         assert (cv_one, blas_one) == (1, 1)
         assert again == (cv_free, blas_free)
         assert cv_free > 1 and blas_free > 1         # this machine has 2 cores: the limit does something
+        worker.thread_limit = 1                       # a worker stopped after a limited job gives them back
+        worker.submit(Job("extract", "count", counts))
+        assert worker.wait_idle(10) and worker.collect()[0].result == (1, 1)
     finally:
         worker.stop()
+    assert cv2.getNumThreads() == cv_free

@@ -95,3 +95,15 @@ def test_a_fast_frame_reads_the_environment_from_its_nearest_level_on_the_garmen
     assert np.array_equal(fast[~garment], still[~garment])
     diff = np.abs(fast[garment] - still[garment])
     assert 0 < diff.max() <= 24 and diff.mean() < 2.0, (diff.max(), diff.mean())
+
+
+def test_mipmap_variants_are_prepared_a_few_at_a_time(scene):
+    """prepare_mipmaps builds each format and power-of-two variant once (the app: one a quiet frame), so that
+    the driver's first-use compile of mipmap generation does not land in a frame that shows a new material."""
+    r, _, _ = scene
+    from renderer.scene_renderer import MIPMAP_VARIANT_SIZES
+    variants = 2 * len(MIPMAP_VARIANT_SIZES)
+    assert r.prepare_mipmaps(count=0)                       # nothing built yet, all left
+    assert r.prepare_mipmaps(count=variants - 1)            # one left
+    assert not r.prepare_mipmaps(count=5)                   # the last, and nothing more to do
+    assert not r.prepare_mipmaps()
