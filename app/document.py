@@ -99,10 +99,13 @@ class MaskStrokes:
 @dataclass
 class PhotoRef:
     """One photo of the project: its file and its content hash (captures name their photo by it). `strokes`
-    keeps the photo's mask strokes while another photo is open (the open photo's are Document.strokes)."""
+    keeps the photo's mask strokes while another photo is open (the open photo's are Document.strokes).
+    `neutral`: the linear RGB of the grey or white the designer picked in it (the light's colour; empty: none):
+    its captures are made from the photo white balanced by it."""
     id: str
     path: str                                         # file name inside the project (or an absolute path)
     strokes: list = field(default_factory=list)
+    neutral: list = field(default_factory=list)
 
     @property
     def name(self) -> str:
@@ -226,7 +229,8 @@ class Document:
         doc = make(Document, {k: v for k, v in d.items()
                               if k not in ("captures", "panels", "view", "strokes", "photos")})
         doc.photos = [PhotoRef(id=str(p.get("id", "")), path=str(p.get("path", "")),
-                               strokes=list(p.get("strokes") or []))
+                               strokes=list(p.get("strokes") or []),
+                               neutral=[float(v) for v in (p.get("neutral") or [])])
                       for p in (d.get("photos") or []) if isinstance(p, dict)]
         if doc.photo and doc.photo_ref(doc.photo_id) is None:
             # a file from before projects held several photos: its one photo is the open one

@@ -79,6 +79,12 @@ def check_document(d) -> None:
         _text(p, "id", where + ".")
         _text(p, "path", where + ".")
         _check_strokes(_list(p, "strokes", MAX_STROKES, where + ".") or [], where + ".strokes")
+        neutral = p.get("neutral")
+        if neutral is not None and neutral != []:
+            if not isinstance(neutral, list) or len(neutral) != 3:
+                raise DocumentError(f"{where}.neutral: three linear RGB values [r, g, b] expected")
+            for k, v in enumerate(neutral):
+                _finite(v, f"{where}.neutral[{k}]", 1e-4, 1.0)
 
 
 def _check_strokes(items, prefix: str) -> None:

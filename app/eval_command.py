@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from common.atomic_files import write_text_atomic
 
@@ -34,6 +35,9 @@ def add_parser(sub) -> None:
                    help="show each texture at the extent its tile covers in the crop (as the garment shows it) "
                         "instead of resized to the pair size")
     p.add_argument("--json", help="also write the scores to this JSON file")
+    p.add_argument("--neutral-from-environments", metavar="DIR",
+                   help="photo sets: white balance each photo by the mean colour of its case's environment (a "
+                        ".hdr/.exr named as its \"env\" under DIR), the neutral a designer would pick in it")
     p.add_argument("--garments", help="photo sets: a folder holding each case's garment as <name>.obj (or .glb, "
                                       ".gltf, .ply) at any depth, for the tile size from the garment in hand "
                                       "(e.g. assets/synth_data/garments for the Cycles dev set)")
@@ -67,7 +71,9 @@ def run(args: argparse.Namespace) -> int:
         report = evaluate_photo_set(args.data, backends, pbr, options=options, limit=args.limit,
                                     garments=_garment_profiles(args.garments, args.data) if args.garments else None,
                                     with_ps=not args.no_ps, sheet=args.sheet,
-                                    materials=[m for m in (args.materials or "").split(",") if m] or None)
+                                    materials=[m for m in (args.materials or "").split(",") if m] or None,
+                                    neutrals=_environment_neutrals(args.neutral_from_environments, args.data)
+                                    if args.neutral_from_environments else None)
     else:
         report = evaluate(args.data, backends, pbr, limit=args.limit, skip=args.skip, with_ps=not args.no_ps,
                           options=options, at_extent=args.at_tile_extent)
@@ -87,6 +93,27 @@ def _run_delighting(args: argparse.Namespace) -> int:
     if args.json:
         write_text_atomic(args.json, json.dumps(report.to_dict(), indent=1))
     return 0
+
+
+def _environment_neutrals(folder: str, data: str) -> dict:
+    """Each case's environment (its "env", a file named so under folder at any depth) -> its mean colour."""
+    from common.image_io import read_image
+    from inference.evaluation.photo_cases import read_cases
+    from inference.white_balance import environment_colour
+    if not Path(folder).is_dir():
+        raise ValueError(f"--neutral-from-environments {folder}: no such folder")
+    names = sorted({str(c.record.get("env", "")) for c in read_cases(data)})
+    neutrals, missing = {}, []
+    for name in names:
+        found = sorted(p for p in Path(folder).rglob(f"{name}*")
+                       if p.suffix.lower() in (".hdr", ".exr") and p.stem.startswith(name))
+        if not found:
+            missing.append(name or "(none)")
+            continue
+        neutrals[name] = environment_colour(read_image(found[0]))
+    if missing:
+        raise ValueError(f"--neutral-from-environments {folder}: no .hdr or .exr for {', '.join(missing)}")
+    return neutrals
 
 
 def _garment_profiles(folder: str, data: str) -> dict:

@@ -38,6 +38,9 @@ def add_parser(sub) -> None:
                         "analytic texture is put in the flat render's light, where white is 1.0; 1 keeps the "
                         "photo's exposure (default: read from the photo, from the garment's lit level over the crop's; "
                         "inference.flat_light.PHOTO_WHITE where the garment is not found)")
+    p.add_argument("--neutral", metavar="X,Y",
+                   help="a photo pixel on something grey or white (a label, seam tape, a wall): the photo is white "
+                        "balanced by its colour, the light's, before the texture is made (default: no white balance)")
     p.add_argument("--garment-width-cm", type=number(1, 1000),
                    help="the garment's width at the captured rows, for the tile size (default: an adult top)")
     p.add_argument("--garment", type=path,
@@ -62,11 +65,19 @@ def run(args: argparse.Namespace) -> int:
     from inference.region import parse_box, parse_quad
 
     region = parse_box(args.box) if args.box is not None else parse_quad(args.quad)
+    photo = args.photo
+    neutral = None
+    if args.neutral is not None:
+        from inference.pipeline import load_photo
+        from inference.white_balance import neutral_at
+        x, y = _point(args.neutral)
+        photo = load_photo(args.photo)
+        neutral = tuple(float(v) for v in neutral_at(photo, x, y))
     options = ExtractOptions(backend=args.backend, kind=args.kind, samples=args.samples, seed=args.seed,
                              steps=args.steps, guidance=args.guidance, checkpoint=args.checkpoint,
                              alpha_rule=args.alpha_rule, alpha_threshold=args.alpha_threshold,
                              normal_strength=args.normal_strength, pbr_estimator=args.pbr_estimator,
-                             delighting=args.delighting,
+                             delighting=args.delighting, neutral=neutral,
                              **({} if args.photo_white is None else {"photo_white": args.photo_white}))
 
     def progress(stage, done, total):
@@ -83,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         from renderer.garment import load_garment
         garment = load_garment(args.garment)
         profile = garment_profile(garment.positions, garment.faces)
-    result = extract(args.photo, region, options, progress=progress, garment_width_cm=args.garment_width_cm,
+    result = extract(photo, region, options, progress=progress, garment_width_cm=args.garment_width_cm,
                      estimate_scale=not args.no_scale, garment_profile=profile)
     t = time.perf_counter()
     meta = extraction_meta(result, options, str(args.photo), region)
@@ -126,3 +137,10 @@ def _write_glb(args, result) -> str:
     report = export_glb(args.glb, garment, [look] * len(garment.panels), mode="auto")
     return f"{report.path} ({report.mode})"
 
+
+def _point(text: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--neutral {text}: expected x,y in photo pixels") from None
+    return x, y

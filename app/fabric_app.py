@@ -287,6 +287,43 @@ class FabricApp:
         self.commit(f"Show photo {ref.name}")
         return True
 
+    def pick_neutral(self, x: float, y: float) -> bool:
+        """The open photo's neutral: the colour of the grey or white at photo pixel (x, y), which is the light's.
+        The photo's captures are made again from the photo white balanced by it (one undo step)."""
+        from inference.white_balance import neutral_at, neutral_gains
+        ref = self.doc.photo_ref(self.doc.photo_id)
+        if self.photo is None or ref is None:
+            return False
+        try:
+            neutral = neutral_at(self.photo, x, y)
+            neutral_gains(neutral)
+        except ExtractionError as exc:
+            self.say(f"Neutral: {exc}", "error")
+            return False
+        ref.neutral = [round(float(v), 6) for v in neutral]
+        self._rerun_photo_captures(ref.id)
+        self.commit(f"Pick neutral in {ref.name}")
+        return True
+
+    def clear_neutral(self) -> None:
+        """The open photo's captures made from its colours as they are again."""
+        ref = self.doc.photo_ref(self.doc.photo_id)
+        if ref is None or not ref.neutral:
+            return
+        ref.neutral = []
+        self._rerun_photo_captures(ref.id)
+        self.commit(f"Clear neutral of {ref.name}")
+
+    def photo_neutral(self, photo_id: str) -> Optional[tuple]:
+        """The neutral picked in a photo of the project, or None."""
+        ref = self.doc.photo_ref(photo_id)
+        return tuple(ref.neutral) if ref is not None and len(ref.neutral) == 3 else None
+
+    def _rerun_photo_captures(self, photo_id: str) -> None:
+        for c in self.doc.captures:
+            if (c.photo_id or self.doc.photo_id) == photo_id and c.status != "new":
+                self._queue_extraction(c)
+
     def remove_photo(self, photo_id: str) -> None:
         """Take a photo out of the project with the captures drawn on it (one undo step)."""
         ref = self.doc.photo_ref(photo_id)
@@ -456,7 +493,8 @@ class FabricApp:
                                      seed=int(c.settings.seed), steps=int(c.settings.steps),
                                      guidance=float(c.settings.guidance),
                                      checkpoint=c.settings.checkpoint or None, pbr=True,
-                                     pbr_estimator=c.settings.pbr_estimator, delighting=c.settings.delighting)
+                                     pbr_estimator=c.settings.pbr_estimator, delighting=c.settings.delighting,
+                                     neutral=self.photo_neutral(c.photo_id or self.doc.photo_id))
             region = self._region(c.corners, c.quad)
         except ExtractionError as exc:
             c.status, c.message = "failed", str(exc)
@@ -517,7 +555,7 @@ class FabricApp:
         photo, mask = self.photo, self.mask          # the mask: the preview in the same light as the result
         # Analytic delighting: the preview must answer within a frame or two, with no model to load first.
         options = ExtractOptions(backend="analytic", samples=1, pbr=False, max_crop_px=PREVIEW_CROP_PX,
-                                 delighting="analytic")
+                                 delighting="analytic", neutral=self.photo_neutral(self.doc.photo_id))
 
         def work(progress, cancel):
             from inference.pipeline import extract

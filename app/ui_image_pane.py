@@ -68,9 +68,16 @@ def _photo_switcher(app: FabricApp) -> None:
 
 def _toolbar(app: FabricApp, ui: UiState) -> None:
     _photo_switcher(app)
+    style = imgui.get_style()
+    avail, line_w = imgui.get_content_region_avail().x, 0.0
     for i, tool in enumerate(TOOLS):
-        if i:
+        # as many on a line as fit the pane: a narrow pane wraps them rather than cutting them off
+        w = imgui.get_frame_height() + style.item_inner_spacing.x + imgui.calc_text_size(TOOL_LABELS[tool]).x
+        if i and line_w + style.item_spacing.x + w <= avail:
             imgui.same_line()
+            line_w += style.item_spacing.x + w
+        else:
+            line_w = w
         if imgui.radio_button(TOOL_LABELS[tool], ui.tool == tool):
             ui.tool = tool
             ui.quad_points = []
@@ -83,6 +90,8 @@ def _toolbar(app: FabricApp, ui: UiState) -> None:
     imgui.same_line()
     if imgui.button("Fit"):
         ui.image.zoom = 0.0
+    if ui.tool == "neutral":
+        _neutral_controls(app)
     if ui.tool.startswith("paint"):
         imgui.same_line()
         imgui.set_next_item_width(80)
@@ -90,6 +99,27 @@ def _toolbar(app: FabricApp, ui: UiState) -> None:
         imgui.same_line()
         if imgui.button("Clear strokes"):
             app.clear_strokes()
+
+
+def _neutral_controls(app: FabricApp) -> None:
+    """The neutral tool: click something grey or white in the photo (a label, seam tape, a wall) and the
+    photo's captures are made again white balanced by its colour; the swatch shows the light it found."""
+    neutral = app.photo_neutral(app.doc.photo_id)
+    if neutral is None:
+        imgui.text_wrapped("Click something grey or white in the photo: its colour is the light's, and the "
+                           "captures are made as under white light.")
+        return
+    rgb = np.asarray(neutral, np.float64) / max(neutral)
+    shown = np.where(rgb <= 0.0031308, 12.92 * rgb, 1.055 * rgb ** (1 / 2.4) - 0.055)
+    imgui.color_button("##neutral", imgui.ImVec4(*(float(v) for v in shown), 1.0),
+                       imgui.ColorEditFlags_.no_tooltip, imgui.ImVec2(18, 18))
+    imgui.same_line()
+    imgui.text("light's colour")
+    imgui.same_line()
+    if imgui.button("No white balance"):
+        app.clear_neutral()
+    if imgui.is_item_hovered():
+        imgui.set_tooltip("Make this photo's captures from its colours as they are")
 
 
 def draw_image_pane(app: FabricApp, ui: UiState, textures: ImageTextures) -> None:
@@ -250,6 +280,8 @@ def _handle_mouse(app: FabricApp, ui: UiState, origin, hovered: bool, photo_wh) 
                 ui.quad_points = []
         elif ui.tool.startswith("paint"):
             drag.kind, drag.points = "stroke", [[p[0], p[1]]]
+        elif ui.tool == "neutral":
+            app.pick_neutral(p[0], p[1])
         else:                                                   # select the capture under the cursor
             hits = [c for c in app.doc.captures if app.doc.on_current_photo(c) and _inside(c.corners, p)]
             app.selection.capture = hits[-1].id if hits else ""

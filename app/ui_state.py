@@ -6,9 +6,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional
 
-TOOLS = ("select", "box", "quad", "paint_garment", "paint_background")
+TOOLS = ("select", "box", "quad", "paint_garment", "paint_background", "neutral")
 TOOL_LABELS = {"select": "Select", "box": "Box", "quad": "4 corners", "paint_garment": "Mask +",
-               "paint_background": "Mask -"}
+               "paint_background": "Mask -", "neutral": "Neutral"}
 
 
 @dataclass

@@ -77,6 +77,9 @@ class ExtractOptions:
     # light with it; 1.0 leaves the texture at the photo's exposure. None: read from the photo, from the
     # garment's lit level over the crop's (where the garment mask is known), else PHOTO_WHITE.
     photo_white: Optional[float] = None
+    # The linear RGB (any scale) that a grey or white surface shows in the photo: the photo is white balanced
+    # by it before anything else (inference.white_balance). None: the photo's colours as they are.
+    neutral: Optional[tuple] = None
     device: str = "auto"             # 'auto', 'cpu' or 'cuda'
 
     def __post_init__(self):
@@ -108,6 +111,9 @@ class ExtractOptions:
                 white = float("nan")
             if not np.isfinite(white) or not 0.05 <= white <= 4.0:
                 raise ExtractionError(f"photo white must be a number in [0.05, 4], not {self.photo_white}")
+        if self.neutral is not None:
+            from .white_balance import neutral_gains
+            neutral_gains(self.neutral)              # raises ExtractionError with the reason
         if int(self.seed) < 0:
             raise ExtractionError(f"seed must be a whole number >= 0, not {self.seed}")
 

@@ -31,9 +31,10 @@ def extraction_meta(result: Extraction, options: ExtractOptions, source: str | N
     return {
         "source": source,
         "region": {"kind": region.kind, "corners_px": jsonable(np.round(region.corners(), 2))},
-        "options": {k: getattr(options, k) for k in ("backend", "kind", "samples", "seed", "steps", "guidance",
-                                                     "alpha_rule", "alpha_threshold", "normal_strength",
-                                                     "pbr_estimator", "photo_white")},
+        "options": jsonable({k: getattr(options, k) for k in ("backend", "kind", "samples", "seed", "steps",
+                                                              "guidance", "alpha_rule", "alpha_threshold",
+                                                              "normal_strength", "pbr_estimator", "photo_white",
+                                                              "neutral")}),
         "pbr_estimated_by": None if result.pbr is None else result.pbr.estimator,
         "sheen": None if result.pbr is None else _sheen_record(result.pbr),
         "chosen": result.chosen,

@@ -172,6 +172,9 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
     progress("read", 0, 1)
     image = load_photo(photo)
     region.validate(image.shape[1], image.shape[0])
+    if options.neutral is not None:
+        from .white_balance import white_balanced
+        image = white_balanced(image, options.neutral)
     timings["read"] = time.perf_counter() - t
     cancel.raise_if_cancelled()
 
@@ -213,6 +216,8 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
     result = Extraction(candidates=[np.clip(np.asarray(c, np.float32), 0, 1) for c in candidates],
                         confidence=float(details.get("confidence") or 0.0), crop=crop, info=dict(details))
     result.info["backend"] = options.backend
+    if options.neutral is not None:
+        result.info["neutral"] = [round(float(v), 5) for v in options.neutral]
 
     # 4. Print alpha, or PBR maps.
     t = time.perf_counter()

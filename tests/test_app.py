@@ -651,3 +651,39 @@ def test_a_long_session_keeps_memory_and_gl_objects_flat(desk, monkeypatch):
     assert isinstance(app.store.runs()[first.run], RunResult) and len(result.candidates) == 3
     print(f"capture 10 -> 24: GL objects {counts[10][0]} -> {counts[24][0]}, "
           f"RSS {counts[10][1]:.0f} -> {counts[24][1]:.0f} MB, runs in memory {counts[24][2]}")
+
+
+def test_a_neutral_picked_in_the_photo_white_balances_its_captures(desk, tmp_path):
+    """The Neutral tool: a click on something white in a photo shot under warm light re-makes that photo's
+    captures as under white light; undo takes it back, and the project keeps it."""
+    from common.image_io import linear_to_srgb, read_image, srgb_to_linear, write_image
+    d, app = desk, desk.app
+    tee = np.asarray(read_image(SAMPLE), np.float32)[..., :3]
+    sunset = np.array([1.35, 0.95, 0.55], np.float32)
+    write_image(tmp_path / "sunset.png", linear_to_srgb(np.clip(srgb_to_linear(tee) * sunset, 0, 1)))
+    assert app.open_photo(tmp_path / "sunset.png")
+    settle(d)
+    x, y, w, h = json.loads(SAMPLE.with_suffix(".json").read_text())["crop_box_xywh"]
+    c = app.add_capture("texture", [[x, y], [x + w, y], [x + w, y + h], [x, y + h]])
+    settle(d)
+
+    def tint():
+        rgb = app.store.get(c.run).candidates[c.chosen].reshape(-1, 3).mean(axis=0)
+        return float((rgb.max() - rgb.min()) / rgb.mean())
+
+    warm, run_before = tint(), c.run
+    d.ui.tool = "neutral"
+    drag_in_photo(d, (x + w / 2, y + h / 2), (x + w / 2, y + h / 2))      # a click on the white fabric
+    settle(d)
+    neutral = app.photo_neutral(app.doc.photo_id)
+    assert neutral is not None and neutral[0] > 1.5 * neutral[2]         # the warm light, found
+    assert c.run != run_before and c.status == "done", c.message
+    assert warm > 0.25 and tint() < 0.06, (warm, tint())
+    app.undo()
+    assert app.photo_neutral(app.doc.photo_id) is None and app.doc.capture(c.id).run == run_before
+    app.redo()
+    assert app.save_project(tmp_path / "neutral")
+    assert app.open_project(tmp_path / "neutral")
+    shown = next(p for p in app.doc.photos if Path(p.path).name.startswith("photo") and p.neutral)
+    assert np.allclose(shown.neutral, neutral, atol=1e-5)
+    d.ui.tool = "select"

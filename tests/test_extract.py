@@ -105,6 +105,8 @@ def _make_bad_inputs(folder):
     ("box outside", ["deep.png", "--box", "150,250,100,100"], False),
     ("zero-area quad", ["deep.png", "--quad", "10,10,50,50,90,90,130,130"], False),
     ("malformed box", ["deep.png", "--box", "10,10,abc"], False),
+    ("neutral outside the photo", ["deep.png", "--box", "10,10,120,120", "--neutral", "500,10"], False),
+    ("malformed neutral", ["deep.png", "--box", "10,10,120,120", "--neutral", "12"], False),
 ])
 def test_bad_input_gets_a_clear_message(tmp_path, case, args, ok):
     _make_bad_inputs(tmp_path)

@@ -538,6 +538,9 @@ def test_recent_files_order_dedup_limit_and_missing_folders(tmp_path):
     (lambda d: d.update(captures=[{}] * 5000), "captures"),
     (lambda d: d["view"].update(white_balance=[1.0, 0.0, 1.0]), "view.white_balance[1]"),
     (lambda d: d["view"].update(white_balance="warm"), "view.white_balance"),
+    (lambda d: d["photos"][0].update(neutral=[0.5, "x", 0.5]), "photos[0].neutral[1]"),
+    (lambda d: d["photos"][0].update(neutral=[0.5, 0.5]), "photos[0].neutral"),
+    (lambda d: d["photos"][0].update(neutral=[0.5, 0.5, 3.0]), "photos[0].neutral[2]"),
     (lambda d: d["view"].update(white_balance=None), "view.white_balance"),
 ])
 def test_damaged_document_fields_are_named(project, tmp_path, edit, field):
@@ -595,7 +598,7 @@ def test_every_photo_of_the_project_is_kept(project, tmp_path):
     second.unlink()
     again = save_project(folder, opened, store)                  # the copies are linked, the originals unneeded
     assert (again / "photo-2.png").is_file() and sorted(open_project(again)[0].to_dict()["photos"][1]) == [
-        "id", "path", "strokes"]
+        "id", "neutral", "path", "strokes"]
     found = find_recoverable(tmp_path / "autosave")[0]
     recovered, _ = recover(found)
     assert recovered.photos[0].path == str(photo)                # the original, still there

@@ -247,10 +247,13 @@ def _run_method(name: str, case: PhotoCase, photo: np.ndarray, options: ExtractO
 def evaluate_photo_set(data, methods=("identity", "analytic"), pbr_estimators=("flat prior", "analytic"),
                        options: Optional[dict] = None, limit: Optional[int] = None, with_ps: bool = True,
                        sheet: Optional[str] = None, show_progress: bool = True,
-                       garments: Optional[dict] = None, materials=None) -> PhotoSetReport:
+                       garments: Optional[dict] = None, materials=None,
+                       neutrals: Optional[dict] = None) -> PhotoSetReport:
     """Score methods on every case (see the module docstring). garments: garment name (a case's "garment")
     -> its silhouette profile (inference.garment_profile), so the tile size comes from the garment in hand;
-    without it the default width prior is used. materials: only the cases of these materials."""
+    without it the default width prior is used. materials: only the cases of these materials. neutrals:
+    environment name (a case's "env") -> the linear RGB a neutral shows under it: every method, identity
+    too, gets the photo white balanced by it (inference.white_balance), as a designer's neutral pick would."""
     from ..pipeline import load_photo
     from ..synth.shards import ProgressLine
     cases = [c for c in read_cases(data) if not materials or c.material in materials]
@@ -270,6 +273,9 @@ def evaluate_photo_set(data, methods=("identity", "analytic"), pbr_estimators=("
         if p not in photos:
             photos.clear()
             photos[p] = load_photo(p)
+            if neutrals is not None:
+                from ..white_balance import white_balanced
+                photos[p] = white_balanced(photos[p], neutrals[str(case.record.get("env", ""))])
         photo = photos[p]
         if case.material not in flats:
             flats[case.material] = _read_rgb(case.path("flat"))

@@ -27,11 +27,9 @@ LUMINANCE = np.array([0.2126, 0.7152, 0.0722], np.float32)
 
 
 def environment_colour(path: Path) -> np.ndarray:
-    """Mean radiance of an equirectangular map over the sphere (rows weighted by solid angle)."""
-    img = np.asarray(read_image(path), np.float32)[..., :3]
-    h = img.shape[0]
-    weight = np.sin((np.arange(h) + 0.5) / h * np.pi)[:, None, None]
-    return (img * weight).sum(axis=(0, 1)) / (weight.sum() * img.shape[1])
+    """Mean radiance of an equirectangular map over the sphere (inference.white_balance.environment_colour)."""
+    from inference.white_balance import environment_colour as mean_over_sphere
+    return mean_over_sphere(read_image(path))
 
 
 def estimates(linear_photo: np.ndarray, mask: np.ndarray) -> dict:
