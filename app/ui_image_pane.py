@@ -70,7 +70,7 @@ def _toolbar(app: FabricApp, ui: UiState) -> None:
     _photo_switcher(app)
     style = imgui.get_style()
     avail, line_w = imgui.get_content_region_avail().x, 0.0
-    for i, tool in enumerate(TOOLS):
+    for i, tool in enumerate(t for t in TOOLS if t != "neutral"):     # the neutral picker sits by the view's options
         # as many on a line as fit the pane: a narrow pane wraps them rather than cutting them off
         w = imgui.get_frame_height() + style.item_inner_spacing.x + imgui.calc_text_size(TOOL_LABELS[tool]).x
         if i and line_w + style.item_spacing.x + w <= avail:
@@ -90,6 +90,11 @@ def _toolbar(app: FabricApp, ui: UiState) -> None:
     imgui.same_line()
     if imgui.button("Fit"):
         ui.image.zoom = 0.0
+    imgui.same_line()
+    if imgui.radio_button(TOOL_LABELS["neutral"], ui.tool == "neutral"):
+        ui.tool, ui.quad_points = "neutral", []
+    if imgui.is_item_hovered():
+        imgui.set_tooltip("White balance: click something grey or white in the photo")
     if ui.tool == "neutral":
         _neutral_controls(app)
     if ui.tool.startswith("paint"):
