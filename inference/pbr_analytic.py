@@ -6,7 +6,9 @@ no reflect or zero padding anywhere. The whole estimate is a handful of FFTs of 
 
 - height: band-pass (difference of Gaussians) of the log-luminance: fine bright/dark structure is read as
   relief (threads catch light, gaps between them are dark); the pixel noise and the large-scale colour
-  variation are left out. Normalised robustly to [0, 1] (1st-99th percentile).
+  variation are left out, and so is the lightness that comes with a dye's colour (dye_luminance: a print's
+  stripes or spots are not ridges). Scaled by the whole band's robust range (1st-99th percentile), so a
+  print whose lightness is all dye keeps little relief.
 - normal: from the height with wrap-around central differences, OpenGL convention (+x right, +y = +V = up in
   the image, so toward row 0; encoded n * 0.5 + 0.5). The slope scale grows with the texture's size so the same
   fabric gives the same normals at 256 or 1024 px; normal_strength multiplies it.
@@ -67,6 +69,40 @@ def normals_from_height(height: np.ndarray, slope_scale: float) -> np.ndarray:
     return (n * 0.5 + 0.5).astype(np.float32)
 
 
+DYE_FEATURES = 2            # polynomial degree in the log-chromaticities (dye_luminance)
+# The spread (RMS over the texture) of the log-chromaticities below which colour changes are a tint of one
+# yarn, not dyes (dye_luminance removes nothing), and above which they are dyes (it removes the whole fit).
+DYE_CHROMA = (0.03, 0.10)
+
+
+def dye_luminance(lin: np.ndarray, log_y: np.ndarray) -> np.ndarray | None:
+    """The part of the log-luminance that the pixel's chromaticity predicts: a dye's, not a relief's (None:
+    none, the texture being one yarn's colour). Shading scales all three channels alike, so the log-chromaticities (log R/G, log B/G) do not see it; a
+    print's or a yarn-dyed check's colours do change them, and each colour comes with its own lightness. The
+    least-squares fit of log_y on a quadratic in the two log-chromaticities is that lightness; what it leaves
+    is relief (and the shading of an achromatic pattern, which no colour cue tells from relief). A texture
+    whose chromaticities hardly vary (one yarn's tint, DYE_CHROMA) keeps all of it: there, colour and
+    lightness change together in the grooves of the relief itself."""
+    eps = np.float32(1e-3)
+    log_rgb = np.log(lin + eps)
+    c1 = (log_rgb[..., 0] - log_rgb[..., 1]).ravel()
+    c2 = (log_rgb[..., 2] - log_rgb[..., 1]).ravel()
+    c1, c2 = c1 - c1.mean(), c2 - c2.mean()
+    spread = float(np.sqrt(np.mean(c1 * c1) + np.mean(c2 * c2)))
+    share = float(np.clip((spread - DYE_CHROMA[0]) / (DYE_CHROMA[1] - DYE_CHROMA[0]), 0.0, 1.0))
+    if share == 0.0:
+        return None
+
+    def terms(a, b):
+        return [np.ones_like(a), a, b] + ([a * a, b * b, a * b] if DYE_FEATURES >= 2 else [])
+
+    step = max(1, c1.size // 65536)                    # a strided subsample fits as well
+    x = np.stack(terms(c1[::step], c2[::step]), axis=1).astype(np.float64)
+    coef, *_ = np.linalg.lstsq(x, log_y.ravel()[::step].astype(np.float64), rcond=None)
+    fit = sum(np.float32(share * k) * t for k, t in zip(coef, terms(c1, c2)))
+    return fit.reshape(log_y.shape).astype(np.float32)
+
+
 def _as_rgb(texture_srgb: np.ndarray) -> np.ndarray:
     img = np.clip(np.nan_to_num(np.asarray(texture_srgb, np.float32)), 0.0, 1.0)
     if img.ndim == 2:
@@ -91,15 +127,21 @@ def estimate_pbr(texture_srgb: np.ndarray, normal_strength: float = 1.0, roughne
     log_y = np.log(relief_lin @ LUMA + np.float32(1e-3)).astype(np.float32)
     spec = sfft.rfft2(log_y, workers=2)
 
-    # Height and normals.
+    # Height and normals, from the log-luminance the chromaticity does not predict (dye_luminance).
+    # Scaled by the whole log-luminance's band: a print whose lightness is all dye keeps little relief.
     band = height_from_luminance(spec, (h, w))
+    dye = dye_luminance(relief_lin, log_y)
+    relief_band = band if dye is None else \
+        band - height_from_luminance(sfft.rfft2(dye, workers=2), (h, w))      # the band-pass is linear
     lo, mid, hi = _robust_range(band)
     span = max(hi - lo, 1e-6)
-    height = np.clip((band - lo) / span, 0.0, 1.0).astype(np.float32)
+    mid_relief = _robust_range(relief_band)[1]
+    height = np.clip((relief_band - mid_relief + (mid - lo)) / span, 0.0, 1.0).astype(np.float32)
     slope_scale = 3.0 * float(normal_strength) * min(h, w) / 256.0
-    normal = normals_from_height((band - mid) / span, slope_scale)
+    normal = normals_from_height((relief_band - mid_relief) / span, slope_scale)
 
-    # Albedo: a little of the relief shading out, mean linear colour kept.
+    # Albedo: a little of the band-passed log-luminance out (the relief's shading, and some of a print's
+    # contrast: the compact estimator's shipped weights learnt on this base), mean linear colour kept.
     albedo_lin = lin * np.exp(np.float32(-ALBEDO_RELIEF) * band)[:, :, None]
     gain = lin.reshape(-1, 3).mean(axis=0) / np.maximum(albedo_lin.reshape(-1, 3).mean(axis=0), 1e-8)
     albedo = linear_to_srgb(np.clip(albedo_lin * gain.astype(np.float32), 0.0, 1.0))

@@ -127,3 +127,26 @@ def test_albedo_is_mild_and_keeps_the_mean_colour():
     np.testing.assert_allclose(mean_out, mean_in, rtol=0.02)
     assert np.abs(albedo - tex).mean() < 0.03                     # the texture is already flat
 
+
+
+def _tilt_deg(maps: PBRMaps) -> float:
+    n = maps.normal * 2.0 - 1.0
+    return float(np.degrees(np.arccos(np.clip(n[..., 2], -1.0, 1.0))).mean())
+
+
+def test_a_prints_colours_are_not_read_as_relief_and_a_ribs_shading_is():
+    """A flat print's stripes change colour and lightness together: the lightness its colours predict is the
+    dye's, so its normal map stays nearly flat. A one-colour rib with the same lightness swing, which no
+    colour explains, keeps its relief, and a white weave's faint tint in its grooves does not flatten it."""
+    x = np.arange(128, dtype=np.float32)
+    wave = (0.5 + 0.5 * np.sin(2 * np.pi * x / 8.0))[None, :, None] * np.ones((128, 1, 1), np.float32)
+    navy, cream = np.array([0.10, 0.15, 0.40], np.float32), np.array([0.85, 0.80, 0.65], np.float32)
+    print_ = navy + (cream - navy) * wave                                    # striped print, sRGB
+    grey = np.array([0.45, 0.45, 0.45], np.float32)
+    luminance = (print_ * np.array([0.2126, 0.7152, 0.0722], np.float32)).sum(axis=2, keepdims=True)
+    rib = grey / grey.mean() * luminance                                     # the same lightness, one colour
+    tinted = np.clip(rib * (1.0 + 0.004 * (wave - 0.5) * np.array([1.0, 0.0, -1.0], np.float32)), 0, 1)
+    flat, ridged, white = estimate_pbr(print_), estimate_pbr(rib), estimate_pbr(tinted)
+    assert _tilt_deg(ridged) > 15.0
+    assert _tilt_deg(flat) < 0.2 * _tilt_deg(ridged), (_tilt_deg(flat), _tilt_deg(ridged))
+    assert abs(_tilt_deg(white) - _tilt_deg(ridged)) < 0.5
