@@ -187,9 +187,15 @@ def _draw_photo(app: FabricApp, ui: UiState, textures: ImageTextures, dl, origin
     (UiState.underlays): blended in the UI it would cost a pass over the pane's area on software GL."""
     h, w = app.photo.shape[:2]
     mask = app.mask if ui.show_mask else None
-    key = ("photo", app.photo_version, app.mask_version if mask is not None else None)
+    neutral = app.photo_neutral(app.doc.photo_id)          # the photo as its captures see it: white balanced
+    key = ("photo", app.photo_version, app.mask_version if mask is not None else None, neutral)
     bg = imgui.get_style().color_(imgui.Col_.window_bg)
-    glo, _ = textures.get(key, lambda: shown_photo(app.photo, mask, (bg.x * 255, bg.y * 255, bg.z * 255)))
+
+    def pixels():
+        from inference.white_balance import white_balanced
+        photo = app.photo if neutral is None else white_balanced(app.photo, neutral)
+        return shown_photo(photo, mask, (bg.x * 255, bg.y * 255, bg.z * 255))
+    glo, _ = textures.get(key, pixels)
     p0, p1 = photo_to_screen(ui, origin, (0, 0)), photo_to_screen(ui, origin, (w, h))
     texture = textures.texture(key)
     if not docked or texture is None:

@@ -671,10 +671,20 @@ def test_a_neutral_picked_in_the_photo_white_balances_its_captures(desk, tmp_pat
         rgb = app.store.get(c.run).candidates[c.chosen].reshape(-1, 3).mean(axis=0)
         return float((rgb.max() - rgb.min()) / rgb.mean())
 
-    warm, run_before = tint(), c.run
+    def shown_warmth():
+        """Red over blue of the photo as the Photo pane draws it (its underlay, not the viewport's)."""
+        screen = d.frame(capture=True).astype(np.float32)
+        vx, vy = d.ui.viewport_rect[:2]
+        (ux, uy, uw, uh), = [u.rect for u in d.ui.underlays if abs(u.rect[0] - vx) > 1 or abs(u.rect[1] - vy) > 1]
+        rgb = screen[int(uy):int(uy + uh), int(ux):int(ux + uw)].reshape(-1, 3).mean(axis=0)
+        return float(rgb[0] / rgb[2])
+
+    warm, run_before, shown_before = tint(), c.run, shown_warmth()
     d.ui.tool = "neutral"
     drag_in_photo(d, (x + w / 2, y + h / 2), (x + w / 2, y + h / 2))      # a click on the white fabric
     settle(d)
+    shown_after = shown_warmth()                         # the pane shows the photo white balanced too
+    assert shown_before > 1.3 and shown_after < 0.5 * (1 + shown_before), (shown_before, shown_after)
     neutral = app.photo_neutral(app.doc.photo_id)
     assert neutral is not None and neutral[0] > 1.5 * neutral[2]         # the warm light, found
     assert c.run != run_before and c.status == "done", c.message
