@@ -28,8 +28,9 @@ def add_parser(sub) -> None:
     p.add_argument("--alpha-threshold", type=number(0, 1), default=0.1)
     p.add_argument("--normal-strength", type=number(0, 100), default=1.0)
     p.add_argument("--pbr-estimator", choices=("auto", "analytic", "compact"), default="auto",
-                   help="auto: analytic albedo and normal (with relief), compact roughness where its "
-                        "weights are installed (each map from the estimator that wins it on the dev set)")
+                   help="auto: analytic albedo; compact roughness, and the compact normal map where it "
+                        "refines the analytic relief, where its weights are installed (each map from the "
+                        "estimator that wins it on the dev set)")
     p.add_argument("--delighting", choices=("auto", "analytic", "learned"), default="auto",
                    help="how a texture crop's shading is removed: analytic (inference.delighting), learned (the "
                         "compact delighting network) or auto (learned where its weights are installed)")

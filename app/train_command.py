@@ -37,8 +37,11 @@ def add_parser(sub) -> None:
     p.add_argument("--ship", metavar="MODELS_DIR",
                    help="do not train: copy the run's EMA weights (fp16) and model card into MODELS_DIR "
                         "(assets/models for the product)")
-    p.add_argument("--metrics", metavar="EVAL_JSON",
-                   help="with --ship: scores from `fabricdiffusion eval --json` to record in the model card")
+    p.add_argument("--metrics", metavar="EVAL_JSON", nargs="+",
+                   help="with --ship: scores from `fabricdiffusion eval --json` to record in the model card (one "
+                        "file, or several: a list, e.g. the dev set's and the synthetic test split's)")
+    p.add_argument("--data-licence", metavar="TEXT",
+                   help="with --ship: the licence of the training data, recorded in the model card")
     p.add_argument("--model", default="{}", help='model config overrides as JSON, e.g. \'{"block_out_channels": [32, 64, 64]}\'')
     p.set_defaults(run=run)
 
@@ -47,13 +50,14 @@ def run(args: argparse.Namespace) -> int:
     from inference.compact.training import TrainConfig, ship, train
     if args.ship:
         from inference.compact.weights import NAMES
-        metrics = None
-        if args.metrics:
+        metrics = []
+        for name in args.metrics or []:
             try:
-                metrics = json.loads(open(args.metrics).read())
+                metrics.append(json.loads(open(name).read()))
             except (OSError, json.JSONDecodeError) as exc:
-                raise ValueError(f"--metrics {args.metrics}: not a readable eval JSON ({exc})")
-        path = ship(args.out, args.ship, NAMES[args.kind], metrics=metrics)
+                raise ValueError(f"--metrics {name}: not a readable eval JSON ({exc})")
+        metrics = (metrics[0] if len(metrics) == 1 else metrics) or None
+        path = ship(args.out, args.ship, NAMES[args.kind], metrics=metrics, data_licence=args.data_licence)
         print(f"shipped {path} ({path.stat().st_size / 1e6:.1f} MB) with its model card")
         return 0
     try:

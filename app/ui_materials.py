@@ -143,9 +143,10 @@ def _details(app: FabricApp, ui: UiState, textures: ImageTextures, c) -> None:
         changed, e = imgui.combo("PBR maps", current, list(PBR_ESTIMATORS))
         if imgui.is_item_hovered():
             imgui.set_tooltip("auto: each map from the estimator that wins it on the dev set: analytic\n"
-                              "albedo and normal (with relief), compact roughness where installed.\n"
-                              "compact alone gives nearly flat normal maps. Takes effect on the next Run\n"
-                              "or sample pick.")
+                              "albedo; compact roughness, and the compact normal map where it refines the\n"
+                              "analytic relief (prints flattened, knits and cords deepened), where installed.\n"
+                              "The line under the maps says which ran. Takes effect on the next Run or\n"
+                              "sample pick.")
         if changed:
             app.edit_capture(c.id, pbr_estimator=PBR_ESTIMATORS[e])
         if s.backend == "analytic":

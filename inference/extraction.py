@@ -16,8 +16,12 @@ import numpy as np
 KINDS = ("texture", "print")
 BACKENDS = ("analytic", "compact", "official")
 # Who estimates the PBR maps: 'auto' takes each map from the estimator that wins it on the Cycles dev set
-# (inference.pipeline.estimate_pbr: analytic albedo and normal with relief, compact roughness when installed).
+# (inference.pipeline.estimate_pbr: analytic albedo; compact roughness, and the compact normal map where it
+# refines the analytic relief, when installed).
 PBR_ESTIMATORS = ("auto", "analytic", "compact")
+# PBRMaps.estimator of a compact estimator whose normal map refines the analytic one (PBRConfig.normal_base):
+# `auto` takes that normal map, where it keeps the analytic one beside a compact estimator trained to a flat map.
+COMPACT_RELIEF = "compact, relief refined from analytic"
 # How the analytic backend removes a texture crop's shading: 'analytic' (inference.delighting), 'learned' (the
 # compact delighting network; an error where none is installed) or 'auto' (learned where installed).
 DELIGHTINGS = ("auto", "analytic", "learned")

@@ -69,6 +69,28 @@ def normals_from_height(height: np.ndarray, slope_scale: float) -> np.ndarray:
     return (n * 0.5 + 0.5).astype(np.float32)
 
 
+def slope_scale_for(shape: tuple[int, int], normal_strength: float = 1.0) -> float:
+    """Height units per pixel to tangent-space slope, for a texture of this size (a fabric keeps its normals
+    at 256 or 1024 px)."""
+    return 3.0 * float(normal_strength) * min(shape[:2]) / 256.0
+
+
+def height_from_normals(normal: np.ndarray, slope_scale: float) -> np.ndarray:
+    """The height whose normals_from_height is nearest `normal` (HxWx3 encoded) in least squares, on the torus:
+    the slopes integrated in Fourier space against the same wrap-around central differences (Frankot-Chellappa).
+    Zero mean; the mean and the frequencies those differences do not see (Nyquist) are zero."""
+    n = np.asarray(normal, np.float64)[:, :, :3] * 2.0 - 1.0
+    z = np.maximum(n[:, :, 2], 0.05)
+    dx, d_row = -n[:, :, 0] / z / slope_scale, n[:, :, 1] / z / slope_scale
+    h, w = dx.shape
+    kx = 1j * np.sin(2 * np.pi * np.fft.rfftfreq(w))[None, :]
+    ky = 1j * np.sin(2 * np.pi * np.fft.fftfreq(h))[:, None]
+    denominator = np.abs(kx) ** 2 + np.abs(ky) ** 2
+    numerator = np.conj(kx) * np.fft.rfft2(dx) + np.conj(ky) * np.fft.rfft2(d_row)
+    spectrum = np.where(denominator > 1e-9, numerator / np.maximum(denominator, 1e-9), 0.0)
+    return np.fft.irfft2(spectrum, s=(h, w)).astype(np.float32)
+
+
 DYE_FEATURES = 2            # polynomial degree in the log-chromaticities (dye_luminance)
 # The spread (RMS over the texture) of the log-chromaticities below which colour changes are a tint of one
 # yarn, not dyes (dye_luminance removes nothing), and above which they are dyes (it removes the whole fit).
@@ -137,7 +159,7 @@ def estimate_pbr(texture_srgb: np.ndarray, normal_strength: float = 1.0, roughne
     span = max(hi - lo, 1e-6)
     mid_relief = _robust_range(relief_band)[1]
     height = np.clip((relief_band - mid_relief + (mid - lo)) / span, 0.0, 1.0).astype(np.float32)
-    slope_scale = 3.0 * float(normal_strength) * min(h, w) / 256.0
+    slope_scale = slope_scale_for((h, w), normal_strength)
     normal = normals_from_height((relief_band - mid_relief) / span, slope_scale)
 
     # Albedo: a little of the band-passed log-luminance out (the relief's shading, and some of a print's

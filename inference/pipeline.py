@@ -18,8 +18,8 @@ from typing import Optional
 
 import numpy as np
 
-from .extraction import (CancelToken, ExtractionError, Extraction, ExtractOptions, ProgressFn, TileScale,
-                         no_progress)
+from .extraction import (COMPACT_RELIEF, CancelToken, ExtractionError, Extraction, ExtractOptions, ProgressFn,
+                         TileScale, no_progress)
 from .region import Region, rectify
 
 MAX_PHOTO_PIXELS = 50_000_000       # common.image_io.MAX_PIXELS: the pixel budget of one image
@@ -278,9 +278,11 @@ AUTO_ROUGHNESS_FROM = "compact"     # `auto`: roughness from the compact estimat
 
 def estimate_pbr(texture: np.ndarray, options: ExtractOptions, photo_white: Optional[float] = None):
     """PBR maps of a flat texture, by options.pbr_estimator: 'analytic', 'compact', or 'auto', which takes
-    each map from the estimator that wins it on the Cycles dev set (docs/evaluation.md): albedo, normal,
-    height and metallic from the analytic estimator (its normal map has relief; the compact one's is flat),
-    roughness from the compact estimator when its weights are installed. The compact weights come from the
+    each map from the estimator that wins it on the Cycles dev set (docs/evaluation.md): albedo and metallic
+    from the analytic estimator, roughness from the compact estimator when its weights are installed, and the
+    normal map from the compact estimator where it refines the analytic one (PBRConfig.normal_base; the height
+    then integrates it), else from the analytic estimator (whose normals have relief where a compact
+    estimator trained to a flat map has none). The compact weights come from the
     compact backend's checkpoint folder when that backend is chosen and the folder holds a PBR estimator,
     else from assets/models. photo_white: the level the texture was put in the flat light with
     (Extraction.info["photo_white"]): the analytic relief is read from the texture at the photo's levels, whose
@@ -294,11 +296,24 @@ def estimate_pbr(texture: np.ndarray, options: ExtractOptions, photo_white: Opti
     if options.pbr_estimator == "compact":
         return compact
     maps = analytic_pbr(texture, normal_strength=options.normal_strength, relief_srgb=relief)
-    if compact is not None:
+    if compact is not None and compact.estimator == COMPACT_RELIEF:
+        height = _height_of(compact.normal, maps, options.normal_strength)
+        maps = replace(maps, normal=compact.normal, roughness=compact.roughness, height=height,
+                       estimator="auto: analytic albedo, compact normal and roughness")
+    elif compact is not None:
         maps = replace(maps, roughness=compact.roughness, estimator="auto: analytic, compact roughness")
     else:
         maps = replace(maps, estimator="auto: analytic")
     return maps
+
+
+def _height_of(normal: np.ndarray, analytic, normal_strength: float) -> np.ndarray:
+    """The height map of a refined normal map (integrated on the torus), at the analytic height's level and
+    units, so that a displacement map and the normal map show the same relief."""
+    from .pbr_analytic import height_from_normals, slope_scale_for
+    height = height_from_normals(normal, slope_scale_for(normal.shape, max(float(normal_strength), 1e-3)))
+    level = float(np.median(analytic.height)) if analytic.height is not None else 0.5
+    return np.clip(height - float(np.median(height)) + level, 0.0, 1.0).astype(np.float32)
 
 
 def _compact_pbr(texture: np.ndarray, options: ExtractOptions, required: bool):

@@ -321,6 +321,89 @@ def test_albedo_gain_starts_at_the_analytic_albedo_and_only_the_gain_moves_the_m
     assert (tmp_path / "gain" / "model.safetensors").is_file()
 
 
+def test_normal_on_the_analytic_base_starts_there_in_torch_and_numpy():
+    """normal_base='analytic': untrained, the normal map is inference.pbr_analytic's, in the torch network and in
+    the runtime's numpy twin; a per-pixel log-gain scales its tilt; no base is an error, an unknown base refused."""
+    from inference.compact.pbr_net import PBRConfig, PBREstimator
+    from inference.compact.pbr_numpy import NumpyPBREstimator
+    from inference.pbr_analytic import estimate_pbr
+    rng = np.random.default_rng(2)
+    x = (0.4 + 0.2 * rng.random((64, 64, 3))).astype(np.float32)
+    base = estimate_pbr(x).normal
+    cfg = PBRConfig(widths=(16, 16, 16), albedo_residual=True, albedo_base="analytic", normal_base="analytic")
+    net = PBREstimator(cfg).eval()
+    t = torch.from_numpy(x.transpose(2, 0, 1))[None]
+    b = torch.from_numpy(base.transpose(2, 0, 1))[None]
+    with torch.no_grad():
+        normal = net(t, b)["normal"][0].numpy().transpose(1, 2, 0)
+    assert np.abs(normal - base).max() < 1e-5
+    numpy_net = NumpyPBREstimator(cfg, {k: v.numpy() for k, v in net.state_dict().items()})
+    assert np.abs(numpy_net(x)["normal"] - base).max() < 1e-5
+    with torch.no_grad():                                # log-gain -4 on every pixel: the tilt nearly gone
+        net.head[-1].bias[5 * 16:6 * 16].fill_(-4.0)
+        flatter = net(t, b)["normal"][0].numpy()
+        net.head[-1].bias[5 * 16:6 * 16].zero_()
+    tilt = lambda n: float(np.abs(n[..., :2] - 0.5).mean()) if n.shape[-1] == 3 else float(np.abs(n[:2] - 0.5).mean())
+    assert tilt(base) > 0.01 and tilt(flatter) < 0.03 * tilt(base)
+    with pytest.raises(ValueError, match="base_normal"):
+        net(t)
+    with pytest.raises(ValueError, match="normal_base"):
+        PBREstimator(PBRConfig(normal_base="height"))
+
+
+def test_normal_loss_ranks_relief_above_a_flat_map():
+    """normal_angle_tilt_loss: zero for the truth itself; a flat map, which MSE ranks above the truth's relief
+    at three times its scale, ranks below it; mirrored flips keep the base normal consistent with the truth."""
+    from inference.compact.training import _flip_maps, normal_angle_tilt_loss
+    rng = np.random.default_rng(5)
+    slope = 0.6 * np.stack([np.sin(np.arange(32) / 2.0)[None, :].repeat(32, 0), np.zeros((32, 32))], axis=2)
+    n = np.concatenate([slope, np.ones((32, 32, 1))], axis=2)
+    truth = (n / np.linalg.norm(n, axis=2, keepdims=True) * 0.5 + 0.5).astype(np.float32)
+    tripled = np.concatenate([3.0 * slope, np.ones((32, 32, 1))], axis=2)     # the relief at 3x its scale
+    tripled = (tripled / np.linalg.norm(tripled, axis=2, keepdims=True) * 0.5 + 0.5).astype(np.float32)
+    flat = np.tile(np.array([0.5, 0.5, 1.0], np.float32), (32, 32, 1))
+    as_t = lambda a: torch.from_numpy(a.transpose(2, 0, 1).copy())[None]
+    same = float(normal_angle_tilt_loss(as_t(truth), as_t(truth)))
+    flat_loss = float(normal_angle_tilt_loss(as_t(flat), as_t(truth)))
+    tripled_loss = float(normal_angle_tilt_loss(as_t(tripled), as_t(truth)))
+    assert same < 1e-3
+    assert float(((as_t(flat) - as_t(truth)) ** 2).mean()) < float(((as_t(tripled) - as_t(truth)) ** 2).mean())
+    assert flat_loss > tripled_loss > same
+    flipped = _flip_maps({"normal": truth, "base_normal": truth, "x0": rng.random((32, 32, 3))}, True, False)
+    assert np.allclose(flipped["normal"], flipped["base_normal"])
+    assert np.allclose(flipped["normal"][:, :, 0], 1 - truth[:, ::-1, 0])
+
+
+def test_a_relief_fine_tune_starts_from_weights_with_a_flat_normal_head(pairs, tmp_path):
+    """--init-from a PBR run without normal_base: the normal outputs are zeroed, so training starts at the
+    analytic normal map, and the normal_base model trains on the analytic normals of its targets."""
+    plain = {"widths": [16, 16, 16], "albedo_residual": True, "albedo_base": "analytic"}
+    _train(pairs, tmp_path / "plain", 2, kind="pbr", model=plain)
+    from inference.compact.training import TrainConfig, train
+    from inference.compact.weights import load_state_dict
+    cfg = TrainConfig(kind="pbr", steps=2, batch_size=2, warmup_steps=1, log_every=1, checkpoint_every=2,
+                      sample_every=0, model={**plain, "normal_base": "analytic"}, threads=2, lr=0.0,
+                      init_from=str(tmp_path / "plain" / "model.safetensors"))
+    train(cfg, pairs, tmp_path / "relief", print_fn=lambda m: None)
+    head = load_state_dict(tmp_path / "relief" / "model.safetensors")["head.2.weight"]
+    assert float(head[3 * 16:6 * 16].abs().max()) == 0.0 and float(head[:3 * 16].abs().max()) > 0.0
+    losses = [json.loads(line)["loss"] for line in open(tmp_path / "relief" / "log.jsonl")]
+    assert len(losses) == 2 and all(np.isfinite(losses))
+    # `auto` takes such an estimator's normal map, and a height map that integrates it
+    from inference.backends import compact
+    from inference.extraction import COMPACT_RELIEF, ExtractOptions
+    from inference.pbr_analytic import normals_from_height, slope_scale_for
+    from inference.pipeline import estimate_pbr
+    texture = np.random.default_rng(7).random((64, 64, 3)).astype(np.float32)
+    options = ExtractOptions(backend="compact", checkpoint=str(tmp_path / "relief"))
+    alone = compact.estimate_pbr_compact(texture, options)
+    auto = estimate_pbr(texture, options)
+    assert alone.estimator == COMPACT_RELIEF and "compact normal" in auto.estimator
+    assert np.array_equal(auto.normal, alone.normal) and np.array_equal(auto.roughness, alone.roughness)
+    again = normals_from_height(auto.height, slope_scale_for(texture.shape))
+    assert np.abs(again - auto.normal).mean() < 0.005           # all but where the height clips at 0 or 1
+
+
 def test_pbr_estimator_choice_without_installed_weights(tmp_path, monkeypatch):
     """'auto' takes every map from the analytic estimator when no compact weights are installed; 'compact' says
     what is missing; an unknown name is refused."""
@@ -620,3 +703,20 @@ def test_analytic_bases_are_kept_beside_the_shards_for_the_next_run(pairs, tmp_p
     assert cache(key, crops[files[0].stem]).shape == (256, 256, 3) and cache.read == 1 and cache.computed == 0
     with pytest.raises(AssertionError, match="computed again"):       # another extent has no bases yet
         ab.BaseCache("texture", 256, "crop", ab.cache_folder(data, "texture", 256, "crop"))(key, crops[files[0].stem])
+
+
+def test_a_fine_tune_of_shipped_weights_keeps_their_lineage(tmp_path):
+    """A run fine-tuned from shipped weights (NAME.safetensors beside NAME.json) lists the runs behind them."""
+    from inference.compact.training import _lineage
+    models = tmp_path / "models"
+    models.mkdir()
+    (models / "pbr_estimator.safetensors").write_bytes(b"")
+    earlier = [{"run": "a", "steps": 10, "wall_time_s": 5.0}, {"run": "b", "steps": 20, "wall_time_s": 7.0}]
+    (models / "pbr_estimator.json").write_text(json.dumps({"kind": "pbr", "lineage": earlier}))
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "model_card.json").write_text(json.dumps({"kind": "pbr", "steps": 30, "wall_time_s": 9.0, "train": {
+        "init_from": str(models / "pbr_estimator.safetensors")}}))
+    chain = _lineage(run)
+    assert [r["run"] for r in chain] == [str(run), "a", "b"]
+    assert sum(r["steps"] for r in chain) == 60

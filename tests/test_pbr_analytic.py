@@ -150,3 +150,16 @@ def test_a_prints_colours_are_not_read_as_relief_and_a_ribs_shading_is():
     assert _tilt_deg(ridged) > 15.0
     assert _tilt_deg(flat) < 0.2 * _tilt_deg(ridged), (_tilt_deg(flat), _tilt_deg(ridged))
     assert abs(_tilt_deg(white) - _tilt_deg(ridged)) < 0.5
+
+
+def test_height_from_normals_inverts_normals_from_height():
+    """Integrating a normal map on the torus gives back the height it came from, up to its mean."""
+    from inference.pbr_analytic import height_from_normals, normals_from_height
+    rng = np.random.default_rng(3)
+    height = np.real(np.fft.ifft2(np.fft.fft2(rng.standard_normal((48, 80))) *
+                                  np.exp(-0.5 * (np.fft.fftfreq(48)[:, None] ** 2 + np.fft.fftfreq(80) ** 2) / 0.01)))
+    height = (0.2 * height / height.std()).astype(np.float32)
+    normal = normals_from_height(height, 2.0)
+    back = height_from_normals(normal, 2.0)
+    assert np.abs(back - (height - height.mean())).max() < 1e-3 * float(np.ptp(height)) + 1e-4
+    assert np.abs(normals_from_height(back, 2.0) - normal).max() < 1e-4

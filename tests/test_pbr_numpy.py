@@ -17,7 +17,17 @@ CONFIGS = [
     {"widths": (16, 16, 24), "albedo_residual": True, "albedo_base": "texture"},
     {"widths": (16, 32, 32), "albedo_residual": True, "albedo_base": "analytic", "albedo_gain": True},
     {"widths": (8, 16), "blocks_per_level": 2, "patch": 2},
+    {"widths": (16, 32, 32), "albedo_residual": True, "albedo_base": "analytic", "albedo_gain": True,
+     "normal_base": "analytic"},
 ]
+
+
+def _base_normal(net, x: np.ndarray):
+    """What PBREstimator.forward takes beside the texture: the analytic normal map where it refines it."""
+    if net.config.normal_base != "analytic":
+        return None
+    from inference.pbr_analytic import estimate_pbr
+    return torch.from_numpy(estimate_pbr(x).normal.transpose(2, 0, 1).copy())[None]
 
 
 def _randomised(net):
@@ -39,7 +49,7 @@ def test_numpy_forward_gives_the_torch_networks_maps(values):
     assert mirror.multiple == net.multiple
     x = np.random.default_rng(0).random((2 * net.multiple, 3 * net.multiple, 3)).astype(np.float32)
     with torch.inference_mode():
-        want = net(torch.from_numpy(x.transpose(2, 0, 1).copy())[None])
+        want = net(torch.from_numpy(x.transpose(2, 0, 1).copy())[None], _base_normal(net, x))
     got = mirror(x)
     for name, value in want.items():
         expected = value[0].numpy().transpose(1, 2, 0)
@@ -55,7 +65,7 @@ def test_shipped_estimator_in_numpy_matches_torch_and_refuses_a_changed_file(tmp
     net, _, _ = load_verified(models, "pbr")
     x = np.random.default_rng(1).random((64, 96, 3)).astype(np.float32)
     with torch.inference_mode():
-        want = net(torch.from_numpy(x.transpose(2, 0, 1).copy())[None])
+        want = net(torch.from_numpy(x.transpose(2, 0, 1).copy())[None], _base_normal(net, x))
     got = mirror(x)
     for name, value in want.items():
         assert np.abs(got[name] - value[0].numpy().transpose(1, 2, 0)).max() < 1e-4, name
@@ -76,8 +86,8 @@ def test_shipped_estimator_in_numpy_matches_torch_and_refuses_a_changed_file(tmp
 
 
 def test_cold_analytic_extract_with_auto_pbr_does_not_import_torch(tmp_path):
-    """A fresh process running the CLI's extraction (analytic backend, auto PBR with the compact roughness)
-    leaves torch unimported: the numpy pass stands in for it, and the maps say the compact estimator ran."""
+    """A fresh process running the CLI's extraction (analytic backend, auto PBR with the compact roughness, and
+    its normal map where it refines the analytic one) leaves torch unimported: the numpy pass stands in for it, and the maps say the compact estimator ran."""
     script = f"""
 import sys
 from app.cli import main
@@ -90,7 +100,9 @@ print("torch" in sys.modules)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == "False"
     meta = json.loads((tmp_path / "out" / "meta.json").read_text())
-    assert "compact roughness" in json.dumps(meta)
+    card = json.loads((ROOT / "assets" / "models" / "pbr_estimator.json").read_text())
+    refines = card["model"].get("normal_base") == "analytic"
+    assert ("compact normal and roughness" if refines else "compact roughness") in json.dumps(meta)
 
 
 def test_worker_limits_opencv_and_blas_threads_only_while_a_limit_is_set():

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..extraction import CancelToken, ExtractionError, ExtractOptions, PBRMaps, ProgressFn
+from ..extraction import COMPACT_RELIEF, CancelToken, ExtractionError, ExtractOptions, PBRMaps, ProgressFn
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / "assets" / "models"
 
@@ -124,8 +124,12 @@ def estimate_pbr_compact(texture: np.ndarray, options: ExtractOptions) -> PBRMap
     if in_torch:
         import torch
         device = next(model.parameters()).device
+        base = None
+        if model.config.normal_base == "analytic":
+            from ..pbr_analytic import estimate_pbr as analytic_pbr
+            base = torch.from_numpy(np.ascontiguousarray(analytic_pbr(x).normal.transpose(2, 0, 1)))[None].to(device)
         with torch.inference_mode():      # no autograd bookkeeping: a quarter faster at 1024² than no_grad
-            out = model(torch.from_numpy(np.ascontiguousarray(x.transpose(2, 0, 1)))[None].to(device))
+            out = model(torch.from_numpy(np.ascontiguousarray(x.transpose(2, 0, 1)))[None].to(device), base)
         maps = {k: v[0].float().cpu().numpy().transpose(1, 2, 0) for k, v in out.items()}
     else:
         maps = model(x)
@@ -134,5 +138,6 @@ def estimate_pbr_compact(texture: np.ndarray, options: ExtractOptions) -> PBRMap
     n = maps["normal"] * 2 - 1
     n[:, :, :2] *= float(options.normal_strength)                        # tilt scaled as in pbr_analytic
     maps["normal"] = n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-6) * 0.5 + 0.5  # resampling
+    estimator = COMPACT_RELIEF if model.config.normal_base == "analytic" else "compact"
     return PBRMaps(albedo=maps["albedo"], normal=maps["normal"], roughness=maps["roughness"][:, :, 0],
-                   metallic=maps["metallic"][:, :, 0], estimator="compact")
+                   metallic=maps["metallic"][:, :, 0], estimator=estimator)

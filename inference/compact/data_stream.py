@@ -70,7 +70,7 @@ class PairStream:
                 for r in records:
                     if r.meta["target"] not in seen:
                         seen.add(r.meta["target"])
-                        units.append({**r.target, "meta": r.target_meta})
+                        units.append({**r.target, "meta": r.target_meta, "key": r.meta["target"]})
         order = np.random.default_rng([self.seed, epoch, chunk, 7]).permutation(len(units))
         units = [units[i] for i in order]
         self._chunk_cache = (key, units)

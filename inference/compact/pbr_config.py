@@ -7,6 +7,11 @@ from dataclasses import dataclass
 
 from .config_dict import config_from_dict, config_to_dict
 
+# normal_base='analytic': the base's slopes (x/z, y/z) are read with z at least MIN_BASE_Z, and the network's
+# per-pixel log-gain on them is held to LOG_GAIN_RANGE (a tilt from 0.02x to 7x the analytic one)
+MIN_BASE_Z = 0.05
+LOG_GAIN_RANGE = (-4.0, 2.0)
+
 
 @dataclass
 class PBRConfig:
@@ -28,6 +33,11 @@ class PBRConfig:
     # MSE 0.0110 on the test split against the analytic 0.0078, 0.0024 on training targets). Needs
     # albedo_residual.
     albedo_gain: bool = False
+    # The normal map as a correction of another estimate: 'none' (the network's own normal, which trained to
+    # a flat map: the truth is mostly near flat, and MSE ranks flat first) or 'analytic' (inference.pbr_analytic's
+    # normal from the texture's band-passed log-luminance; the network scales its tilt per pixel by a log-gain
+    # and adds a slope, both zero before training, so an untrained network returns the analytic normal).
+    normal_base: str = "none"
 
     @classmethod
     def from_dict(cls, values: dict) -> "PBRConfig":

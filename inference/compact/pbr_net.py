@@ -14,7 +14,7 @@ import torch.nn.functional as F
 
 from ..pbr_analytic import LUMA
 from .albedo_prior import analytic_albedo, linear_to_srgb, srgb_to_linear
-from .pbr_config import PBRConfig
+from .pbr_config import LOG_GAIN_RANGE, MIN_BASE_Z, PBRConfig
 from .res_block import conv, run_unet, unet_levels
 
 _LUMA = torch.from_numpy(LUMA).float().view(1, 3, 1, 1)
@@ -55,9 +55,22 @@ class PBREstimator(nn.Module):
         if config.albedo_residual:      # start at albedo = base, flat normal, mid roughness and metallic
             nn.init.zeros_(self.head[-1].weight)
             nn.init.zeros_(self.head[-1].bias)
+        if config.normal_base not in ("none", "analytic"):
+            raise ValueError(f"normal_base must be 'none' or 'analytic', not '{config.normal_base}'")
+        if config.normal_base == "analytic":
+            self.zero_normal_head()
 
-    def forward(self, texture: torch.Tensor) -> dict[str, torch.Tensor]:
-        """texture (B, 3, H, W) sRGB in [0, 1], H and W multiples of patch * 2^(levels-1)."""
+    def zero_normal_head(self) -> None:
+        """Zero the head's normal outputs: with normal_base='analytic' the normal is then the base's. A fine-tune
+        from weights trained for another normal_base calls it, as their normal outputs meant something else."""
+        p2 = self.config.patch ** 2
+        with torch.no_grad():                  # pixel_shuffle: map channel c holds head channels [c p², (c+1) p²)
+            self.head[-1].weight[3 * p2:6 * p2].zero_()
+            self.head[-1].bias[3 * p2:6 * p2].zero_()
+
+    def forward(self, texture: torch.Tensor, base_normal: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """texture (B, 3, H, W) sRGB in [0, 1], H and W multiples of patch * 2^(levels-1); base_normal (B, 3, H, W)
+        encoded, the analytic normal map of each texture (needed with normal_base='analytic')."""
         p = self.config.patch
         x = run_unet(self.stem(F.pixel_unshuffle(texture * 2 - 1, p)), self.down, self.up)
         out = F.pixel_shuffle(self.head(x), p)                                   # (B, 8, H, W)
@@ -73,7 +86,15 @@ class PBREstimator(nn.Module):
                 albedo = (base + local).clamp(0.0, 1.0)
         else:
             albedo = torch.sigmoid(out[:, 0:3])
-        n = torch.cat([torch.tanh(out[:, 3:5]), F.softplus(out[:, 5:6]) + 1e-3], dim=1)
+        if self.config.normal_base == "analytic":
+            if base_normal is None:
+                raise ValueError("this PBR estimator refines the analytic normal map: pass base_normal")
+            b = base_normal.float() * 2 - 1
+            slope = b[:, 0:2] / b[:, 2:3].clamp_min(MIN_BASE_Z)
+            slope = slope * torch.exp(out[:, 5:6].float().clamp(*LOG_GAIN_RANGE)) + torch.tanh(out[:, 3:5].float())
+            n = torch.cat([slope, torch.ones_like(slope[:, :1])], dim=1)
+        else:
+            n = torch.cat([torch.tanh(out[:, 3:5]), F.softplus(out[:, 5:6]) + 1e-3], dim=1)
         # F.normalize(n, dim=1) by hand: the same values, but torch's vector norm over the channel axis is
         # a large share of a 1024² pass on CPUs without AVX-512 (docs/experiments.md)
         normal = n / (n * n).sum(dim=1, keepdim=True).sqrt().clamp_min(1e-12) * 0.5 + 0.5   # encoded, z > 0

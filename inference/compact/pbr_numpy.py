@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..pbr_analytic import LUMA, estimate_pbr as analytic_pbr
-from .pbr_config import PBRConfig
+from .pbr_config import LOG_GAIN_RANGE, MIN_BASE_Z, PBRConfig
 from .weights import WeightsError, verified_card_and_weights
 
 GROUPS = 8              # GroupNorm(8, C), as res_block.ResBlock
@@ -169,8 +169,10 @@ class NumpyPBREstimator:
         x = silu(group_norm(x, s["head.0.weight"], s["head.0.bias"]))
         out = pixel_shuffle(conv2d(x, s["head.2.weight"], s["head.2.bias"]), p)     # (H, W, 8)
         roughness = sigmoid(out[:, :, 6:7])
+        uses_analytic = (cfg.albedo_residual and cfg.albedo_base == "analytic") or cfg.normal_base == "analytic"
+        analytic = analytic_pbr(texture) if uses_analytic else None
         if cfg.albedo_residual:
-            base = analytic_pbr(texture).albedo if cfg.albedo_base == "analytic" else texture
+            base = analytic.albedo if cfg.albedo_base == "analytic" else texture
             local = 0.5 * np.tanh(out[:, :, 0:3])
             if cfg.albedo_gain:
                 local = local - local.mean(axis=(0, 1), keepdims=True)
@@ -181,7 +183,13 @@ class NumpyPBREstimator:
                 albedo = np.clip(base + local, 0.0, 1.0)
         else:
             albedo = sigmoid(out[:, :, 0:3])
-        n = np.concatenate([np.tanh(out[:, :, 3:5]), np.logaddexp(0.0, out[:, :, 5:6]) + 1e-3], axis=2)
+        if cfg.normal_base == "analytic":             # as PBREstimator.forward
+            b = analytic.normal * 2 - 1
+            slope = b[:, :, 0:2] / np.maximum(b[:, :, 2:3], MIN_BASE_Z)
+            slope = slope * np.exp(np.clip(out[:, :, 5:6], *LOG_GAIN_RANGE)) + np.tanh(out[:, :, 3:5])
+            n = np.concatenate([slope, np.ones_like(slope[:, :, :1])], axis=2)
+        else:
+            n = np.concatenate([np.tanh(out[:, :, 3:5]), np.logaddexp(0.0, out[:, :, 5:6]) + 1e-3], axis=2)
         normal = n / np.maximum(np.sqrt((n * n).sum(axis=2, keepdims=True)), 1e-12) * 0.5 + 0.5
         return {"albedo": albedo.astype(np.float32), "normal": normal.astype(np.float32),
                 "roughness": roughness.astype(np.float32), "metallic": sigmoid(out[:, :, 7:8]).astype(np.float32)}

@@ -68,6 +68,10 @@ class TrainConfig:
     # Print targets warped into the crop's frame (print_in_crop_frame), for the same reason.
     align_targets: bool = False
     base_cache_on_disk: bool = True   # analytic bases kept beside the shards for the next run (BaseCache)
+    # The PBR estimator's normal loss: 'angle_tilt' (the mean angle between estimate and truth plus, on targets
+    # with relief, TILT_WEIGHT x (1 - the tilt-field correlation), the two figures the normals are scored by) or
+    # 'mse' (MSE plus half the L1 of the encoded maps, like the other maps; a flat map minimises it).
+    normal_loss: str = "angle_tilt"
     model: dict = field(default_factory=dict)   # overrides of DenoiserConfig / PBRConfig
 
 
@@ -96,7 +100,7 @@ def _flip_maps(unit: dict, flip_x: bool, flip_y: bool) -> dict:
             continue
         a = v[:, ::-1] if flip_x else v
         a = a[::-1] if flip_y else a
-        if k == "normal":
+        if k in ("normal", "base_normal"):
             a = a.copy()
             if flip_x:
                 a[:, :, 0] = 1 - a[:, :, 0]
@@ -126,6 +130,9 @@ def make_batch(kind: str, units: list[dict], rng: np.random.Generator,
     unflipped crop and flipped with it, and aligned texture targets follow the base's phase."""
     if kind == "delight":
         return delight_batch(units, rng)
+    if kind == "pbr" and base_cache is not None:
+        units = [{**u, "base_normal": base_cache(u["key"], u["x0"])} for u in units]
+        base_cache = None
     if base_cache is not None:
         units = [{**u, "base": base_cache(u["key"], u["x"])} for u in units]
     if kind == "print" and align_targets:
@@ -139,8 +146,24 @@ def make_batch(kind: str, units: list[dict], rng: np.random.Generator,
     if kind == "print":
         return {"x": _tensor([u["x"] for u in flipped]), "target": _tensor([u["print_on_black"] for u in flipped]),
                 **extra}
-    return {"texture": _tensor([u["x0"] for u in flipped]),
+    has_base = bool(flipped) and "base_normal" in flipped[0]
+    extra = {"base_normal": _tensor([u["base_normal"] for u in flipped])} if has_base else {}
+    return {"texture": _tensor([u["x0"] for u in flipped]), **extra,
             **{m: _tensor([u[m] for u in flipped]) for m in ("albedo", "normal", "roughness", "metallic")}}
+
+
+class AnalyticNormals:
+    """The analytic normal map of each PBR target's texture (PBRConfig.normal_base='analytic'), made once per
+    target and kept in memory at half precision (a 256² map is 0.4 MB); called as BaseCache is, (key, x0)."""
+
+    def __init__(self):
+        self._maps: dict[str, np.ndarray] = {}
+
+    def __call__(self, key: str, texture: np.ndarray) -> np.ndarray:
+        if key not in self._maps:
+            from ..pbr_analytic import estimate_pbr
+            self._maps[key] = estimate_pbr(texture).normal.astype(np.float16)
+        return self._maps[key].astype(np.float32)
 
 
 def delight_batch(units: list[dict], rng: np.random.Generator, window: int = DELIGHT_WINDOW) -> dict:
@@ -209,20 +232,56 @@ def residual_shift_loss(model, schedule, z0, c, generator, condition_dropout: fl
     return F.mse_loss(pred.float(), z0)
 
 
-def pbr_loss(model, batch, autocast: bool):
-    """MSE (what the paper's table reports) plus L1 per map, equal weights."""
+# normal_loss='angle_tilt', on the targets with relief (tilt field RMS, mean removed, at least RELIEF_RMS): beside
+# the angle in radians, TILT_WEIGHT x (1 - the tilt fields' correlation) and SCALE_WEIGHT x the squared log of
+# their RMS ratio. Without the scale term the mean angle is least for a relief shrunk toward flat wherever the
+# network is unsure of it: the RMS tilt of the dev set's quilted check and pile fell to 0.1x the truth's.
+TILT_WEIGHT = 0.2
+SCALE_WEIGHT = 0.25
+RELIEF_RMS = 0.02
+
+
+def pbr_loss(model, batch, autocast: bool, normal_loss: str = "angle_tilt"):
+    """MSE (what the paper's table reports) plus L1 per map, equal weights; the normal map by normal_loss
+    (TrainConfig)."""
     with torch.autocast("cpu" if not batch["texture"].is_cuda else "cuda", dtype=torch.bfloat16, enabled=autocast):
-        out = model(batch["texture"])
+        out = model(batch["texture"], batch.get("base_normal"))
     loss = 0.0
     for m in ("albedo", "normal", "roughness", "metallic"):
         p = out[m].float()
-        loss = loss + F.mse_loss(p, batch[m]) + 0.5 * F.l1_loss(p, batch[m])
+        if m == "normal" and normal_loss == "angle_tilt":
+            loss = loss + normal_angle_tilt_loss(p, batch[m])
+        elif m == "normal" and normal_loss != "mse":
+            raise ValueError(f"normal_loss must be 'angle_tilt' or 'mse', not '{normal_loss}'")
+        else:
+            loss = loss + F.mse_loss(p, batch[m]) + 0.5 * F.l1_loss(p, batch[m])
     return loss
+
+
+def normal_angle_tilt_loss(estimate: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
+    """Mean angle (radians) between two encoded normal maps (B, 3, H, W), plus, over the targets with relief,
+    TILT_WEIGHT x (1 - the correlation of their tilt fields) and SCALE_WEIGHT x log²(RMS tilt ratio): the
+    figures evaluation.metrics.normal_scores reports, so that a flat map (correlation 0, ratio 0) does not win
+    as it wins MSE."""
+    e, t = estimate * 2 - 1, truth * 2 - 1
+    e = e / e.norm(dim=1, keepdim=True).clamp_min(1e-6)
+    t = t / t.norm(dim=1, keepdim=True).clamp_min(1e-6)
+    cross = torch.linalg.cross(e, t, dim=1)
+    angle = torch.atan2((cross * cross).sum(dim=1).add(1e-8).sqrt(), (e * t).sum(dim=1)).mean()
+    te = e[:, 0:2] - e[:, 0:2].mean(dim=(2, 3), keepdim=True)
+    tt = t[:, 0:2] - t[:, 0:2].mean(dim=(2, 3), keepdim=True)
+    ne, nt = (te * te).sum(dim=(1, 2, 3)), (tt * tt).sum(dim=(1, 2, 3))
+    corr = (te * tt).sum(dim=(1, 2, 3)) / (ne * nt).add(1e-12).sqrt()
+    relief = (nt / tt[0].numel() > RELIEF_RMS ** 2).float()
+    log_ratio = 0.5 * (torch.log(ne + 1e-8) - torch.log(nt + 1e-8))
+    per_target = TILT_WEIGHT * (1 - corr) + SCALE_WEIGHT * log_ratio ** 2
+    return angle + (per_target * relief).sum() / relief.sum().clamp_min(1.0)
 
 
 # ---- checkpoints ---------------------------------------------------------------------------------------
 
-def ship(run: str | Path, models_dir: str | Path, name: str, metrics: dict | None = None) -> Path:
+def ship(run: str | Path, models_dir: str | Path, name: str, metrics: dict | list | None = None,
+         data_licence: str | None = None) -> Path:
     """Copy a run's EMA weights into the product's models folder as fp16 safetensors (half the bytes; the
     loader computes in fp32) with its model card, the new file's sha256 and any evaluation metrics."""
     from safetensors.torch import save_file
@@ -252,8 +311,18 @@ def ship(run: str | Path, models_dir: str | Path, name: str, metrics: dict | Non
         card["total_wall_time_s"] = round(sum(r["wall_time_s"] for r in lineage), 1)
     if metrics:
         card["metrics"] = metrics
+    if data_licence:
+        card["training_data_licence"] = data_licence
     write_text_atomic(models_dir / f"{name}.json", json.dumps(card, indent=1))
     return path
+
+
+def _source_model(weights: Path) -> dict:
+    """The model config on the card beside a weights file (a run's model_card.json, or a shipped NAME.json)."""
+    for card in (weights.with_suffix(".json"), weights.parent / RUN_CARD):
+        if card.is_file():
+            return dict(read_card(card).get("model") or {})
+    return {}
 
 
 def _lineage(run: Path) -> list[dict]:
@@ -268,6 +337,9 @@ def _lineage(run: Path) -> list[dict]:
         source = (card.get("train") or {}).get("init_from")
         run = Path(source) if source else None
         if run is not None and run.suffix == ".safetensors":
+            shipped = run.with_suffix(".json")          # shipped weights: their card holds their lineage
+            if shipped.is_file() and not (run.parent / "model_card.json").is_file():
+                return chain + list(json.loads(shipped.read_text()).get("lineage") or [])
             run = run.parent
     return chain
 
@@ -331,6 +403,8 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
         if missing or unexpected:
             raise ValueError(f"{source}: its weights do not fit this model (missing {missing[:4]}, "
                              f"unexpected {unexpected[:4]})")
+        if cfg.kind == "pbr" and _source_model(source).get("normal_base", "none") != mc.normal_base:
+            model.zero_normal_head()          # its normal outputs meant another thing
     ema = {k: v.detach().clone() for k, v in model.state_dict().items()}
     optimizer = torch.optim.AdamW(parameter_groups(model), lr=cfg.lr, weight_decay=cfg.weight_decay)
     start_step, elapsed_before = 0, 0.0
@@ -364,6 +438,8 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
         raise ValueError(f"{data} holds {stream.kind} pairs; the {cfg.kind} model trains on {expected} pairs")
     scheduler = make_scheduler(mc) if cfg.kind in ("texture", "print") else None
     base_cache = None
+    if cfg.kind == "pbr" and mc.normal_base == "analytic":
+        base_cache = AnalyticNormals()
     if cfg.kind in ("texture", "print") and mc.residual == "analytic":
         from .analytic_base import BaseCache, cache_folder
         folder = cache_folder(data, cfg.kind, mc.image_size, mc.base_extent) if cfg.base_cache_on_disk else None
@@ -411,7 +487,7 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
             for g in optimizer.param_groups:
                 g["lr"] = lr * g.get("lr_scale", 1.0)
             if cfg.kind == "pbr":
-                loss = pbr_loss(net, batch, autocast)
+                loss = pbr_loss(net, batch, autocast, cfg.normal_loss)
             elif cfg.kind == "delight":
                 loss = delight_loss(net, batch["x"], batch["albedo"])
             else:
@@ -487,8 +563,12 @@ def write_sample_sheet(kind: str, mc, ema: dict, units: list[dict], path: Path, 
             truth = u.get("crop_albedo", np.zeros_like(u["x"]))
             rows.append(np.concatenate([u["x"], delight_with(model, u["x"]), truth], axis=1))
         elif kind == "pbr":
+            base = None
+            if mc.normal_base == "analytic":
+                from ..pbr_analytic import estimate_pbr
+                base = _tensor([estimate_pbr(u["x0"]).normal]).to(device)
             with torch.no_grad():
-                out = model(_tensor([u["x0"]]).to(device))
+                out = model(_tensor([u["x0"]]).to(device), base)
             pred = [out[m][0].cpu().numpy().transpose(1, 2, 0) for m in ("albedo", "normal", "roughness")]
             pred[2] = np.repeat(pred[2], 3, axis=2)
             truth = [u["albedo"], u["normal"], np.repeat(u["roughness"][:, :, None], 3, axis=2)]
