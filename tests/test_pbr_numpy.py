@@ -137,3 +137,23 @@ def test_worker_limits_opencv_and_blas_threads_only_while_a_limit_is_set():
     finally:
         worker.stop()
     assert cv2.getNumThreads() == cv_free
+
+
+def test_shipped_auto_normals_emboss_a_black_and_white_print_less_than_the_analytic_ones():
+    """A zebra-like print has no colour cue for pbr_analytic.dye_luminance, so the analytic normals emboss its
+    edges; where the shipped estimator refines them (normal_base='analytic'), `auto` keeps under half that tilt."""
+    import cv2
+    from inference.extraction import ExtractOptions
+    from inference.pbr_analytic import estimate_pbr as analytic_pbr
+    from inference.pipeline import estimate_pbr
+    card = json.loads((ROOT / "assets" / "models" / "pbr_estimator.json").read_text())
+    if card["model"].get("normal_base") != "analytic":
+        pytest.fail("the shipped PBR estimator does not refine the analytic normals")
+    y, x = np.mgrid[0:256, 0:256] / 256.0
+    phase = 2 * np.pi * (5 * x + 0.6 * np.sin(2 * np.pi * 2 * y) + 0.3 * np.sin(2 * np.pi * (x + 3 * y)))
+    stripes = cv2.GaussianBlur((np.sin(phase) > 0).astype(np.float32), (0, 0), 1.0)
+    texture = np.repeat((0.06 + 0.82 * stripes)[:, :, None], 3, axis=2).astype(np.float32)
+    tilt = lambda maps: float(np.degrees(np.arccos(np.clip(maps.normal[..., 2] * 2 - 1, -1, 1))).mean())
+    analytic, auto = analytic_pbr(texture), estimate_pbr(texture, ExtractOptions())
+    assert "compact normal" in auto.estimator
+    assert tilt(analytic) > 8.0 and tilt(auto) < 0.5 * tilt(analytic)
