@@ -21,9 +21,10 @@ def add_parser(sub) -> None:
     p.add_argument("--pairs-per-shard", type=int, default=64)
     p.add_argument("--crops-per-scene", type=int, default=4,
                    help="pairs drawn from one garment/fabric/light set-up (texture pairs)")
-    p.add_argument("--passes", nargs="*", default=[], choices=("albedo",),
+    p.add_argument("--passes", nargs="*", default=[], choices=("albedo", "tiles"),
                    help="per-pixel passes stored beside each texture crop, in its frame: 'albedo' (the shader's "
-                        "base colour), what `fabricdiffusion train delight` learns from")
+                        "base colour), what `fabricdiffusion train delight` learns from; 'tiles' (the tile "
+                        "coordinates it sampled, modulo one tile)")
     p.set_defaults(run=run)
 
 

@@ -21,7 +21,7 @@ def passes_pairs(tmp_path_factory):
     from inference.synth.pair_renderer import PairConfig
     folder = tmp_path_factory.mktemp("passes")
     build(folder, pairs=8, kind="texture", split="test", workers=1, seed=0, data_root=SYNTH_DATA, pairs_per_shard=4,
-          show_progress=False, contact_sheet=False, config=PairConfig(crop_passes=("albedo",)))
+          show_progress=False, contact_sheet=False, config=PairConfig(crop_passes=("albedo", "tiles")))
     return folder
 
 
@@ -41,6 +41,55 @@ def test_albedo_pass_is_the_crops_own_base_colour(passes_pairs):
         def roughness(f):
             return float(np.mean(np.abs(np.diff(f, axis=1))))
         assert roughness(shading) < roughness(log_x) + 1e-6
+
+
+def test_the_targets_maps_seen_through_the_tiles_pass_are_the_crops_own(passes_pairs):
+    """The target's albedo resampled into the crop's frame by the tiles pass is the albedo pass, pixel for
+    pixel (up to the texture filtering), and far closer to it than the target seen mirrored or shifted."""
+    from inference.synth.flat_in_crop import flat_in_crop
+    from inference.synth.shards import iter_pairs
+    for r in iter_pairs(passes_pairs):
+        seen, valid = flat_in_crop(r.target["albedo"], r.passes["tiles"])
+        assert seen.shape == r.x.shape and valid.mean() > 0.98
+        error = float(np.abs(seen - r.passes["albedo"])[valid].mean())
+        mirrored, _ = flat_in_crop(r.target["albedo"][::-1].copy(), r.passes["tiles"])
+        shifted, _ = flat_in_crop(np.roll(r.target["albedo"], 9, axis=1), r.passes["tiles"])
+        fine_contrast = float(np.abs(np.diff(r.passes["albedo"], axis=1)).mean())
+        assert error < 0.02
+        if fine_contrast > 0.02:                            # a plain fabric looks alike any way round
+            for other in (mirrored, shifted):
+                assert error < 0.5 * float(np.abs(other - r.passes["albedo"])[valid].mean())
+
+
+def test_tile_coordinates_undo_the_8_bit_rounding_and_wrap():
+    """A smooth map onto the tile, folded, stored modulo one tile at 8 bits: the coordinates come back within
+    a fifth of a code (rounding alone is a quarter of one on average), seamless over the tile's edges."""
+    from inference.synth.flat_in_crop import tile_coordinates
+    n = 128
+    yy, xx = np.mgrid[0:n, 0:n] + 0.5
+    u = 0.2 + xx / 120 + 0.01 * np.sin(yy / 15)
+    v = 0.7 - yy / 110 + 0.004 * np.cos(xx / 9)
+    tiles = np.dstack([np.round(np.mod(u, 1) * 255) / 255, np.round(np.mod(v, 1) * 255) / 255, np.zeros((n, n))])
+    coords, valid = tile_coordinates(tiles)
+    wrapped = lambda d: (d + 0.5) % 1.0 - 0.5
+    inner = valid.copy()
+    inner[:4], inner[-4:], inner[:, :4], inner[:, -4:] = False, False, False, False
+    for c, truth in enumerate((u, v)):
+        error = np.abs(wrapped(coords[..., c] - truth))[inner]
+        assert error.mean() < 0.2 / 255
+    raw = np.abs(wrapped(tiles[..., 0] - u))[inner].mean()
+    assert raw > 0.2 / 255
+
+
+def test_delighting_towards_the_flat_target_needs_a_tiles_pass():
+    from inference.compact.delight_net import DelightConfig
+    from inference.compact.training import delight_reference
+    unit = {"x": np.zeros((8, 8, 3), np.float32), "x0": np.zeros((8, 8, 3), np.float32),
+            "crop_albedo": np.zeros((8, 8, 3), np.float32)}
+    with pytest.raises(ValueError, match="--passes tiles"):
+        delight_reference(unit, "flat")
+    with pytest.raises(ValueError, match="unknown delighting target 'uv'"):
+        DelightConfig(target="uv")
 
 
 def test_a_crop_pass_must_be_known():

@@ -67,7 +67,9 @@ class PairConfig:
     max_zoom: float = 8.0                 # the layout view frames at least 1/zoom of the garment's view
     feature_px: tuple[float, float] = (36.0, 110.0)   # a tile (or print) spans this much of the layout
     # Per-pixel passes of each texture crop, in the crop's own frame, stored beside x: 'albedo' (the base
-    # colour the shader sampled, sRGB), which makes delighting a pixel-aligned supervised problem.
+    # colour the shader sampled, sRGB), which makes delighting a pixel-aligned supervised problem; 'tiles'
+    # (the tile coordinates the shader sampled, fract(u), fract(v) in red and green), which makes the crop's
+    # map onto the tile, folds and perspective included, a supervised one.
     crop_passes: tuple[str, ...] = ()
 
 
@@ -109,7 +111,7 @@ class Layout:
         return cls(gbuffer, valid, valid_sum, room, _cm_per_pixel(gbuffer))
 
 
-CROP_PASSES = ("albedo",)
+CROP_PASSES = ("albedo", "tiles")
 
 
 class PairRenderer:
