@@ -11,8 +11,7 @@ def add_parser(sub) -> None:
                        description="Train on shards built by `fabricdiffusion synth`. Multi-process: "
                                    "torchrun --nproc_per_node N -m app.cli train ...")
     p.add_argument("kind", choices=("texture", "print", "pbr", "delight"),
-                   help="delight trains on texture pairs built with `synth --passes albedo` (towards the "
-                        "flat target, --model '{\"target\": \"flat\"}': `--passes tiles`)")
+                   help="delight trains on texture pairs built with `synth --passes albedo`")
     p.add_argument("--data", required=True, help="a training folder built by `fabricdiffusion synth`")
     p.add_argument("--out", required=True, help="run folder (checkpoints, logs, sample sheets, weights)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out exactly where it stopped")

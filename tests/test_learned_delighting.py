@@ -81,17 +81,6 @@ def test_tile_coordinates_undo_the_8_bit_rounding_and_wrap():
     assert raw > 0.2 / 255
 
 
-def test_delighting_towards_the_flat_target_needs_a_tiles_pass():
-    from inference.compact.delight_net import DelightConfig
-    from inference.compact.training import delight_reference
-    unit = {"x": np.zeros((8, 8, 3), np.float32), "x0": np.zeros((8, 8, 3), np.float32),
-            "crop_albedo": np.zeros((8, 8, 3), np.float32)}
-    with pytest.raises(ValueError, match="--passes tiles"):
-        delight_reference(unit, "flat")
-    with pytest.raises(ValueError, match="unknown delighting target 'uv'"):
-        DelightConfig(target="uv")
-
-
 def test_a_crop_pass_must_be_known():
     from inference.synth.pair_renderer import PairConfig, PairRenderer
     with pytest.raises(ValueError, match="unknown crop pass 'uv'"):

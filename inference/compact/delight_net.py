@@ -26,7 +26,6 @@ from .res_block import run_unet, unet_levels
 
 LUMA = (0.2126, 0.7152, 0.0722)
 LOG_EPS = 1e-3              # linear floor before the log, as inference.delighting's
-TARGETS = ("albedo", "flat")
 
 
 @dataclass
@@ -39,14 +38,6 @@ class DelightConfig:
     # stays in the delit crop, as it does in the flat target (lit from above, relief and all). 0: all of it,
     # relief too (the crop's albedo).
     shading_sigma_px: float = 0.0
-    # What the crop is delit towards: 'albedo', its albedo pass (the renderer's shading, all of it or its
-    # smooth part); 'flat', the flat target x0 resampled into the crop's frame by its tiles pass
-    # (inference.synth.flat_in_crop): the crop relit as the flat render lights it, relief shading and all.
-    target: str = "albedo"
-
-    def __post_init__(self):
-        if self.target not in TARGETS:
-            raise ValueError(f"unknown delighting target {self.target!r} (choose from {', '.join(TARGETS)})")
 
     @classmethod
     def from_dict(cls, values: dict) -> "DelightConfig":
@@ -111,17 +102,13 @@ def shading_target(crop: torch.Tensor, albedo: torch.Tensor, sigma_px: float = 0
     return zero_mean(target)
 
 
-def delight_loss(model: DelightNet, crop: torch.Tensor, reference: torch.Tensor,
-                 valid: torch.Tensor | None = None) -> torch.Tensor:
-    """L1 on the zero-mean log-shading of the crop over its reference (the albedo pass, or the flat target in
-    the crop's frame), weighted down where the reference is near black (its log is noise there) and zero
-    where it is not sound (valid, (B, 1, H, W)), plus L1 on its gradients (the fold edges a blur would keep)."""
-    target = shading_target(crop, reference, model.config.shading_sigma_px)
+def delight_loss(model: DelightNet, crop: torch.Tensor, albedo: torch.Tensor) -> torch.Tensor:
+    """L1 on the zero-mean log-shading, weighted down where the albedo is near black (its log is noise there),
+    plus L1 on its gradients (the fold edges a blur would keep)."""
+    target = shading_target(crop, albedo, model.config.shading_sigma_px)
     with torch.no_grad():
-        y = torch.exp(log_luminance(reference))
+        y = torch.exp(log_luminance(albedo))
         weight = y / (y + 0.01)
-        if valid is not None:
-            weight = weight * valid
     pred = model(crop)
     error = pred - target
     error = error - (error * weight).sum(dim=(2, 3), keepdim=True) / weight.sum(dim=(2, 3), keepdim=True)

@@ -125,11 +125,11 @@ def print_target(unit: dict, align_targets: bool = False) -> np.ndarray:
 
 
 def make_batch(kind: str, units: list[dict], rng: np.random.Generator,
-               align_targets: bool = False, base_cache=None, delight_target: str = "albedo") -> dict[str, torch.Tensor]:
+               align_targets: bool = False, base_cache=None) -> dict[str, torch.Tensor]:
     """base_cache: an analytic_base.BaseCache for residual-on-analytic models; the base is computed on the
     unflipped crop and flipped with it, and aligned texture targets follow the base's phase."""
     if kind == "delight":
-        return delight_batch(units, rng, target=delight_target)
+        return delight_batch(units, rng)
     if kind == "pbr" and base_cache is not None:
         units = [{**u, "base_normal": base_cache(u["key"], u["x0"])} for u in units]
         base_cache = None
@@ -166,39 +166,22 @@ class AnalyticNormals:
         return self._maps[key].astype(np.float32)
 
 
-def delight_reference(unit: dict, target: str = "albedo") -> tuple[np.ndarray, np.ndarray]:
-    """What a crop is delit towards (DelightConfig.target) and the mask of its sound pixels."""
-    if target == "flat":
-        if "crop_tiles" not in unit:
-            raise ValueError("delighting towards the flat target trains on pairs with a tiles pass: build the "
-                             "data with `fabricdiffusion synth --passes tiles`")
-        from ..synth.flat_in_crop import flat_in_crop
-        return flat_in_crop(unit["x0"], unit["crop_tiles"])
-    if "crop_albedo" not in unit:
-        raise ValueError("delighting trains on pairs with an albedo pass: build the data with "
-                         "`fabricdiffusion synth --passes albedo`")
-    return unit["crop_albedo"], np.ones(unit["crop_albedo"].shape[:2], bool)
-
-
-def delight_batch(units: list[dict], rng: np.random.Generator, window: int = DELIGHT_WINDOW,
-                  target: str = "albedo") -> dict:
-    """Crops and their references (DelightConfig.target) with the mask of sound pixels, the same random
-    window of each, mirrored at random."""
-    crops, references, valids = [], [], []
+def delight_batch(units: list[dict], rng: np.random.Generator, window: int = DELIGHT_WINDOW) -> dict:
+    """Crops and their albedo passes, the same random window of each, mirrored at random."""
+    crops, albedos = [], []
     for u in units:
-        reference, valid = delight_reference(u, target)
-        x = u["x"]
+        if "crop_albedo" not in u:
+            raise ValueError("delighting trains on pairs with an albedo pass: build the data with "
+                             "`fabricdiffusion synth --passes albedo`")
+        x, a = u["x"], u["crop_albedo"]
         h, w = x.shape[:2]
         size = min(window, h, w)
         y0, x0 = int(rng.integers(h - size + 1)), int(rng.integers(w - size + 1))
-        window_of = lambda a: a[y0:y0 + size, x0:x0 + size]
-        flipped = _flip_maps({"x": window_of(x), "a": window_of(reference),
-                              "v": window_of(valid.astype(np.float32))[..., None]},
+        flipped = _flip_maps({"x": x[y0:y0 + size, x0:x0 + size], "a": a[y0:y0 + size, x0:x0 + size]},
                              bool(rng.random() < 0.5), bool(rng.random() < 0.5))
         crops.append(flipped["x"])
-        references.append(flipped["a"])
-        valids.append(flipped["v"])
-    return {"x": _tensor(crops), "reference": _tensor(references), "valid": _tensor(valids)}
+        albedos.append(flipped["a"])
+    return {"x": _tensor(crops), "albedo": _tensor(albedos)}
 
 
 # ---- losses --------------------------------------------------------------------------------------------
@@ -496,8 +479,8 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
                 break
             rng = np.random.default_rng([cfg.seed, step, rank])
             generator = torch.Generator().manual_seed(int(rng.integers(2 ** 62)))
-            batch = {k: v.to(device) for k, v in make_batch(cfg.kind, units, rng, cfg.align_targets, base_cache,
-                                                            getattr(mc, "target", "albedo")).items()}
+            batch = {k: v.to(device) for k, v in make_batch(cfg.kind, units, rng, cfg.align_targets,
+                                                            base_cache).items()}
             lr = cfg.lr * min(1.0, (step + 1) / max(1, cfg.warmup_steps))
             lr *= 0.5 * (1 + math.cos(math.pi * min(1.0, step / max(1, cfg.steps))))   # cosine decay
             lr = max(lr, cfg.lr * 0.05)
@@ -506,7 +489,7 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
             if cfg.kind == "pbr":
                 loss = pbr_loss(net, batch, autocast, cfg.normal_loss)
             elif cfg.kind == "delight":
-                loss = delight_loss(net, batch["x"], batch["reference"], batch["valid"])
+                loss = delight_loss(net, batch["x"], batch["albedo"])
             else:
                 loss = diffusion_loss(net, scheduler, batch, generator, mc.condition_dropout, autocast)
             optimizer.zero_grad(set_to_none=True)
@@ -577,10 +560,7 @@ def write_sample_sheet(kind: str, mc, ema: dict, units: list[dict], path: Path, 
     for u in units:
         if kind == "delight":
             from .learned_delighting import delight_with
-            try:
-                truth = delight_reference(u, mc.target)[0]
-            except ValueError:                      # the pair lacks the pass: the row shows black
-                truth = np.zeros_like(u["x"])
+            truth = u.get("crop_albedo", np.zeros_like(u["x"]))
             rows.append(np.concatenate([u["x"], delight_with(model, u["x"]), truth], axis=1))
         elif kind == "pbr":
             base = None
