@@ -17,6 +17,7 @@ from .camera import Camera
 from .environment import Environment, uniform_environment
 from .garment import Garment
 from .ibl import ImageBasedLighting, PrefilterConfig
+from . import periodic_mipmaps
 from .material import Material, PanelLook, PrintDecal
 from .render_settings import BACKGROUNDS, DEBUG_VIEWS, LIGHT_KINDS, TONE_MAPPERS, RenderSettings
 from .shader_library import load_program, set_uniform as _set
@@ -149,6 +150,7 @@ class GarmentRenderer:
         # (the app's fast frames then stay short), not on upload.
         self.lazy_mipmaps = False
         self._mipmaps_pending: list = []
+        self._periodic_sources: dict[int, tuple] = {}   # id(texture) → (its texels, sRGB) until its mipmaps are built
         self._mipmap_variants_left = [(f, size) for f in (SRGB8_ALPHA8, None) for size in MIPMAP_VARIANT_SIZES]
         self.resize(width, height)
 
@@ -222,6 +224,8 @@ class GarmentRenderer:
         tex = self.ctx.texture((w, h), 4, np.ascontiguousarray(data).tobytes(),
                                internal_format=SRGB8_ALPHA8 if srgb else None)
         tex.repeat_x = tex.repeat_y = repeat
+        if mipmaps and repeat and max(w, h) <= periodic_mipmaps.MAX_SIDE:
+            self._periodic_sources[id(tex)] = (data, srgb)     # a tile: its mipmaps filtered on the torus
         if mipmaps and self.lazy_mipmaps:
             self._mipmaps_pending.append(tex)       # bilinear until the next full-quality frame
         elif mipmaps:
@@ -244,6 +248,10 @@ class GarmentRenderer:
 
     def _build_mipmaps(self, tex) -> None:
         tex.build_mipmaps()
+        source = self._periodic_sources.pop(id(tex), None)
+        if source is not None:
+            for k, level in enumerate(periodic_mipmaps.mip_levels(*source), start=1):
+                tex.write(np.ascontiguousarray(level).tobytes(), level=k)
         tex.filter = (self.ctx.LINEAR_MIPMAP_LINEAR, self.ctx.LINEAR)
         tex.anisotropy = min(self.anisotropy, self.ctx.max_anisotropy)
 
@@ -267,6 +275,8 @@ class GarmentRenderer:
         for tex in self._mipmaps_pending:
             if type(tex.mglo).__name__ != "InvalidObject":
                 self._build_mipmaps(tex)
+            else:
+                self._periodic_sources.pop(id(tex), None)
         self._mipmaps_pending.clear()
 
     def _textures_for(self, material: Material) -> _MaterialTextures:

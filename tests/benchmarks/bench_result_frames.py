@@ -6,6 +6,7 @@ the jobs' wall times.
 
     --compare bands        RESULT_BANDS 3 against the shipped value
     --compare threads      the worker's jobs on every core (no limit) against threads_beside_the_ui()
+    --compare mipmaps      the GPU's box mipmaps against the tile's own, filtered on the torus (shipped)
 
 Run under a display: xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python \\
     tests/benchmarks/bench_result_frames.py --compare bands --seconds 100
@@ -38,6 +39,15 @@ def settings(compare: str, app):
                 fabric_app.RESULT_BANDS = n
             return apply
         return [(f"RESULT_BANDS {3}", bands(3)), (f"RESULT_BANDS {shipped}", bands(shipped))]
+    if compare == "mipmaps":
+        from renderer import periodic_mipmaps
+        shipped_side = periodic_mipmaps.MAX_SIDE
+
+        def largest_side(n):
+            def apply():
+                periodic_mipmaps.MAX_SIDE = n
+            return apply
+        return [("GPU box mipmaps", largest_side(0)), ("torus mipmaps", largest_side(shipped_side))]
     limit = threads_beside_the_ui()
 
     def threads(n):
@@ -57,7 +67,7 @@ def stats(ms: list) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--compare", choices=("bands", "threads"), default="bands")
+    ap.add_argument("--compare", choices=("bands", "threads", "mipmaps"), default="bands")
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--wait", action="store_true", help="frames wait for input as the app's loop does "
                                                         "(else back to back, as in bench_app.py)")
