@@ -27,34 +27,27 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_app import sample_desktop  # noqa: E402
 
 
+def _setting(owner, name: str, value):
+    """A callable that sets owner.name to value (a module constant or an attribute)."""
+    return lambda: setattr(owner, name, value)
+
+
 def settings(compare: str, app):
     """(label, apply) for the two settings compared, the shipped one second."""
     import app.fabric_app as fabric_app
     from app.jobs import threads_beside_the_ui
     if compare == "bands":
         shipped = fabric_app.RESULT_BANDS
-
-        def bands(n):
-            def apply():
-                fabric_app.RESULT_BANDS = n
-            return apply
-        return [(f"RESULT_BANDS {3}", bands(3)), (f"RESULT_BANDS {shipped}", bands(shipped))]
+        return [("RESULT_BANDS 3", _setting(fabric_app, "RESULT_BANDS", 3)),
+                (f"RESULT_BANDS {shipped}", _setting(fabric_app, "RESULT_BANDS", shipped))]
     if compare == "mipmaps":
         from renderer import periodic_mipmaps
-        shipped_side = periodic_mipmaps.MAX_SIDE
-
-        def largest_side(n):
-            def apply():
-                periodic_mipmaps.MAX_SIDE = n
-            return apply
-        return [("GPU box mipmaps", largest_side(0)), ("torus mipmaps", largest_side(shipped_side))]
+        shipped = periodic_mipmaps.MAX_SIDE
+        return [("GPU box mipmaps", _setting(periodic_mipmaps, "MAX_SIDE", 0)),
+                ("torus mipmaps", _setting(periodic_mipmaps, "MAX_SIDE", shipped))]
     limit = threads_beside_the_ui()
-
-    def threads(n):
-        def apply():
-            app.worker.thread_limit = n
-        return apply
-    return [("worker threads: no limit", threads(None)), (f"worker threads: {limit}", threads(limit))]
+    return [("worker threads: no limit", _setting(app.worker, "thread_limit", None)),
+            (f"worker threads: {limit}", _setting(app.worker, "thread_limit", limit))]
 
 
 def stats(ms: list) -> dict:
