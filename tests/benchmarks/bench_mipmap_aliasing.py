@@ -29,7 +29,9 @@ def knit_like_material():
     h, w = 134, 128
     v, u = (np.mgrid[0:h, 0:w] + 0.5) / np.array([h, w])[:, None, None]
     height = 0.5 * np.sin(2 * np.pi * 13 * u) ** 2 + 0.25 * np.cos(2 * np.pi * 15 * v + np.sin(2 * np.pi * 13 * u))
-    gy, gx = np.gradient(height * 1.2)
+    h_scaled = height * 1.2                       # central differences across the tile's edges: seamless
+    gx = (np.roll(h_scaled, -1, axis=1) - np.roll(h_scaled, 1, axis=1)) / 2
+    gy = (np.roll(h_scaled, -1, axis=0) - np.roll(h_scaled, 1, axis=0)) / 2
     normal = np.dstack([-gx * w / 13, -gy * h / 15, np.ones_like(height)])
     normal /= np.linalg.norm(normal, axis=2, keepdims=True)
     albedo = np.dstack([0.18 + 0.05 * height, 0.25 + 0.05 * height, 0.55 + 0.08 * height]).astype(np.float32)
