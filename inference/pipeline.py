@@ -65,12 +65,7 @@ def _delighter(options: ExtractOptions):
             return None
         raise ExtractionError(f"no delighting model in {folder} (train one with `fabricdiffusion train delight "
                               f"... --ship assets/models`, or use --delighting analytic)")
-    try:
-        from .compact.learned_delighting import LearnedDelighter
-    except ImportError as exc:
-        if options.delighting == "auto":
-            return None
-        raise ExtractionError("learned delighting needs torch, which this installation lacks") from exc
+    from .compact.learned_delighting import LearnedDelighter     # numpy: no torch at run time
     from .compact.weights import WeightsError
     try:
         return LearnedDelighter(folder)

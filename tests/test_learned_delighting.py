@@ -97,6 +97,26 @@ def test_network_starts_at_the_identity_and_keeps_the_mean_colour():
     assert np.abs(out - crop).max() < 1e-3
 
 
+def test_the_runtimes_numpy_pass_is_the_networks(tmp_path):
+    """The installed network runs in numpy (no torch at run time): on a crop of a size that needs padding, its
+    shading field is torch's."""
+    from inference.compact.delight_net import DelightConfig, DelightNet
+    from inference.compact.delight_numpy import NumpyDelightNet
+    from inference.compact.learned_delighting import log_shading_with
+    torch.manual_seed(0)
+    config = DelightConfig(**TINY)
+    model = DelightNet(config).eval()
+    with torch.no_grad():
+        for p in model.head[-1].parameters():
+            p.normal_(0, 0.05)                              # off the identity start
+    state = {k: v.detach().numpy() for k, v in model.state_dict().items()}
+    twin = NumpyDelightNet(config, state)
+    crop = np.random.default_rng(2).uniform(0.05, 0.95, (70, 90, 3)).astype(np.float32)
+    ours, theirs = log_shading_with(twin, crop), log_shading_with(model, crop)
+    assert theirs.std() > 1e-3
+    assert np.abs(ours - theirs).max() < 1e-4
+
+
 def test_loss_falls_on_shaded_crops():
     """A few steps on crops that are a pattern times a smooth shading: the loss falls and the predicted field
     correlates with the true one."""

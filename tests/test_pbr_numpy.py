@@ -87,7 +87,9 @@ def test_shipped_estimator_in_numpy_matches_torch_and_refuses_a_changed_file(tmp
 
 def test_cold_analytic_extract_with_auto_pbr_does_not_import_torch(tmp_path):
     """A fresh process running the CLI's extraction (analytic backend, auto PBR with the compact roughness, and
-    its normal map where it refines the analytic one) leaves torch unimported: the numpy pass stands in for it, and the maps say the compact estimator ran."""
+    its normal map where it refines the analytic one; auto delighting with the shipped network) leaves torch
+    unimported: the numpy passes stand in for both, and the maps say the compact estimator and the learned
+    delighting ran."""
     script = f"""
 import sys
 from app.cli import main
@@ -103,6 +105,9 @@ print("torch" in sys.modules)
     card = json.loads((ROOT / "assets" / "models" / "pbr_estimator.json").read_text())
     refines = card["model"].get("normal_base") == "analytic"
     assert ("compact normal and roughness" if refines else "compact roughness") in json.dumps(meta)
+    # the shipped delighting network ran too, in numpy
+    assert (ROOT / "assets" / "models" / "delighting_net.json").is_file()
+    assert '"delighting": "learned"' in json.dumps(meta)
 
 
 def test_worker_limits_opencv_and_blas_threads_only_while_a_limit_is_set():

@@ -1,4 +1,6 @@
-"""Delighting with the compact delighting network (delight_net.py): the runtime side, no training code.
+"""Delighting with the compact delighting network (delight_net.py): the runtime side, no training code and no
+torch (the installed network runs as delight_numpy.NumpyDelightNet; a torch DelightNet is taken too, for the
+training's sample sheets).
 
 The crop is brought to the network's working size (its longer side at most WORK_PX, as the network was
 trained on crops of about one tile at 256²), padded by reflection to a multiple of the network's stride, and
@@ -12,8 +14,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import torch
-import torch.nn.functional as F
 
 from ..delighting import divide_shading
 
@@ -29,12 +29,14 @@ def log_shading_with(model, image_srgb: np.ndarray) -> np.ndarray:
     small = cv2.resize(img, (sw, sh), interpolation=cv2.INTER_AREA) if (sw, sh) != (w, h) else img
     m = model.multiple
     ph, pw = -sh % m, -sw % m
-    x = torch.from_numpy(np.ascontiguousarray(small.transpose(2, 0, 1)))[None]
-    if ph or pw:
-        mode = "reflect" if ph < sh and pw < sw else "replicate"
-        x = F.pad(x, (pw // 2, pw - pw // 2, ph // 2, ph - ph // 2), mode=mode)
-    with torch.no_grad():
-        field = model(x)[0, 0].numpy()
+    mode = "reflect" if ph < sh and pw < sw else "edge"
+    padded = np.pad(small, ((ph // 2, ph - ph // 2), (pw // 2, pw - pw // 2), (0, 0)), mode=mode)
+    if hasattr(model, "state"):                       # delight_numpy.NumpyDelightNet
+        field = model(padded)
+    else:                                             # delight_net.DelightNet
+        import torch
+        with torch.no_grad():
+            field = model(torch.from_numpy(np.ascontiguousarray(padded.transpose(2, 0, 1)))[None])[0, 0].numpy()
     field = field[ph // 2:ph // 2 + sh, pw // 2:pw // 2 + sw]
     if (sw, sh) != (w, h):
         field = cv2.resize(field, (w, h), interpolation=cv2.INTER_LINEAR)
@@ -54,9 +56,10 @@ class LearnedDelighter:
 
     name = "learned"
 
-    def __init__(self, models_dir: str | Path, device: str = "cpu"):
-        from .weights import load_verified
-        self.model, self.config, self.card = load_verified(Path(models_dir), "delight", device)
+    def __init__(self, models_dir: str | Path):
+        from .delight_numpy import load_delight_numpy
+        self.model, self.card = load_delight_numpy(Path(models_dir))
+        self.config = self.model.config
 
     def __call__(self, image_srgb: np.ndarray) -> np.ndarray:
         return delight_with(self.model, image_srgb)

@@ -25,8 +25,9 @@ NORM_EPS = 1e-5         # torch's GroupNorm default
 IM2COL_BYTES = 64 << 20   # the unfolded rows of one convolution are made in bands of about this size
 
 
-def conv2d(x: np.ndarray, weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
-    """torch.nn.Conv2d with circular padding (k // 2), stride 1: x (H, W, Cin), weight (Cout, Cin, k, k).
+def conv2d(x: np.ndarray, weight: np.ndarray, bias: np.ndarray, padding: str = "wrap") -> np.ndarray:
+    """torch.nn.Conv2d with padding k // 2 (np.pad's mode: 'wrap' for torch's circular, 'reflect' for its
+    reflect), stride 1: x (H, W, Cin), weight (Cout, Cin, k, k).
     The k x k neighbourhoods are unfolded (im2col, the k² shifted copies side by side in the channel axis) a
     band of rows at a time, so that each band is one matrix product with the weights."""
     cout, cin, k, _ = weight.shape
@@ -34,7 +35,7 @@ def conv2d(x: np.ndarray, weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
     if k == 1:
         return x @ weight[:, :, 0, 0].T + bias
     r = k // 2
-    padded = np.pad(x, ((r, r), (r, r), (0, 0)), mode="wrap")
+    padded = np.pad(x, ((r, r), (r, r), (0, 0)), mode=padding)
     kernel = np.ascontiguousarray(weight.transpose(2, 3, 1, 0).reshape(k * k * cin, cout))   # (dy, dx, c) rows
     out = np.empty((h, w, cout), np.float32)
     band = max(1, IM2COL_BYTES // (w * cin * k * k * 4))
@@ -90,20 +91,77 @@ def linear_to_srgb(c: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.0031308, c * 12.92, 1.055 * np.maximum(c, 1e-12) ** (1 / 2.4) - 0.055).astype(np.float32)
 
 
+def unet_shapes(widths, blocks_per_level: int) -> dict[str, tuple[int, ...]]:
+    """The state-dict names and shapes of res_block.unet_levels(widths, blocks_per_level)."""
+    w, shapes = widths, {}
+
+    def block(name, cin, cout):
+        shapes.update({f"{name}.norm1.weight": (cin,), f"{name}.norm1.bias": (cin,),
+                       f"{name}.conv1.weight": (cout, cin, 3, 3), f"{name}.conv1.bias": (cout,),
+                       f"{name}.norm2.weight": (cout,), f"{name}.norm2.bias": (cout,),
+                       f"{name}.conv2.weight": (cout, cout, 3, 3), f"{name}.conv2.bias": (cout,)})
+        if cin != cout:
+            shapes.update({f"{name}.skip.weight": (cout, cin, 1, 1), f"{name}.skip.bias": (cout,)})
+
+    for i in range(len(w)):
+        for j in range(blocks_per_level):
+            block(f"down.{i}.{j}", (w[i - 1] if i else w[0]) if j == 0 else w[i], w[i])
+    for k, i in enumerate(reversed(range(len(w) - 1))):
+        for j in range(blocks_per_level):
+            block(f"up.{k}.{j}", w[i + 1] + w[i] if j == 0 else w[i], w[i])
+    return shapes
+
+
+def check_state(state: dict[str, np.ndarray], expected: dict[str, tuple[int, ...]], what: str) -> None:
+    """WeightsError unless the state dict holds every expected tensor at its shape."""
+    missing = sorted(set(expected) - set(state))
+    if missing:
+        raise WeightsError(f"weights lack {len(missing)} tensors of the {what} (first: {missing[0]})")
+    wrong = [k for k, shape in expected.items() if state[k].shape != shape]
+    if wrong:
+        raise WeightsError(f"weights do not fit the {what}'s config: {wrong[0]} is "
+                           f"{state[wrong[0]].shape}, not {expected[wrong[0]]}")
+
+
+def res_block(state: dict, name: str, x: np.ndarray, padding: str) -> np.ndarray:
+    """res_block.ResBlock."""
+    s = state
+    h = conv2d(silu(group_norm(x, s[f"{name}.norm1.weight"], s[f"{name}.norm1.bias"])),
+               s[f"{name}.conv1.weight"], s[f"{name}.conv1.bias"], padding)
+    h = conv2d(silu(group_norm(h, s[f"{name}.norm2.weight"], s[f"{name}.norm2.bias"])),
+               s[f"{name}.conv2.weight"], s[f"{name}.conv2.bias"], padding)
+    skip = conv2d(x, s[f"{name}.skip.weight"], s[f"{name}.skip.bias"]) if f"{name}.skip.weight" in s else x
+    return h + skip
+
+
+def run_unet(state: dict, x: np.ndarray, levels: int, blocks_per_level: int, padding: str) -> np.ndarray:
+    """res_block.run_unet: down the levels (average pooling between them), then up (nearest upsampling, the
+    skip concatenated)."""
+    def level(x, prefix, i):
+        for j in range(blocks_per_level):
+            x = res_block(state, f"{prefix}.{i}.{j}", x, padding)
+        return x
+
+    skips = []
+    for i in range(levels):
+        if i:
+            hh, ww, c = x.shape
+            x = x.reshape(hh // 2, 2, ww // 2, 2, c).mean(axis=(1, 3))
+        x = level(x, "down", i)
+        skips.append(x)
+    for i, skip in enumerate(reversed(skips[:-1])):
+        x = np.repeat(np.repeat(x, 2, axis=0), 2, axis=1)
+        x = level(np.concatenate([x, skip], axis=2), "up", i)
+    return x
+
+
 class NumpyPBREstimator:
     """PBREstimator.forward on one texture, from its state dict (names as torch's)."""
 
     def __init__(self, config: PBRConfig, state: dict[str, np.ndarray]):
         self.config = config
         self.state = {k: np.asarray(v, np.float32) for k, v in state.items()}
-        expected = self.expected_shapes()
-        missing = sorted(set(expected) - set(self.state))
-        if missing:
-            raise WeightsError(f"weights lack {len(missing)} tensors of the PBR estimator (first: {missing[0]})")
-        wrong = [k for k, shape in expected.items() if self.state[k].shape != shape]
-        if wrong:
-            raise WeightsError(f"weights do not fit the PBR estimator's config: {wrong[0]} is "
-                               f"{self.state[wrong[0]].shape}, not {expected[wrong[0]]}")
+        check_state(self.state, self.expected_shapes(), "PBR estimator")
 
     @property
     def multiple(self) -> int:
@@ -115,39 +173,11 @@ class NumpyPBREstimator:
         w, p2 = cfg.widths, cfg.patch ** 2
         shapes = {"stem.weight": (w[0], 3 * p2, 3, 3), "stem.bias": (w[0],),
                   "head.0.weight": (w[0],), "head.0.bias": (w[0],),
-                  "head.2.weight": (8 * p2, w[0], 3, 3), "head.2.bias": (8 * p2,)}
-
-        def block(name, cin, cout):
-            shapes.update({f"{name}.norm1.weight": (cin,), f"{name}.norm1.bias": (cin,),
-                           f"{name}.conv1.weight": (cout, cin, 3, 3), f"{name}.conv1.bias": (cout,),
-                           f"{name}.norm2.weight": (cout,), f"{name}.norm2.bias": (cout,),
-                           f"{name}.conv2.weight": (cout, cout, 3, 3), f"{name}.conv2.bias": (cout,)})
-            if cin != cout:
-                shapes.update({f"{name}.skip.weight": (cout, cin, 1, 1), f"{name}.skip.bias": (cout,)})
-
-        for i in range(len(w)):                           # as res_block.unet_levels
-            for j in range(cfg.blocks_per_level):
-                block(f"down.{i}.{j}", (w[i - 1] if i else w[0]) if j == 0 else w[i], w[i])
-        for k, i in enumerate(reversed(range(len(w) - 1))):
-            for j in range(cfg.blocks_per_level):
-                block(f"up.{k}.{j}", w[i + 1] + w[i] if j == 0 else w[i], w[i])
+                  "head.2.weight": (8 * p2, w[0], 3, 3), "head.2.bias": (8 * p2,),
+                  **unet_shapes(w, cfg.blocks_per_level)}
         if cfg.albedo_gain:
             shapes.update({"gain.weight": (3, 5), "gain.bias": (3,)})
         return shapes
-
-    def _res_block(self, x: np.ndarray, name: str) -> np.ndarray:
-        s = self.state
-        h = conv2d(silu(group_norm(x, s[f"{name}.norm1.weight"], s[f"{name}.norm1.bias"])),
-                   s[f"{name}.conv1.weight"], s[f"{name}.conv1.bias"])
-        h = conv2d(silu(group_norm(h, s[f"{name}.norm2.weight"], s[f"{name}.norm2.bias"])),
-                   s[f"{name}.conv2.weight"], s[f"{name}.conv2.bias"])
-        skip = conv2d(x, s[f"{name}.skip.weight"], s[f"{name}.skip.bias"]) if f"{name}.skip.weight" in s else x
-        return h + skip
-
-    def _level(self, x: np.ndarray, prefix: str, i: int) -> np.ndarray:
-        for j in range(self.config.blocks_per_level):
-            x = self._res_block(x, f"{prefix}.{i}.{j}")
-        return x
 
     def __call__(self, texture: np.ndarray) -> dict[str, np.ndarray]:
         """texture (H, W, 3) sRGB in [0, 1], H and W multiples of `multiple` → maps (H, W, C) as
@@ -156,16 +186,7 @@ class NumpyPBREstimator:
         p = cfg.patch
         texture = np.asarray(texture, np.float32)
         x = conv2d(pixel_unshuffle(texture * 2 - 1, p), s["stem.weight"], s["stem.bias"])
-        skips = []
-        for i in range(len(cfg.widths)):                  # down: average pooling between levels
-            if i:
-                hh, ww, c = x.shape
-                x = x.reshape(hh // 2, 2, ww // 2, 2, c).mean(axis=(1, 3))
-            x = self._level(x, "down", i)
-            skips.append(x)
-        for i, skip in enumerate(reversed(skips[:-1])):   # up: nearest upsampling, the skip concatenated
-            x = np.repeat(np.repeat(x, 2, axis=0), 2, axis=1)
-            x = self._level(np.concatenate([x, skip], axis=2), "up", i)
+        x = run_unet(s, x, len(cfg.widths), cfg.blocks_per_level, "wrap")
         x = silu(group_norm(x, s["head.0.weight"], s["head.0.bias"]))
         out = pixel_shuffle(conv2d(x, s["head.2.weight"], s["head.2.bias"]), p)     # (H, W, 8)
         roughness = sigmoid(out[:, :, 6:7])
@@ -204,19 +225,25 @@ class NumpyPBREstimator:
         return np.array([r, r * r, mean_log, r * mean_log, log_y.std()], np.float32)
 
 
-def load_pbr_numpy(folder: Path) -> tuple[NumpyPBREstimator, dict]:
-    """(estimator, card) from a folder's PBR model card and weights, the checksum verified first;
-    WeightsError on anything wrong (as weights.load_verified)."""
+def load_numpy_network(folder: Path, kind: str, config_class, network_class):
+    """(network, card) from a folder's model card of this kind and its weights, the checksum verified first:
+    network_class(config_class.from_dict(card's model), state). WeightsError on anything wrong (as
+    weights.load_verified)."""
     from safetensors import SafetensorError
     from safetensors.numpy import load_file
-    card, weights = verified_card_and_weights(Path(folder), "pbr")
+    card, weights = verified_card_and_weights(Path(folder), kind)
     try:
         state = load_file(str(weights))
     except (SafetensorError, OSError, ValueError) as exc:
         raise WeightsError(f"{weights}: not a readable safetensors file ({exc})") from exc
     try:
-        config = PBRConfig.from_dict({k: v for k, v in card["model"].items() if k != "kind"})
-        estimator = NumpyPBREstimator(config, state)
+        config = config_class.from_dict({k: v for k, v in card["model"].items() if k != "kind"})
+        network = network_class(config, state)
     except (WeightsError, ValueError, TypeError) as exc:
         raise WeightsError(f"{weights}: does not fit its model card ({type(exc).__name__}: {exc})") from exc
-    return estimator, card
+    return network, card
+
+
+def load_pbr_numpy(folder: Path) -> tuple[NumpyPBREstimator, dict]:
+    """(estimator, card) from a folder's PBR model card and weights (load_numpy_network)."""
+    return load_numpy_network(folder, "pbr", PBRConfig, NumpyPBREstimator)

@@ -47,6 +47,18 @@ def main() -> None:
         estimate_pbr(candidates[0])
     t = best(extract_and_pbr, rounds=3)
     print(f"analytic extract (3 samples) + PBR at 256²: {t:.3f} s = {t / base:.0f}x a 5x5 blur ({base * 1000:.2f} ms)")
+
+    from inference.extraction import ExtractOptions
+    from inference.pipeline import estimate_pbr as auto_pbr, get_backend
+    options = ExtractOptions()                     # the defaults: auto delighting and auto PBR (the shipped models)
+    backend = get_backend(options)
+
+    def default_extract_and_pbr():
+        candidates, _ = backend.flatten(crop, kind="texture", samples=3, seed=0, steps=20, guidance=1.5)
+        auto_pbr(candidates[0], options)
+    t = best(default_extract_and_pbr, rounds=3)
+    print(f"the same with the defaults ({backend.delighting} delighting, auto PBR): {t:.3f} s = {t / base:.0f}x "
+          f"a 5x5 blur")
     photo = read_image(ROOT / "assets" / "photos" / "sample_tee_check.png")[:, :, :3]
     base = best(lambda: cv2.GaussianBlur(photo, (5, 5), 0))
     t = best(lambda: garment_mask(photo), rounds=3)
