@@ -31,6 +31,20 @@ def _linear_to_srgb(c: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.0031308, c * 12.92, 1.055 * np.power(c, 1 / 2.4) - 0.055)
 
 
+# Linear light in steps of 1/65535 → the sRGB code: finer than a code's width anywhere on the curve (the
+# darkest code spans 20 steps), so it rounds as the formula does but for values within a step of a boundary.
+SRGB_ENCODE = np.round(_linear_to_srgb(np.arange(65536) / 65535.0) * 255).astype(np.uint8)
+
+
+def _to_u8(level: np.ndarray, srgb: bool) -> np.ndarray:
+    """A level in [0, 1] (linear light in the colour channels when srgb) → uint8 texels as stored."""
+    out = np.round(np.clip(level, 0.0, 1.0) * 255).astype(np.uint8)
+    if srgb:
+        codes = (np.clip(level[..., :3], 0.0, 1.0) * 65535 + 0.5).astype(np.uint16)
+        out[..., :3] = SRGB_ENCODE[codes]
+    return out
+
+
 def level_sizes(width: int, height: int) -> list[tuple[int, int]]:
     """GL's mip level sizes below the base: each side halved and floored, down to 1x1."""
     sizes = []
@@ -41,33 +55,45 @@ def level_sizes(width: int, height: int) -> list[tuple[int, int]]:
     return sizes
 
 
-def _axis(n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For an axis of n samples resampled to m: the indices of the kept frequencies in numpy's FFT order,
-    their weights (the taper) and the phase that moves the samples to the coarse texel centres."""
-    freqs = np.fft.fftfreq(n) * n                       # integer frequencies, cycles per tile
-    nyquist = m / 2.0
-    keep = np.abs(freqs) < nyquist if m < n else np.ones(n, bool)
-    index = np.nonzero(keep)[0]
-    f = freqs[index]
-    start = (1.0 - TAPER) * nyquist
-    weight = np.where(np.abs(f) <= start, 1.0,
-                      0.5 * (1 + np.cos(np.pi * np.clip((np.abs(f) - start) / max(TAPER * nyquist, 1e-9), 0, 1))))
+def _taper(f: np.ndarray, m: int, n: int) -> np.ndarray:
+    """The raised-cosine weights of the integer frequencies f kept when n samples become m."""
     if m >= n:
-        weight = np.ones_like(f)
-    # The fine texel j sits at u = (j + 0.5) / n, the coarse texel i at (i + 0.5) / m: a shift of
-    # 0.5 / m - 0.5 / n of the tile.
-    shift = 0.5 / m - 0.5 / n
-    phase = np.exp(2j * np.pi * f * shift)
-    return index, (weight * phase).astype(np.complex64), f
+        return np.ones(f.shape)
+    nyquist = m / 2.0
+    start = (1.0 - TAPER) * nyquist
+    return np.where(np.abs(f) <= start, 1.0,
+                    0.5 * (1 + np.cos(np.pi * np.clip((np.abs(f) - start) / max(TAPER * nyquist, 1e-9), 0, 1))))
+
+
+def _shift(f: np.ndarray, m: int, n: int) -> np.ndarray:
+    """The phase that moves samples to the coarse texel centres: the fine texel j sits at u = (j + 0.5) / n,
+    the coarse texel i at (i + 0.5) / m, a shift of 0.5 / m - 0.5 / n of the tile."""
+    return np.exp(2j * np.pi * f * (0.5 / m - 0.5 / n))
+
+
+def _kept(n: int, m: int) -> int:
+    """How many non-negative frequencies of an axis of n samples stay below the Nyquist frequency of m."""
+    return n // 2 + 1 if m >= n else (m - 1) // 2 + 1
 
 
 def _resample(spectrum: np.ndarray, n_y: int, n_x: int, m_y: int, m_x: int) -> np.ndarray:
-    iy, wy, fy = _axis(n_y, m_y)
-    ix, wx, fx = _axis(n_x, m_x)
-    sub = spectrum[np.ix_(iy, ix)] * wy[:, None, None] * wx[None, :, None]
-    out = np.zeros((m_y, m_x, spectrum.shape[2]), np.complex64)
-    out[np.ix_(fy.astype(int) % m_y, fx.astype(int) % m_x)] = sub
-    return fft.ifft2(out, axes=(0, 1), workers=-1).real * np.float32(m_y * m_x / (n_y * n_x))
+    """spectrum: rfft2 of an n_y x n_x x C image (the x axis holds frequencies 0 .. n_x // 2) → the image
+    resampled to m_y x m_x, with the frequencies at or above the coarse Nyquist frequency taken out."""
+    ky, kx = _kept(n_y, m_y), _kept(n_x, m_x)
+    if m_y >= n_y:
+        rows = np.arange(n_y)
+        fy = np.fft.fftfreq(n_y) * n_y
+    else:                                               # frequencies 0 .. ky-1 and -(ky-1) .. -1
+        rows = np.r_[0:ky, n_y - ky + 1:n_y]
+        fy = np.r_[0:ky, -ky + 1:0].astype(np.float64)
+    fx = np.arange(kx, dtype=np.float64)
+    wy = (_taper(fy, m_y, n_y) * _shift(fy, m_y, n_y)).astype(np.complex64)
+    wx = (_taper(fx, m_x, n_x) * _shift(fx, m_x, n_x)).astype(np.complex64)
+    sub = spectrum[rows, :kx] * wy[:, None, None] * wx[None, :, None]
+    out = np.zeros((m_y, m_x // 2 + 1, spectrum.shape[2]), np.complex64)
+    out[fy.astype(int) % m_y, :kx] = sub
+    level = fft.irfft2(out, s=(m_y, m_x), axes=(0, 1), workers=-1)
+    return level * np.float32(m_y * m_x / (n_y * n_x))
 
 
 def mip_levels(texels: np.ndarray, srgb: bool) -> list[np.ndarray]:
@@ -80,11 +106,8 @@ def mip_levels(texels: np.ndarray, srgb: bool) -> list[np.ndarray]:
     a = texels.astype(np.float32) / 255.0
     if srgb:
         a[..., :3] = SRGB_DECODE[texels[..., :3]]
-    spectrum = fft.fft2(a, axes=(0, 1), workers=-1)
+    spectrum = fft.rfft2(a, axes=(0, 1), workers=-1)
     levels = []
     for m_x, m_y in level_sizes(w, h):
-        level = _resample(spectrum, h, w, m_y, m_x)
-        if srgb:
-            level[..., :3] = _linear_to_srgb(level[..., :3])
-        levels.append(np.round(np.clip(level, 0.0, 1.0) * 255).astype(np.uint8))
+        levels.append(_to_u8(_resample(spectrum, h, w, m_y, m_x), srgb))
     return levels

@@ -6,7 +6,7 @@ each worker's first), the 2-worker over 1-worker ratio, and the disk used per 10
 (imports, GL context, the first use of each environment and garment) is a few seconds, so the whole-command
 rate approaches the steady one as the build grows (--pairs 2048, or a real 8000-pair build).
 
-    PYTHONPATH=. .venv/bin/python tests/benchmarks/bench_synth.py [--pairs 512] [--kind texture]
+    PYTHONPATH=. .venv/bin/python tests/benchmarks/bench_synth.py [--pairs 512] [--kind texture] [--passes albedo tiles]
 """
 
 from __future__ import annotations
@@ -17,13 +17,15 @@ import time
 from pathlib import Path
 
 from inference.synth.builder import build
+from inference.synth.pair_renderer import CROP_PASSES, PairConfig
 
 
-def run(kind: str, pairs: int, workers: int, per_shard: int) -> dict:
+def run(kind: str, pairs: int, workers: int, per_shard: int, passes: tuple[str, ...] = ()) -> dict:
+    config = PairConfig(crop_passes=passes) if kind == "texture" else None
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         index = build(Path(tmp) / "data", pairs, kind=kind, split="train", workers=workers, seed=123,
-                      pairs_per_shard=per_shard, show_progress=False, contact_sheet=False)
+                      pairs_per_shard=per_shard, config=config, show_progress=False, contact_sheet=False)
         wall = time.perf_counter() - t0
         shards = [index["shards"][k] for k in sorted(index["shards"])]
         made = sum(s["pairs"] for s in shards)
@@ -42,12 +44,14 @@ def main() -> None:
     parser.add_argument("--pairs", type=int, default=512)
     parser.add_argument("--kind", choices=("texture", "print", "both"), default="both")
     parser.add_argument("--pairs-per-shard", type=int, default=64)
+    parser.add_argument("--passes", nargs="*", default=[], choices=CROP_PASSES,
+                        help="the renderer's passes stored beside each texture crop (synth --passes)")
     args = parser.parse_args()
     kinds = ("texture", "print") if args.kind == "both" else (args.kind,)
     print("| kind | workers | pairs | wall s | pairs/s (wall) | pairs/s (steady) | MB per 10k pairs |")
     print("|---|---|---|---|---|---|---|")
     for kind in kinds:
-        rows = [run(kind, args.pairs, w, args.pairs_per_shard) for w in (1, 2)]
+        rows = [run(kind, args.pairs, w, args.pairs_per_shard, tuple(args.passes)) for w in (1, 2)]
         for r in rows:
             print(f"| {r['kind']} | {r['workers']} | {r['pairs']} | {r['wall_s']:.1f} | {r['rate_wall']:.1f} | "
                   f"{r['rate_steady']:.1f} | {r['mb_per_10k']:.0f} |")
