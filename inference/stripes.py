@@ -37,6 +37,10 @@ MIN_EXPLAINED = 0.55         # R² of the 1-D profile it must reach too (a wrong
 MIN_LAG_SIGMA_PX = 3.0       # the local phase is averaged over at least this (px): finer, it follows noise
 MIN_REGISTERED_EXPLAINED = 0.65   # registering fits some profile to anything striped: it must fit well
 MIN_RAMP = 0.05             # a phase ramp of the local lag above this share of |f|: a sideband, not the mean
+MAX_PEAK_SHIFT = 0.25        # the Fourier peak is looked for within this share of the guessed frequency
+MULTIPLE_TOLERANCE = 0.1    # R² within this of the best: a multiple of the period, which fits about as well
+FEW_PERIODS = 4.0            # fewer periods than this across the crop: the straight fit is a candidate too
+FEW_PERIODS_FITTED = 2      # of the autocorrelation's strongest peaks (each fit is a local search of the R²)
 GLOBAL_EXPLAINED = 0.6       # a period whose straight profile explains this much is chosen without registering
 
 
@@ -198,7 +202,11 @@ def _fourier_peak(grey: np.ndarray, f, span_bins: float = 1.0, rounds: int = 4, 
     g = (g - g.mean()) * np.outer(np.hanning(h), np.hanning(w))
     xs, ys = np.arange(w) + 0.5, np.arange(h) + 0.5
     fx, fy = float(f[0]), float(f[1])
-    dx, dy = span_bins / w, span_bins / h
+    # A Fourier bin is a large share of a long period's frequency (a crop that holds two or three periods of
+    # wide or unevenly spaced stripes): there the search keeps within MAX_PEAK_SHIFT of |f|, or it climbs to
+    # the second harmonic, which is often the stronger.
+    reach = MAX_PEAK_SHIFT * math.hypot(fx, fy)
+    dx, dy = min(span_bins / w, reach), min(span_bins / h, reach)
     for _ in range(rounds):
         gx = fx + np.linspace(-dx, dx, points)
         gy = fy + np.linspace(-dy, dy, points)
@@ -224,8 +232,9 @@ def find_stripes(image: np.ndarray, min_coherence: float = MIN_COHERENCE,
     orientation (coherence below min_coherence), no period repeats MIN_PERIODS times, or a 1-D profile
     explains less than min_explained of the luminance. Each candidate period (autocorrelation peak, refined
     on the Fourier magnitude) is scored by the R² of its profile, registered locally where that explains
-    more. Straight stripes: the shortest period within 0.05 of the best R² wins (a multiple of the period fits
-    as well); registered ones: the best registered R²."""
+    more; where the crop holds few periods, the straight profile's own best fit near the period (and near its
+    half and third) is scored too. Straight stripes: the shortest period within MULTIPLE_TOLERANCE of the best
+    R² wins (a multiple of the period fits about as well); registered ones: the best registered R²."""
     grey = _grey(image)
     h, w = grey.shape
     s = min(1.0, _WORK_PX / max(h, w))
@@ -239,8 +248,10 @@ def find_stripes(image: np.ndarray, min_coherence: float = MIN_COHERENCE,
     normal = (math.cos(math.radians(angle)), math.sin(math.radians(angle)))
     step = 0.5
     sig, ok = _projected_signal(grey, normal, step)
+    extent = abs(grey.shape[1] * normal[0]) + abs(grey.shape[0] * normal[1])     # the crop's span across them
     scored = []
-    for period in _candidate_periods(sig, ok, step, max(grey.shape))[:candidates]:
+    periods = _candidate_periods(sig, ok, step, max(grey.shape))[:candidates]
+    for rank, period in enumerate(periods):
         period = _refine_period(sig, step, period, span=max(0.04, 0.75 * step / period))
         # The tile repeats at 1/|f|, so f must be the crop's mean frequency (a 2 % error drifts by a whole
         # period over 50 of them). Where folds bend the stripes a little, that is the peak of the crop's
@@ -254,6 +265,19 @@ def find_stripes(image: np.ndarray, min_coherence: float = MIN_COHERENCE,
             lag = local_phase(grey, f)
         scored.append((_explained(grey, f, _bins(f)), _explained(grey, f, _bins(f), lag), 1 / math.hypot(*f), f,
                        lag))
+        if rank < FEW_PERIODS_FITTED and extent / period < FEW_PERIODS:
+            # Few periods in the crop: a Fourier bin is a large share of the frequency and the peak can sit
+            # on a harmonic (unevenly spaced stripes put most of their energy there). The straight profile's
+            # own fit, searched around the autocorrelation's period, is a candidate too, and so are its half
+            # and third, so that a multiple of the period, which fits about as well, loses to the period itself
+            # (the shortest of the best is chosen below).
+            f, r2 = _refine(grey, (normal[0] / period, normal[1] / period))
+            scored.append((r2, r2, 1 / math.hypot(*f), f, None))
+            for k in (2, 3):
+                if period / k >= 2.0:
+                    fk = (f[0] * k, f[1] * k)
+                    r2k = _explained(grey, fk, _bins(fk))
+                    scored.append((r2k, r2k, 1 / math.hypot(*fk), fk, None))
     if not scored:
         return None
     # Straight stripes are chosen by their global profile; only where no period explains much globally
@@ -261,7 +285,7 @@ def find_stripes(image: np.ndarray, min_coherence: float = MIN_COHERENCE,
     # near the true one and so cannot tell them apart as well.
     if max(c[0] for c in scored) >= GLOBAL_EXPLAINED:
         top = max(c[0] for c in scored)
-        r2, r2_local, _, f, lag = min((c for c in scored if c[0] >= top - 0.05), key=lambda c: c[2])
+        r2, r2_local, _, f, lag = min((c for c in scored if c[0] >= top - MULTIPLE_TOLERANCE), key=lambda c: c[2])
     else:                                            # a multiple of the period has no energy to lock onto
         r2, r2_local, _, f, lag = max(scored, key=lambda c: (c[1], -c[2]))
         if r2_local < MIN_REGISTERED_EXPLAINED:

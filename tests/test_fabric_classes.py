@@ -78,6 +78,42 @@ def test_stripes_are_found_at_any_angle_and_rebuilt_to_repeat_exactly(angle):
     assert ours > 0.7 and ours > theirs + 0.25, (ours, theirs)
 
 
+def uneven_profile(t):
+    """One repeat of two dark stripes spaced unevenly (0.4 and 0.6 of it) on green (t in cycles)."""
+    t = t % 1.0
+    out = np.broadcast_to(GREEN, t.shape + (3,)).copy()
+    out[((t > 0.05) & (t < 0.2)) | ((t > 0.45) & (t < 0.6))] = DARK
+    return out
+
+
+def test_wide_unevenly_spaced_stripes_are_found_at_their_repeat():
+    """A crop that holds about two repeats of wide, unevenly spaced diagonal stripes (a box over one tile of a
+    bold stripe), lightly bent and shaded: the Fourier peak of such a crop is the second harmonic, whose
+    straight profile cannot hold the uneven spacing. The repeat is found, and its tile shows both stripes."""
+    size, period, angle = 140, 90.0, 45.0
+    ys, xs = np.mgrid[0:size, 0:size].astype(np.float64) + 0.5
+    a = math.radians(angle)
+    s = (xs * math.cos(a) + ys * math.sin(a) + 1.5 * np.sin(2 * np.pi * xs / 210.0)) / period
+    shade = 1.0 - 0.25 * (ys / size)
+    lin = srgb_to_linear(uneven_profile(s)) * shade[:, :, None]
+    crop = np.clip(linear_to_srgb(lin) + np.random.default_rng(2).normal(0, 0.015, lin.shape), 0, 1)
+    crop = crop.astype(np.float32)
+    found = find_stripes(delight(crop))
+    assert found is not None
+    assert abs(found.period_px - period) / period < 0.03, found.period_px
+    candidates, details = AnalyticBackend().flatten(crop, samples=1)
+    assert details["method"] == "stripes"
+    fx, fy = details["tile_fraction"]
+    from inference.lattice import resize_periodic
+    native = resize_periodic(np.asarray(candidates[0]), (round(fy * size), round(fx * size)))
+    ys, xs = np.mgrid[0:256, 0:256].astype(np.float64) + 0.5
+    ideal = uneven_profile((xs * math.cos(a) + ys * math.sin(a)) / period).astype(np.float32)
+    first = tile_frame(native, (native.shape[1], native.shape[0]), 256)
+    shown = tile_frame(native, (native.shape[1], native.shape[0]), 256, offset=best_phase(first, ideal))
+    shown = shown * (ideal.mean((0, 1)) / np.maximum(shown.mean((0, 1)), 1e-6))
+    assert metrics.ssim(np.clip(shown, 0, 1), ideal) > 0.7
+
+
 def test_fine_ribs_whose_phase_drifts_are_registered():
     """Corduroy-like ribs, 5 px apart, shifted by folds by several periods over the crop: no straight profile
     fits, the locally registered one does, and the tile shows ribs of the right spacing."""
