@@ -8,7 +8,7 @@ print placement, lights and cameras are uniforms, so changing them costs nothing
 from __future__ import annotations
 
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -19,7 +19,7 @@ from .garment import Garment
 from .ibl import ImageBasedLighting, PrefilterConfig
 from . import periodic_mipmaps
 from .material import Material, PanelLook, PrintDecal
-from .render_settings import BACKGROUNDS, DEBUG_VIEWS, LIGHT_KINDS, TONE_MAPPERS, RenderSettings
+from .render_settings import BACKGROUNDS, DEBUG_VIEWS, LIGHT_KINDS, PAIRED_VIEWS, TONE_MAPPERS, RenderSettings
 from .shader_library import load_program, set_uniform as _set
 from .tiling import print_angle, tile_angle
 
@@ -143,6 +143,7 @@ class GarmentRenderer:
         self._gbuffer_targets: dict[tuple, tuple] = {}
         self.samples = min(samples, ctx.max_samples)
         self._offscreen: _Offscreen | None = None
+        self._paired = None                # (fbo, its two colour textures, depth) of render_passes_u8, at self.size
         self._front = 0                    # which of the two output textures shows the last completed image
         self._bands_drawn = None           # (band, bands, multisample, scale) of an image drawn in part
         self.output_extent = (1.0, 1.0)    # the part of the output texture the last render_offscreen drew
@@ -165,10 +166,18 @@ class GarmentRenderer:
             return
         if self._offscreen:
             self._offscreen.release()
+        self._release_paired()
         self._offscreen = _Offscreen.make(self.ctx, width, height, self.samples, self.output_dtype)
         self._front = 0
         self._bands_drawn = None
         self.size = (width, height)
+
+    def _release_paired(self) -> None:
+        if self._paired is not None:
+            fbo, targets, depth = self._paired
+            for obj in (fbo, *targets, depth):
+                obj.release()
+            self._paired = None
 
     @property
     def output_texture(self):
@@ -357,8 +366,9 @@ class GarmentRenderer:
     # ---- drawing -----------------------------------------------------------------------------------
 
     def render(self, fbo, camera: Camera, settings: RenderSettings, viewport: tuple[int, int, int, int] | None = None,
-               unlit: bool = False) -> None:
-        """Draw background and garment into fbo (a window's screen or any framebuffer)."""
+               unlit: bool = False, paired_view: int | None = None) -> None:
+        """Draw background and garment into fbo (a window's screen or any framebuffer). paired_view: a view of
+        PAIRED_VIEWS in place of settings.debug_view, for an fbo with its two colour targets."""
         ctx = self.ctx
         fbo.use()
         if viewport is not None:
@@ -398,7 +408,8 @@ class GarmentRenderer:
             return
         light = settings.light
         features = dict(display, LIGHT_TYPE=LIGHT_KINDS[light.kind], USE_IBL=settings.ibl,
-                        MULTIPLE_SCATTERING=settings.multiple_scattering, DEBUG_VIEW=DEBUG_VIEWS[settings.debug_view])
+                        MULTIPLE_SCATTERING=settings.multiple_scattering,
+                        DEBUG_VIEW=DEBUG_VIEWS[settings.debug_view] if paired_view is None else paired_view)
         if self._fast_frame:
             self._fast_env_sampler.use(location=UNIT_SPECULAR)
         try:
@@ -642,6 +653,33 @@ class GarmentRenderer:
             data = np.frombuffer(output.fbo_resolved.read(components=3, alignment=1), np.uint8).reshape(h, w, 3)
         return np.ascontiguousarray(data[::-1])
 
+    def render_passes_u8(self, camera: Camera, settings: RenderSettings, views) -> dict[str, np.ndarray]:
+        """Debug views of one image as render_image_u8 gives each (HxWx3 uint8, row 0 at the top), by name. A
+        pair of PAIRED_VIEWS is drawn once into two targets: the garment is rasterised and its maps fetched once
+        for both (the data builder's albedo and tile-coordinate passes). Not multisampled, as the data builder's
+        renderer is not (samples=0)."""
+        views = tuple(views)
+        code = PAIRED_VIEWS.get(tuple(sorted(views)))
+        if code is None or self.samples > 0:
+            return {v: self.render_image_u8(camera, replace(settings, debug_view=v)) for v in views}
+        if self.output_dtype != "f1":
+            raise ValueError("render_passes_u8 needs a renderer made with output_dtype='f1'")
+        w, h = self.size
+        if self._paired is None:
+            targets = [self.ctx.texture((w, h), 4, dtype="f1") for _ in range(2)]
+            depth = self.ctx.depth_renderbuffer((w, h))
+            self._paired = (self.ctx.framebuffer(color_attachments=targets, depth_attachment=depth), targets, depth)
+        fbo = self._paired[0]
+        self.build_pending_mipmaps()
+        self._filter_materials(fast=False)
+        self.render(fbo, camera, replace(settings, debug_view="lit"), viewport=(0, 0, w, h), paired_view=code)
+        names = tuple(sorted(views))                 # a PAIRED_VIEWS key: its order is the targets' order
+        out = {}
+        for k, name in enumerate(names):
+            data = np.frombuffer(fbo.read(components=3, alignment=1, attachment=k), np.uint8).reshape(h, w, 3)
+            out[name] = np.ascontiguousarray(data[::-1])
+        return {v: out[v] for v in views}
+
     @contextmanager
     def _probe(self, camera: Camera, settings: RenderSettings):
         """Draw a whole image into the output texture not shown and yield it. output_texture and output_extent
@@ -669,6 +707,7 @@ class GarmentRenderer:
         if self._offscreen is not None:
             self._offscreen.release()
             self._offscreen = None
+        self._release_paired()
         for obj in (self._unlit_vao, self._gbuffer_vao, self._vbo, self._ibo, self._fast_env_sampler,
                     *(obj for kept in self._gbuffer_targets.values() for obj in kept)):
             if obj is not None:

@@ -57,7 +57,12 @@ in vec3 v_normal;
 in vec4 v_tangent;
 in vec2 v_uv;
 
+#if DEBUG_VIEW == 6
+layout(location = 0) out vec4 fragColor;
+layout(location = 1) out vec4 fragTiles;   // the second target of the albedo + tiles pass
+#else
 out vec4 fragColor;
+#endif
 
 // Camera
 uniform vec3 u_cameraPosition;
@@ -106,7 +111,8 @@ uniform vec3 u_lightColor;         // colour * intensity (irradiance at 1 m for 
 const vec3 HIGHLIGHT_COLOR = vec3(1.0, 0.62, 0.18);
 uniform float u_exposure;          // stops
 uniform vec3 u_whiteBalance;       // the camera's white balance: linear gains per channel
-// DEBUG_VIEW: 0 lit, 1 albedo, 2 normal, 3 roughness, 4 metallic, 5 tile coordinates
+// DEBUG_VIEW: 0 lit, 1 albedo, 2 normal, 3 roughness, 4 metallic, 5 tile coordinates, 6 albedo and tile
+// coordinates at once, into two targets
 
 struct MaterialSample {
     vec3 baseColor;
@@ -215,6 +221,9 @@ void main() {
     fragColor = vec4(vec3(m.metallic), 1.0);
 #elif DEBUG_VIEW == 5
     fragColor = vec4(fract(t), 0.0, 1.0);
+#elif DEBUG_VIEW == 6
+    fragColor = vec4(linearTosRGB(m.baseColor), 1.0);
+    fragTiles = vec4(fract(t), 0.0, 1.0);
 #else
 #if USE_IBL
     vec3 FssEss, FmsEms;

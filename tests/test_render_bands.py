@@ -107,3 +107,30 @@ def test_mipmap_variants_are_prepared_a_few_at_a_time(scene):
     assert r.prepare_mipmaps(count=variants - 1)            # one left
     assert not r.prepare_mipmaps(count=5)                   # the last, and nothing more to do
     assert not r.prepare_mipmaps()
+
+
+def test_the_paired_albedo_and_tiles_pass_is_each_pass_drawn_alone(gl_ctx):
+    """The data builder's albedo and tile-coordinate passes, drawn once into two targets, are the two debug
+    views drawn one at a time, code for code; a view with no pair (or a multisampled renderer) draws alone."""
+    from dataclasses import replace
+    from renderer.scene_renderer import GarmentRenderer
+    garment = load_garment(ASSETS / "garments" / "gpg_tee" / "tee_sim.obj")
+    camera = orbit_camera(*garment.bounds, azimuth_deg=30)
+    settings = RenderSettings(background="color", background_color=(0.2, 0.3, 0.4))
+    r = GarmentRenderer(gl_ctx, 120, 97, samples=0, output_dtype="f1")
+    try:
+        r.set_garment(garment)
+        r.set_look_all(PanelLook(Material("checker", checker(64, 8, a=(0.1, 0.2, 0.6))), TilingTransform(3, 3)))
+        alone = {v: r.render_image_u8(camera, replace(settings, debug_view=v)) for v in ("albedo", "tiles")}
+        paired = r.render_passes_u8(camera, settings, ("tiles", "albedo"))
+        assert list(paired) == ["tiles", "albedo"]
+        for view in ("albedo", "tiles"):
+            assert paired[view].shape == (97, 120, 3)
+            np.testing.assert_array_equal(paired[view], alone[view])
+        assert paired["tiles"][..., :2].std() > 10 and paired["albedo"].std() > 10     # both drawn, and apart
+        r.resize(64, 48)                                             # the paired targets follow the size
+        assert r.render_passes_u8(camera, settings, ("albedo", "tiles"))["tiles"].shape == (48, 64, 3)
+        single = r.render_passes_u8(camera, settings, ("albedo",))
+        np.testing.assert_array_equal(single["albedo"], r.render_image_u8(camera, replace(settings, debug_view="albedo")))
+    finally:
+        r.release()

@@ -323,9 +323,7 @@ class PairRenderer:
                                   env_exposure=exposure, background="color",
                                   background_color=cfg.crop_background)
         x = self.garment_view.render_image_u8(camera, settings)
-        passes = {}
-        for name in cfg.crop_passes:
-            passes[name] = self.garment_view.render_image_u8(camera, replace(settings, debug_view=name))
+        passes = self.garment_view.render_passes_u8(camera, settings, cfg.crop_passes) if cfg.crop_passes else {}
         return x, {"env_exposure_stops": round(exposure, 4), "exposure_jitter_stops": round(jitter, 4)}, passes
 
     # ---- print pairs -------------------------------------------------------------------------------
