@@ -2,7 +2,8 @@
 
 Builds texture (and print) pairs into a temporary folder with 1 and then 2 workers in the same run, and
 prints pairs/s (whole command, start-up included, and steady state from the timings of the shards after
-each worker's first), the 2-worker over 1-worker ratio, and the disk used per 10k pairs. A worker's start-up
+each worker's first), the 2-worker over 1-worker ratio, and the disk used per 10k pairs; with --passes, also
+2 workers without them in the same run, and the rate with them over the rate without. A worker's start-up
 (imports, GL context, the first use of each environment and garment) is a few seconds, so the whole-command
 rate approaches the steady one as the build grows (--pairs 2048, or a real 8000-pair build).
 
@@ -57,6 +58,12 @@ def main() -> None:
                   f"{r['rate_steady']:.1f} | {r['mb_per_10k']:.0f} |")
         print(f"| {kind} | 2 vs 1 | | | {rows[1]['rate_wall'] / rows[0]['rate_wall']:.2f}x | "
               f"{rows[1]['rate_steady'] / rows[0]['rate_steady']:.2f}x | |")
+        if args.passes and kind == "texture":         # what the passes cost, against no passes in the same run
+            bare = run(kind, args.pairs, 2, args.pairs_per_shard)
+            print(f"| {kind}, no passes | 2 | {bare['pairs']} | {bare['wall_s']:.1f} | {bare['rate_wall']:.1f} | "
+                  f"{bare['rate_steady']:.1f} | {bare['mb_per_10k']:.0f} |")
+            print(f"| {kind}, passes vs none | 2 | | | {rows[1]['rate_wall'] / bare['rate_wall']:.2f}x | "
+                  f"{rows[1]['rate_steady'] / bare['rate_steady']:.2f}x | |")
 
 
 if __name__ == "__main__":
