@@ -8,8 +8,9 @@ from dataclasses import dataclass, field, fields
 TONE_MAPPERS = {"none": 0, "neutral": 1, "aces": 2}
 BACKGROUNDS = {"color": 0, "environment": 1, "blurred": 2}
 DEBUG_VIEWS = {"lit": 0, "albedo": 1, "normal": 2, "roughness": 3, "metallic": 4, "tiles": 5}
-# Views drawn into two targets at once (GarmentRenderer.render_passes_u8): the name, and the views it holds.
-PAIRED_VIEWS = {("albedo", "tiles"): 6}
+# Views drawn into several targets at once (GarmentRenderer.render_passes_u8): the shader's DEBUG_VIEW, and the
+# views it writes, in the order of its targets.
+PAIRED_VIEWS = {6: ("albedo", "tiles"), 7: ("lit", "albedo", "tiles")}
 LIGHT_KINDS = {"none": 0, "directional": 1, "point": 2}
 
 

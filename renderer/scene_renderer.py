@@ -143,7 +143,7 @@ class GarmentRenderer:
         self._gbuffer_targets: dict[tuple, tuple] = {}
         self.samples = min(samples, ctx.max_samples)
         self._offscreen: _Offscreen | None = None
-        self._paired = None                # (fbo, its two colour textures, depth) of render_passes_u8, at self.size
+        self._paired: dict = {}            # render_passes_u8's framebuffers by their number of targets
         self._front = 0                    # which of the two output textures shows the last completed image
         self._bands_drawn = None           # (band, bands, multisample, scale) of an image drawn in part
         self.output_extent = (1.0, 1.0)    # the part of the output texture the last render_offscreen drew
@@ -164,20 +164,20 @@ class GarmentRenderer:
         width, height = max(1, int(width)), max(1, int(height))
         if self._offscreen and self.size == (width, height):
             return
+        self._release_paired()
         if self._offscreen:
             self._offscreen.release()
-        self._release_paired()
         self._offscreen = _Offscreen.make(self.ctx, width, height, self.samples, self.output_dtype)
         self._front = 0
         self._bands_drawn = None
         self.size = (width, height)
 
     def _release_paired(self) -> None:
-        if self._paired is not None:
-            fbo, targets, depth = self._paired
-            for obj in (fbo, *targets, depth):
-                obj.release()
-            self._paired = None
+        for fbo in self._paired.values():
+            for target in fbo.color_attachments:
+                target.release()
+            fbo.release()
+        self._paired = {}
 
     @property
     def output_texture(self):
@@ -654,28 +654,27 @@ class GarmentRenderer:
         return np.ascontiguousarray(data[::-1])
 
     def render_passes_u8(self, camera: Camera, settings: RenderSettings, views) -> dict[str, np.ndarray]:
-        """Debug views of one image as render_image_u8 gives each (HxWx3 uint8, row 0 at the top), by name. A
-        pair of PAIRED_VIEWS is drawn once into two targets: the garment is rasterised and its maps fetched once
-        for both (the data builder's albedo and tile-coordinate passes). Not multisampled, as the data builder's
-        renderer is not (samples=0)."""
+        """Views of one image ('lit' or a debug view) as render_image_u8 gives each (HxWx3 uint8, row 0 at the
+        top), by name. A set of PAIRED_VIEWS is drawn once into as many targets: the garment is rasterised and
+        its maps fetched once for all (the data builder's crop with its albedo and tile-coordinate passes). Not
+        multisampled, as the data builder's renderer is not (samples=0); otherwise each view is drawn alone."""
         views = tuple(views)
-        code = PAIRED_VIEWS.get(tuple(sorted(views)))
+        code, order = next(((c, o) for c, o in PAIRED_VIEWS.items() if sorted(o) == sorted(views)), (None, None))
         if code is None or self.samples > 0:
             return {v: self.render_image_u8(camera, replace(settings, debug_view=v)) for v in views}
         if self.output_dtype != "f1":
             raise ValueError("render_passes_u8 needs a renderer made with output_dtype='f1'")
         w, h = self.size
-        if self._paired is None:
-            targets = [self.ctx.texture((w, h), 4, dtype="f1") for _ in range(2)]
-            depth = self.ctx.depth_renderbuffer((w, h))
-            self._paired = (self.ctx.framebuffer(color_attachments=targets, depth_attachment=depth), targets, depth)
-        fbo = self._paired[0]
+        fbo = self._paired.get(len(order))
+        if fbo is None:
+            targets = [self.ctx.texture((w, h), 4, dtype="f1") for _ in order]
+            fbo = self.ctx.framebuffer(color_attachments=targets, depth_attachment=self._offscreen.depth_direct)
+            self._paired[len(order)] = fbo
         self.build_pending_mipmaps()
         self._filter_materials(fast=False)
         self.render(fbo, camera, replace(settings, debug_view="lit"), viewport=(0, 0, w, h), paired_view=code)
-        names = tuple(sorted(views))                 # a PAIRED_VIEWS key: its order is the targets' order
         out = {}
-        for k, name in enumerate(names):
+        for k, name in enumerate(order):
             data = np.frombuffer(fbo.read(components=3, alignment=1, attachment=k), np.uint8).reshape(h, w, 3)
             out[name] = np.ascontiguousarray(data[::-1])
         return {v: out[v] for v in views}
@@ -704,10 +703,10 @@ class GarmentRenderer:
         for program in self._programs.values():
             program.release()
         self._programs.clear()
+        self._release_paired()
         if self._offscreen is not None:
             self._offscreen.release()
             self._offscreen = None
-        self._release_paired()
         for obj in (self._unlit_vao, self._gbuffer_vao, self._vbo, self._ibo, self._fast_env_sampler,
                     *(obj for kept in self._gbuffer_targets.values() for obj in kept)):
             if obj is not None:

@@ -60,6 +60,10 @@ in vec2 v_uv;
 #if DEBUG_VIEW == 6
 layout(location = 0) out vec4 fragColor;
 layout(location = 1) out vec4 fragTiles;   // the second target of the albedo + tiles pass
+#elif DEBUG_VIEW == 7
+layout(location = 0) out vec4 fragColor;
+layout(location = 1) out vec4 fragAlbedo;  // the lit image with its albedo and tile coordinates beside it
+layout(location = 2) out vec4 fragTiles;
 #else
 out vec4 fragColor;
 #endif
@@ -112,7 +116,7 @@ const vec3 HIGHLIGHT_COLOR = vec3(1.0, 0.62, 0.18);
 uniform float u_exposure;          // stops
 uniform vec3 u_whiteBalance;       // the camera's white balance: linear gains per channel
 // DEBUG_VIEW: 0 lit, 1 albedo, 2 normal, 3 roughness, 4 metallic, 5 tile coordinates, 6 albedo and tile
-// coordinates at once, into two targets
+// coordinates at once, into two targets, 7 lit, albedo and tile coordinates at once, into three
 
 struct MaterialSample {
     vec3 baseColor;
@@ -247,6 +251,10 @@ void main() {
     color += shadePunctual(n, v, toLight * inversesqrt(d2), u_lightColor / d2, c_diff, f0, alphaRoughness);
 #endif
     fragColor = vec4(displayTransform(color * u_whiteBalance, u_exposure), 1.0);
+#if DEBUG_VIEW == 7
+    fragAlbedo = vec4(linearTosRGB(m.baseColor), 1.0);
+    fragTiles = vec4(fract(t), 0.0, 1.0);
+#endif
 #endif
 #if HIGHLIGHT
     // The picked panel: its silhouette and grazing parts glow in the selection colour and the rest is tinted

@@ -109,9 +109,9 @@ def test_mipmap_variants_are_prepared_a_few_at_a_time(scene):
     assert not r.prepare_mipmaps()
 
 
-def test_the_paired_albedo_and_tiles_pass_is_each_pass_drawn_alone(gl_ctx):
-    """The data builder's albedo and tile-coordinate passes, drawn once into two targets, are the two debug
-    views drawn one at a time, code for code; a view with no pair (or a multisampled renderer) draws alone."""
+def test_the_paired_passes_are_each_pass_drawn_alone(gl_ctx):
+    """The data builder's albedo and tile-coordinate passes, drawn once into two targets (or with the lit crop,
+    into three), are the views drawn one at a time, code for code; a view with no pair draws alone."""
     from dataclasses import replace
     from renderer.scene_renderer import GarmentRenderer
     garment = load_garment(ASSETS / "garments" / "gpg_tee" / "tee_sim.obj")
@@ -128,6 +128,10 @@ def test_the_paired_albedo_and_tiles_pass_is_each_pass_drawn_alone(gl_ctx):
             assert paired[view].shape == (97, 120, 3)
             np.testing.assert_array_equal(paired[view], alone[view])
         assert paired["tiles"][..., :2].std() > 10 and paired["albedo"].std() > 10     # both drawn, and apart
+        together = r.render_passes_u8(camera, settings, ("lit", "albedo", "tiles"))   # with the lit image too
+        np.testing.assert_array_equal(together["lit"], r.render_image_u8(camera, settings))
+        for view in ("albedo", "tiles"):
+            np.testing.assert_array_equal(together[view], alone[view])
         r.resize(64, 48)                                             # the paired targets follow the size
         assert r.render_passes_u8(camera, settings, ("albedo", "tiles"))["tiles"].shape == (48, 64, 3)
         single = r.render_passes_u8(camera, settings, ("albedo",))

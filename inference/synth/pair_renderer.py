@@ -322,8 +322,11 @@ class PairRenderer:
         settings = RenderSettings(tone_mapper=cfg.tone_mapper, env_rotation_deg=setup["rotation"],
                                   env_exposure=exposure, background="color",
                                   background_color=cfg.crop_background)
-        x = self.garment_view.render_image_u8(camera, settings)
-        passes = self.garment_view.render_passes_u8(camera, settings, cfg.crop_passes) if cfg.crop_passes else {}
+        if cfg.crop_passes:               # drawn with the crop, into targets beside it
+            passes = self.garment_view.render_passes_u8(camera, settings, ("lit", *cfg.crop_passes))
+            x = passes.pop("lit")
+        else:
+            x, passes = self.garment_view.render_image_u8(camera, settings), {}
         return x, {"env_exposure_stops": round(exposure, 4), "exposure_jitter_stops": round(jitter, 4)}, passes
 
     # ---- print pairs -------------------------------------------------------------------------------
