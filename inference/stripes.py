@@ -162,6 +162,17 @@ def orientation_coherence(grey: np.ndarray, sigma: float = 1.0) -> tuple[float, 
     return math.hypot(j11 - j22, 2 * j12) / (j11 + j22), 0.5 * math.degrees(math.atan2(2 * j12, j11 - j22))
 
 
+def is_striped(image: np.ndarray, min_coherence: float = MIN_COHERENCE) -> bool:
+    """Whether the crop's gradients share one orientation as stripes' do (find_stripes' first test), whether
+    or not a repeat of them is then found."""
+    grey = _grey(image)
+    h, w = grey.shape
+    s = min(1.0, _WORK_PX / max(h, w))
+    if s < 1.0:
+        grey = cv2.resize(grey, (max(8, round(w * s)), max(8, round(h * s))), interpolation=cv2.INTER_AREA)
+    return min(grey.shape) >= 16 and float(grey.std()) >= 1e-3 and orientation_coherence(grey)[0] >= min_coherence
+
+
 def _projected_signal(grey: np.ndarray, normal, step: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """The image averaged along the stripes: its mean over pixels binned by s = x · normal (step px bins),
     mean removed, and a weight per bin (0 where too few pixels fall, at the ends of a diagonal)."""

@@ -337,4 +337,11 @@ def test_each_sample_says_what_it_is():
     _, details = AnalyticBackend().flatten(noise, samples=2)
     assert candidate_notes(details)[0] == "the whole crop made tileable"
     assert candidate_notes(details)[1].startswith("patches of the crop quilted")
+    assert not details["striped"]
+    # stripes whose repeat the crop holds under twice: the whole crop, and the designer is told why
+    ys, xs = np.mgrid[0:140, 0:140].astype(np.float64) + 0.5
+    wide = uneven_profile((xs + ys) / math.sqrt(2) / 400.0).astype(np.float32)
+    _, details = AnalyticBackend().flatten(wide, samples=1)
+    assert details["method"] == "periodic" and details["striped"]
+    assert candidate_notes(details)[0].startswith("the whole crop made tileable: striped, but no repeat")
     assert candidate_notes({}) == []

@@ -13,8 +13,8 @@ quietest lines (the same periodic texture, a nicer preview); off by default, bec
 wrap-seam ratio that the evaluation compares backends with. Output tiles keep the crop's native detail,
 resized (periodically) only to stay within [128, 1024] px. details: confidence, scores (per candidate),
 method ('stripes' | 'lattice' | 'periodic' | 'quilting' | 'print'), lattice ([[ax, ay], [bx, by]] px in the crop, or None),
-lattice_confidence, candidates (per-candidate periods / phase / overlap / cut_ratio, or the quilting info,
-and each one's tile_fraction), tile_fraction ((fx, fy) of candidate 0: its extent in crop pixels over the
+lattice_confidence, stochastic, striped (stripes whose repeat was not found), candidates (per-candidate
+periods / phase / overlap / cut_ratio, or the quilting info, and each one's tile_fraction), tile_fraction ((fx, fy) of candidate 0: its extent in crop pixels over the
 crop's size, which inference.tile_scale needs).
 
 Print: the print is separated from its fabric: a smooth background colour model (a quadratic fit over the
@@ -39,7 +39,7 @@ from ..extraction import CancelToken, ExtractionError, ProgressFn, no_progress
 from ..flat_light import FLAT_WHITE, to_flat_light
 from ..lattice import Lattice, combined_region, find_lattice, rectangular_cell, resize_periodic
 from ..quilting import make_tileable, place_wrap_seam, quilting_confidence
-from ..stripes import find_stripes, stripe_tile
+from ..stripes import find_stripes, is_striped, stripe_tile
 from ..tileability import periodic_smooth, wrap_seam_ratio
 
 ENCLOSED_FILL_SHARE = 0.1  # an enclosed part of a print at least this share of it is print, not a gap
@@ -204,6 +204,9 @@ class AnalyticBackend:
             "scores": scores,
             "method": "lattice" if lattice is not None else extras[0].get("method", "quilting"),
             "stochastic": bool(stochastic),
+            # Stripes whose repeat was not found (the crop holds it under twice, or folds bend it too much):
+            # the designer is told that a larger box may give straight stripes (candidate_notes).
+            "striped": bool(lattice is None and is_striped(delit)),
             "lattice": lattice.as_list() if lattice is not None else None,
             "lattice_confidence": float(lattice.confidence) if lattice is not None else 0.0,
             "candidates": extras,
