@@ -18,8 +18,7 @@ def candidate_notes(info: dict) -> list[str]:
             if method == "lattice":
                 note += ": for a repeat larger than the one found (an over-check the crop holds less than twice)"
             elif info.get("striped"):
-                note += ": striped, but no repeat of the stripes that the crop holds twice was found (a larger box" \
-                        " may give straight stripes that repeat exactly)"
+                note += ": striped, but no repeat of the stripes was found (a larger box may give straight stripes)"
         elif "periods" in extra:
             m, n = (int(v) for v in extra["periods"])
             note = "one repeat of the pattern" if (m, n) == (1, 1) else f"{m} x {n} repeats of the pattern"
