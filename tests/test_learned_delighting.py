@@ -175,6 +175,47 @@ def test_trains_ships_and_runs_in_the_analytic_backend(passes_pairs, tmp_path):
     assert report.means["none"]["shading_rms"] > 0.05           # the crops are shaded
 
 
+def _train_delight(data, out, steps, resume=False, stop_at=None):
+    from inference.compact.training import TrainConfig, train
+    cfg = TrainConfig(kind="delight", steps=steps, batch_size=2, warmup_steps=1, log_every=1, checkpoint_every=2,
+                      sample_every=0, model=TINY, threads=2)
+    return train(cfg, data, out, resume=resume, print_fn=lambda m: None, stop_at=stop_at)
+
+
+def test_delight_training_resumes_exactly(passes_pairs, tmp_path):
+    """Killed after step 2 and resumed, the run ends with the weights of a run that was never stopped."""
+    from inference.compact.checkpoint import load_checkpoint
+    _train_delight(passes_pairs, tmp_path / "straight", 4)
+    _train_delight(passes_pairs, tmp_path / "resumed", 4, stop_at=2)
+    _train_delight(passes_pairs, tmp_path / "resumed", 4, resume=True)
+    a = load_checkpoint(tmp_path / "straight" / "checkpoint.safetensors")
+    b = load_checkpoint(tmp_path / "resumed" / "checkpoint.safetensors")
+    assert a["meta"]["step"] == b["meta"]["step"] == 4
+    for key in a["model"]:
+        torch.testing.assert_close(a["model"][key], b["model"][key], rtol=0, atol=0)
+        torch.testing.assert_close(a["ema"][key], b["ema"][key], rtol=0, atol=0)
+
+
+def test_delight_training_runs_unchanged_with_torchrun(passes_pairs, tmp_path):
+    """The README's `train delight` command under torchrun with two CPU processes."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+    from conftest import ROOT
+    from inference.compact.checkpoint import load_checkpoint
+    torchrun = shutil.which("torchrun", path=os.path.dirname(sys.executable))
+    assert torchrun, "torchrun not installed beside the interpreter"
+    cmd = [torchrun, "--standalone", "--nproc_per_node", "2", "-m", "app.cli", "train", "delight", "--data",
+           str(passes_pairs), "--out", str(tmp_path / "ddp"), "--steps", "2", "--batch-size", "2", "--log-every", "1",
+           "--checkpoint-every", "2", "--sample-every", "0", "--model", json.dumps(TINY)]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert load_checkpoint(tmp_path / "ddp" / "checkpoint.safetensors")["meta"]["step"] == 2
+    assert json.loads((tmp_path / "ddp" / "model_card.json").read_text())["processes"] == 2
+
+
 def test_crop_frame_scores_rank_the_truth_first(passes_pairs):
     """The albedo pass itself scores 0 shading and 0 error; the crop keeps its shading; a blur loses detail."""
     import cv2

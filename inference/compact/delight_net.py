@@ -81,8 +81,10 @@ def shading_target(crop: torch.Tensor, albedo: torch.Tensor, sigma_px: float = 0
 
 def delight_loss(model: DelightNet, crop: torch.Tensor, albedo: torch.Tensor) -> torch.Tensor:
     """L1 on the zero-mean log-shading, weighted down where the albedo is near black (its log is noise there),
-    plus L1 on its gradients (the fold edges a blur would keep)."""
-    target = shading_target(crop, albedo, model.config.shading_sigma_px)
+    plus L1 on its gradients (the fold edges a blur would keep). model may be wrapped in DistributedDataParallel
+    (torchrun), which holds it as .module."""
+    core = model.module if hasattr(model, "module") else model
+    target = shading_target(crop, albedo, core.config.shading_sigma_px)
     with torch.no_grad():
         y = torch.exp(log_luminance(albedo))
         weight = y / (y + 0.01)
