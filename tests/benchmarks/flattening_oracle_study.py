@@ -8,8 +8,8 @@ the crop as it is (identity) and the analytic backend:
   and perspective undone, the crop's overall scale, turn and shear kept (a rectification network's ceiling);
 - `mean colour`: the crop given the flat target's mean linear colour (exposure and white balance known);
 - `relit`: the crop's log-luminance shading relative to the flat target in its frame divided out, its mean
-  level kept (the ceiling of delighting towards the flat target; that network, trained, is at the tag
-  experiments/delight-flat-target);
+  level kept (the ceiling of delighting towards the flat target; that network, trained, is at commit
+  b6aa909 on main);
 - `relit, mean colour`: both;
 - `flat in crop`: the flat target itself in the crop's frame (inference.synth.flat_in_crop).
 
