@@ -31,7 +31,7 @@ def run(args) -> int:
                 write_image(args.screenshot, pixels)
                 print(f"screenshot: {args.screenshot}")
             return 0
-        while not app.window.should_close and not app.ui.quit_requested:
+        while app.keep_running():
             app.frame()
         return 0
     finally:

@@ -92,7 +92,10 @@ class DesktopApp:
         draw_environment_pane(self.app, self.ui, self.textures)
         self._status_bar()
         self._dialog()
+        if self.ui.quit_after_save and not self.ui.dialog.open:     # the save dialog was cancelled
+            self.ui.quit_after_save = False
         self._recovery_popup()
+        self._quit_popup()
         if self.ui.show_demo:
             self.ui.show_demo = imgui.show_demo_window(True) is not False
         pixels = self.window.end_frame(capture=capture, underlays=self.ui.underlays)
@@ -109,10 +112,24 @@ class DesktopApp:
 
     def run(self) -> None:
         try:
-            while not self.window.should_close and not self.ui.quit_requested:
+            while self.keep_running():
                 self.frame(wait_s=self._idle_wait())
         finally:
             self.close(clean=True)
+
+    def keep_running(self) -> bool:
+        """False once the designer has quit. The window's close button, like Ctrl+Q and File > Quit, first asks
+        about unsaved changes: a clean close discards the autosave, so quitting must not lose work silently."""
+        if self.window.should_close:
+            self.window.cancel_close()
+            self.request_quit()
+        return not self.ui.quit_requested
+
+    def request_quit(self) -> None:
+        if self.app.history.dirty:
+            self.ui.confirm_quit = True
+        else:
+            self.ui.quit_requested = True
 
     def _input_active(self) -> bool:
         """Something moves: a mouse button held (a drag), the turntable, text being typed."""
@@ -221,7 +238,7 @@ class DesktopApp:
                 imgui.end_menu()
             imgui.separator()
             if imgui.menu_item_simple("Quit", "Ctrl+Q"):
-                self.ui.quit_requested = True
+                self.request_quit()
             imgui.end_menu()
         if imgui.begin_menu("Edit"):
             h = self.app.history
@@ -265,7 +282,7 @@ class DesktopApp:
         elif ctrl and imgui.is_key_pressed(imgui.Key.o):
             open_dialog(self.ui.dialog, "photo", "Open photo", PHOTO_EXTENSIONS)
         elif ctrl and imgui.is_key_pressed(imgui.Key.q):
-            self.ui.quit_requested = True
+            self.request_quit()
         elif imgui.is_key_pressed(imgui.Key.delete) and self.app.selection.capture:
             self.app.remove_capture(self.app.selection.capture)
 
@@ -291,6 +308,8 @@ class DesktopApp:
         elif purpose == "project_save":
             if app.save_project(path):
                 self.recent.add(path)
+                if ui.quit_after_save:
+                    ui.quit_requested = True
         elif purpose == "glb":
             app.export_glb(path, mode=ui.export_mode, bake_size=int(ui.export_bake))
         elif purpose == "texture_set":
@@ -332,6 +351,47 @@ class DesktopApp:
         imgui.set_cursor_pos_x(max(imgui.get_cursor_pos_x(), vp.size.x - 120))
         imgui.text_disabled(f"{self.ui.fps:5.1f} fps")
         imgui.end()
+
+    def _quit_popup(self) -> None:
+        """Save / Don't save / Cancel, when quitting with changes that are on no disk."""
+        if not self.ui.confirm_quit:
+            return
+        title = "Save changes before closing?"
+        imgui.open_popup(title)
+        centre = imgui.get_main_viewport().get_center()
+        imgui.set_next_window_pos(centre, imgui.Cond_.appearing, imgui.ImVec2(0.5, 0.5))
+        opened, _ = imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)
+        if not opened:
+            return
+        name = self.app.project_folder.name if self.app.project_folder else "this untitled project"
+        imgui.text(f"The changes to {name} are not saved. Closing without saving loses them.")
+        answer = None
+        if imgui.button("Save"):
+            answer = "save"
+        imgui.same_line()
+        if imgui.button("Don't save"):
+            answer = "discard"
+        imgui.same_line()
+        if imgui.button("Cancel") or imgui.is_key_pressed(imgui.Key.escape):
+            answer = "cancel"
+        if answer:
+            self.answer_quit(answer)
+            imgui.close_current_popup()
+        imgui.end_popup()
+
+    def answer_quit(self, answer: str) -> None:
+        """The designer's answer to the unsaved-changes question: 'save' (a project folder saves in place, an
+        untitled one opens the save dialog and quits once saved), 'discard' or 'cancel'."""
+        self.ui.confirm_quit = False
+        if answer == "discard":
+            self.ui.quit_requested = True
+        elif answer == "save":
+            if self.app.project_folder is None:
+                self.ui.quit_after_save = True
+                self._save()
+            elif self.app.save_project(self.app.project_folder):
+                self.recent.add(self.app.project_folder)
+                self.ui.quit_requested = True
 
     def _recovery_popup(self) -> None:
         if not self.recoverable:

@@ -93,6 +93,11 @@ class History:
         self._saved_state = None
         self._merge_open = False
 
+    @property
+    def index(self) -> int:
+        """The step the document is in now (0: the state the history started from)."""
+        return self._index
+
     def mark_saved(self) -> None:
         """The current state is what is on disk now."""
         self._saved_state = copy.deepcopy(self._steps[self._index].state)

@@ -79,3 +79,5 @@ class UiState:
     show_demo: bool = False
     fps: float = 0.0
     quit_requested: bool = False
+    confirm_quit: bool = False        # the "save changes before closing?" question is showing
+    quit_after_save: bool = False     # the save dialog was opened by that question: quit once it saves

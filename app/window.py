@@ -80,6 +80,10 @@ class AppWindow:
     def request_close(self) -> None:
         glfw.set_window_should_close(self.handle, True)
 
+    def cancel_close(self) -> None:
+        """Keep the window open after its close button was pressed (the app asks about unsaved changes)."""
+        glfw.set_window_should_close(self.handle, False)
+
     @property
     def framebuffer_size(self) -> tuple[int, int]:
         return glfw.get_framebuffer_size(self.handle)

@@ -439,6 +439,58 @@ def test_undo_redo_save_open(desk, tmp_path):
     assert viewport_pixels(d).std() > 0.02
 
 
+def test_quitting_with_unsaved_changes_asks_first(desk, tmp_path):
+    """The window's close button, Ctrl+Q and File > Quit ask Save / Don't save / Cancel while there are unsaved
+    changes (a clean close discards the autosave); Escape cancels, Save saves in place or opens the save
+    dialog and quits once saved; with nothing unsaved the app quits at once."""
+    from imgui_bundle import imgui
+    d, app = desk, desk.app
+    folder = tmp_path / "quit.fabric"
+    assert app.save_project(folder) and not app.history.dirty
+    width = app.doc.panel("front").tiling.width_cm
+    app.set_tiling("front", width_cm=width + 2)
+    assert app.history.dirty
+    d.window.request_close()                                  # the window manager's close button
+    assert d.keep_running() and d.ui.confirm_quit and not d.window.should_close
+    frames(d, 2)
+    assert d.ui.confirm_quit                                  # shown until answered: Escape in it cancels
+    io = imgui.get_io()
+    io.add_key_event(imgui.Key.escape, True)
+    d.frame()
+    io.add_key_event(imgui.Key.escape, False)
+    frames(d, 2)
+    assert not d.ui.confirm_quit and d.keep_running() and app.history.dirty
+    io.add_key_event(imgui.Key.mod_ctrl, True)                # Ctrl+Q asks too
+    io.add_key_event(imgui.Key.q, True)
+    d.frame()
+    io.add_key_event(imgui.Key.q, False)
+    io.add_key_event(imgui.Key.mod_ctrl, False)
+    frames(d, 1)
+    assert d.ui.confirm_quit and not d.ui.quit_requested
+    d.answer_quit("save")                                     # saved in place, then quits
+    assert d.ui.quit_requested and not app.history.dirty
+    saved = json.loads((folder / "project.json").read_text())["document"]
+    assert saved["panels"]["front"]["tiling"]["width_cm"] == pytest.approx(width + 2)
+    d.ui.quit_requested = False
+    d.request_quit()                                          # nothing unsaved: no question
+    assert d.ui.quit_requested and not d.ui.confirm_quit
+    d.ui.quit_requested = False
+    app.set_tiling("front", width_cm=width)
+    saved_folder, app.project_folder = app.project_folder, None    # untitled: Save opens the save dialog
+    d.request_quit()
+    d.answer_quit("save")
+    assert d.ui.dialog.open and d.ui.dialog.purpose == "project_save" and d.ui.quit_after_save
+    d.ui.dialog.open = False                                  # cancelled: the app stays, and so does the change
+    frames(d, 2)
+    assert not d.ui.quit_after_save and not d.ui.quit_requested and app.history.dirty
+    d.request_quit()
+    d.answer_quit("discard")
+    assert d.ui.quit_requested
+    d.ui.quit_requested = False
+    app.project_folder = saved_folder
+    frames(d, 2)
+
+
 def test_bad_files_and_failing_jobs_keep_the_app_running(desk, tmp_path):
     d, app = desk, desk.app
     junk = tmp_path / "notes.txt"

@@ -1,0 +1,49 @@
+"""The embedded sample is where an untitled session starts, not the designer's work: once its capture has
+settled, quitting does not ask to save it; the first edit makes the question come back."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+pytestmark = pytest.mark.slow          # runs the real app: make test-fast leaves it out
+
+SESSION = """
+import sys
+sys.path.insert(0, {root!r})
+from app.desktop import DesktopApp
+d = DesktopApp(1280, 800, state_dir={state!r}, sample=True)
+for _ in range(3):
+    d.frame()
+assert d.app.worker.wait_idle(120)
+for _ in range(4):
+    d.frame()
+c = d.app.doc.captures[0]
+assert c.status == "done" and not d.app.history.dirty, (c.status, d.app.history.dirty)
+assert d._title().endswith("untitled"), d._title()
+d.request_quit()
+assert d.ui.quit_requested and not d.ui.confirm_quit
+d.ui.quit_requested = False
+width = d.app.doc.panel("front").tiling.width_cm
+d.app.set_tiling("front", width_cm=width + 1)
+assert d.app.history.dirty
+d.request_quit()
+assert d.ui.confirm_quit and not d.ui.quit_requested
+d.frame()
+d.answer_quit("discard")
+assert d.ui.quit_requested
+d.close(clean=True)
+print("asked once")
+"""
+
+
+def test_the_sample_alone_quits_without_asking(display, tmp_path):
+    code = SESSION.format(root=str(ROOT), state=str(tmp_path / "state"))
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=240,
+                         env=dict(os.environ))
+    assert run.returncode == 0 and "asked once" in run.stdout, run.stdout + run.stderr
