@@ -42,8 +42,6 @@ def add_parser(sub) -> None:
                         "file, or several: a list, e.g. the dev set's and the synthetic test split's)")
     p.add_argument("--data-licence", metavar="TEXT",
                    help="with --ship: the licence of the training data, recorded in the model card")
-    p.add_argument("--map-weights", default="{}", metavar="JSON",
-                   help='pbr: loss weight per map, 1 where not given, e.g. \'{"roughness": 4}\'')
     p.add_argument("--model", default="{}", help='model config overrides as JSON, e.g. \'{"block_out_channels": [32, 64, 64]}\'')
     p.set_defaults(run=run)
 
@@ -66,15 +64,11 @@ def run(args: argparse.Namespace) -> int:
         model = json.loads(args.model)
     except json.JSONDecodeError as exc:
         raise ValueError(f"--model is not valid JSON ({exc})")
-    try:
-        map_weights = json.loads(args.map_weights)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"--map-weights is not valid JSON ({exc})")
     cfg = TrainConfig(kind=args.kind, steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
                       max_minutes=args.max_minutes, checkpoint_every=args.checkpoint_every,
                       sample_every=args.sample_every, sample_guidance=args.sample_guidance,
                       log_every=args.log_every, bf16=not args.no_bf16,
-                      model=model, init_from=args.init_from, map_weights=map_weights,
+                      model=model, init_from=args.init_from,
                       align_targets=args.align_targets, base_cache_on_disk=not args.no_base_cache)
     result = train(cfg, args.data, args.out, resume=args.resume, print_fn=lambda m: print(m, flush=True))
     print(f"trained to step {result['step']}; weights and model card in {result['run']}")

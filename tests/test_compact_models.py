@@ -374,32 +374,6 @@ def test_normal_loss_ranks_relief_above_a_flat_map():
     assert np.allclose(flipped["normal"][:, :, 0], 1 - truth[:, ::-1, 0])
 
 
-def test_map_weights_scale_each_maps_term_of_the_pbr_loss():
-    """TrainConfig.map_weights: a map's weight multiplies its term (0 drops it, 4 quadruples it), the maps not
-    named keep weight 1, and bad weights are refused before training."""
-    from inference.compact.pbr_net import PBRConfig, PBREstimator
-    from inference.compact.training import check_map_weights, pbr_loss
-    torch.manual_seed(0)
-    net = PBREstimator(PBRConfig(widths=(16, 16, 16))).eval()
-    texture = torch.rand(2, 3, 32, 32)
-    with torch.no_grad():
-        out = net(texture)
-    batch = {"texture": texture, **{m: out[m].clone() for m in ("albedo", "normal", "roughness", "metallic")}}
-    batch["roughness"] = (batch["roughness"] + 0.3).clamp(0, 1)          # only roughness is wrong
-    with torch.no_grad():
-        plain = float(pbr_loss(net, batch, False, "mse"))
-        quadrupled = float(pbr_loss(net, batch, False, "mse", {"roughness": 4.0}))
-        dropped = float(pbr_loss(net, batch, False, "mse", {"roughness": 0.0}))
-        others = float(pbr_loss(net, batch, False, "mse", {"albedo": 7.0, "metallic": 0.0}))
-    assert plain > 0.1 and dropped < 1e-6
-    assert quadrupled == pytest.approx(4 * plain, rel=1e-4) and others == pytest.approx(plain, rel=1e-4)
-    assert check_map_weights({"roughness": 4}) == {"roughness": 4.0}
-    for bad, message in (({"rough": 1}, "unknown map"), ({"normal": -1}, ">= 0"), ({"albedo": float("nan")}, "finite"),
-                         ({"albedo": "2"}, "number"), ([1, 2], "JSON object")):
-        with pytest.raises(ValueError, match=message):
-            check_map_weights(bad)
-
-
 def test_a_relief_fine_tune_starts_from_weights_with_a_flat_normal_head(pairs, tmp_path):
     """--init-from a PBR run without normal_base: the normal outputs are zeroed, so training starts at the
     analytic normal map, and the normal_base model trains on the analytic normals of its targets."""

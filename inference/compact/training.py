@@ -72,10 +72,6 @@ class TrainConfig:
     # with relief, TILT_WEIGHT x (1 - the tilt-field correlation), the two figures the normals are scored by) or
     # 'mse' (MSE plus half the L1 of the encoded maps, like the other maps; a flat map minimises it).
     normal_loss: str = "angle_tilt"
-    # The PBR estimator's loss weight per map ('albedo', 'normal', 'roughness', 'metallic'; 1 where not given).
-    # The normal map's angle (radians, about 0.2) outweighs a roughness error of 0.1 (MSE 0.01) many times
-    # over, so with equal weights the shared layers serve the normals and roughness drifts.
-    map_weights: dict = field(default_factory=dict)
     model: dict = field(default_factory=dict)   # overrides of DenoiserConfig / PBRConfig
 
 
@@ -245,37 +241,20 @@ SCALE_WEIGHT = 0.25
 RELIEF_RMS = 0.02
 
 
-PBR_MAPS = ("albedo", "normal", "roughness", "metallic")
-
-
-def check_map_weights(weights: dict) -> dict:
-    """The per-map loss weights (TrainConfig.map_weights), checked: known maps, finite numbers >= 0."""
-    if not isinstance(weights, dict):
-        raise ValueError("map weights must be a JSON object such as {\"roughness\": 4}")
-    for name, value in weights.items():
-        if name not in PBR_MAPS:
-            raise ValueError(f"map weights: unknown map '{name}' (one of {', '.join(PBR_MAPS)})")
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-            raise ValueError(f"map weights: '{name}' must be a finite number >= 0, not {value!r}")
-    return {name: float(value) for name, value in weights.items()}
-
-
-def pbr_loss(model, batch, autocast: bool, normal_loss: str = "angle_tilt", map_weights: dict | None = None):
-    """MSE (what the paper's table reports) plus L1 per map, each times its weight in map_weights (1 where not
-    given); the normal map by normal_loss (TrainConfig)."""
-    map_weights = map_weights or {}
+def pbr_loss(model, batch, autocast: bool, normal_loss: str = "angle_tilt"):
+    """MSE (what the paper's table reports) plus L1 per map, equal weights; the normal map by normal_loss
+    (TrainConfig)."""
     with torch.autocast("cpu" if not batch["texture"].is_cuda else "cuda", dtype=torch.bfloat16, enabled=autocast):
         out = model(batch["texture"], batch.get("base_normal"))
     loss = 0.0
-    for m in PBR_MAPS:
+    for m in ("albedo", "normal", "roughness", "metallic"):
         p = out[m].float()
         if m == "normal" and normal_loss == "angle_tilt":
-            term = normal_angle_tilt_loss(p, batch[m])
+            loss = loss + normal_angle_tilt_loss(p, batch[m])
         elif m == "normal" and normal_loss != "mse":
             raise ValueError(f"normal_loss must be 'angle_tilt' or 'mse', not '{normal_loss}'")
         else:
-            term = F.mse_loss(p, batch[m]) + 0.5 * F.l1_loss(p, batch[m])
-        loss = loss + map_weights.get(m, 1.0) * term
+            loss = loss + F.mse_loss(p, batch[m]) + 0.5 * F.l1_loss(p, batch[m])
     return loss
 
 
@@ -387,7 +366,6 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
     would, so a later --resume continues exactly."""
     if cfg.kind not in KINDS:
         raise ValueError(f"unknown model kind '{cfg.kind}' (choose from {', '.join(KINDS)})")
-    check_map_weights(cfg.map_weights)
     rank, world = int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1))
     distributed = world > 1
     device = torch.device(f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}" if torch.cuda.is_available() else "cpu")
@@ -509,7 +487,7 @@ def train(cfg: TrainConfig, data: str | Path, out: str | Path, resume: bool = Fa
             for g in optimizer.param_groups:
                 g["lr"] = lr * g.get("lr_scale", 1.0)
             if cfg.kind == "pbr":
-                loss = pbr_loss(net, batch, autocast, cfg.normal_loss, cfg.map_weights)
+                loss = pbr_loss(net, batch, autocast, cfg.normal_loss)
             elif cfg.kind == "delight":
                 loss = delight_loss(net, batch["x"], batch["albedo"])
             else:
