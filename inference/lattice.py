@@ -260,6 +260,8 @@ def _full_repeat(ncc: _Ncc, a, b, score: float):
             if m * n == 1 or not (ncc.inside(m * np.asarray(a)) and ncc.inside(n * np.asarray(b))):
                 continue
             on = (i % m == 0) & (j % n == 0)
+            if not on.any():                  # no lattice point of this multiple inside the window
+                continue
             s = float(values[on].mean())
             if s > best[0] + 0.02 or (s > best[0] - 0.02 and m * n < best[1] and s > score + _SUPER_MARGIN):
                 best = (s, m * n, m, n)
