@@ -19,20 +19,21 @@ def run(args) -> int:
     from common.image_io import write_image
 
     app = DesktopApp(args.width, args.height, sample=not args.empty)
+    if not args.frames:
+        for path in args.open:
+            app.app.open_any(path)
+        app.run()                     # frames until quit, waiting for input when idle; closes the window
+        return 0
     try:
         for path in args.open:
             app.app.open_any(path)
-        if args.frames:
-            for i in range(args.frames):
-                if i > 2:                                   # the sample's first extraction shows in the shot
-                    app.app.worker.wait_idle(timeout=60)
-                pixels = app.frame(capture=bool(args.screenshot) and i == args.frames - 1)
-            if args.screenshot:
-                write_image(args.screenshot, pixels)
-                print(f"screenshot: {args.screenshot}")
-            return 0
-        while app.keep_running():
-            app.frame()
+        for i in range(args.frames):
+            if i > 2:                                   # the sample's first extraction shows in the shot
+                app.app.worker.wait_idle(timeout=60)
+            pixels = app.frame(capture=bool(args.screenshot) and i == args.frames - 1)
+        if args.screenshot:
+            write_image(args.screenshot, pixels)
+            print(f"screenshot: {args.screenshot}")
         return 0
     finally:
         app.close(clean=True)

@@ -111,11 +111,13 @@ class DesktopApp:
         return pixels
 
     def run(self) -> None:
+        clean = False
         try:
             while self.keep_running():
                 self.frame(wait_s=self._idle_wait())
+            clean = True
         finally:
-            self.close(clean=True)
+            self.close(clean=clean)        # an exception or Ctrl+C keeps the autosave for the next start
 
     def keep_running(self) -> bool:
         """False once the designer has quit. The window's close button, like Ctrl+Q and File > Quit, first asks
@@ -126,10 +128,13 @@ class DesktopApp:
         return not self.ui.quit_requested
 
     def request_quit(self) -> None:
-        if self.app.history.dirty:
-            self.ui.confirm_quit = True
-        else:
+        if not self.app.history.dirty:
             self.ui.quit_requested = True
+            return
+        self.ui.confirm_quit = True
+        # One popup at a time: a file dialog left open would close the question each frame (and it, them).
+        self.ui.dialog.open = False
+        self.ui.quit_after_save = False
 
     def _input_active(self) -> bool:
         """Something moves: a mouse button held (a drag), the turntable, text being typed."""
@@ -140,8 +145,8 @@ class DesktopApp:
     def _idle_wait(self) -> float:
         """How long the next frame may wait for input: not at all while something moves (a drag, the
         turntable, a key held), a little while a job reports progress, longer when nothing happens."""
-        if self._input_active() or self.app.viewport_drawing:      # bands of the view wait: one a frame, at once
-            return 0.0
+        if self._input_active() or self.app.viewport_drawing or self.ui.confirm_quit:
+            return 0.0                      # bands of the view wait, one a frame; a question shows at once
         if self.app.worker.busy or self.app.opening is not None:
             return 1 / 20
         if self.app.wants_frames():
@@ -354,7 +359,7 @@ class DesktopApp:
 
     def _quit_popup(self) -> None:
         """Save / Don't save / Cancel, when quitting with changes that are on no disk."""
-        if not self.ui.confirm_quit:
+        if not self.ui.confirm_quit or self.recoverable:       # the recovery question is answered first
             return
         title = "Save changes before closing?"
         imgui.open_popup(title)
@@ -446,11 +451,3 @@ class DesktopApp:
             if not getattr(self, "_autosave_warned", False):
                 self.app.say(f"Autosave failed: {exc}", "warning")
                 self._autosave_warned = True
-
-
-def run_desktop(args) -> int:
-    app = DesktopApp(args.width, args.height, sample=not args.empty)
-    for path in args.open or ():
-        app.app.open_any(path)
-    app.run()
-    return 0

@@ -196,7 +196,7 @@ class FabricApp:
         self.render_count = 0
         self.saved_listeners: list = []               # called after a save or an open (the autosaver resets)
         self._apply_scale_when_ready = ""   # the sample's capture: its tile size goes on the panels when done
-        self._sample_step = -1              # the history step the sample ends at, until it has settled
+        self._sample_edits = -1             # history.edits when the sample was loaded, until it has settled
         self.epoch = 0            # bumps when another document's pixels replace these (open, recover)
         self._run_counter = 1     # run numbers never go back, not even when undo rolls doc.next_run back
         self._last_signature = None
@@ -1135,7 +1135,7 @@ class FabricApp:
         self.worker.cancel()
         self.epoch += 1
         self._apply_scale_when_ready = ""
-        self._sample_step = -1
+        self._sample_edits = -1
         self.project_folder = project_folder
         self.store.wait_spilled()
         self.store = store
@@ -1249,16 +1249,16 @@ class FabricApp:
         if c is not None:
             self.assign(self.panel_names, c.id)
             self._apply_scale_when_ready = c.id
-            self._sample_step = self.history.index
+            self._sample_edits = self.history.edits
         return c
 
     def _sample_settled(self, untouched: bool) -> None:
         """The sample is the untitled document's starting point, not the designer's work: once its capture is
         done (and its tile size applied), quitting does not ask to save it, unless the designer edited the
         document before then (untouched False)."""
-        if untouched and self._sample_step >= 0:
+        if untouched and self._sample_edits >= 0:
             self.history.mark_saved()
-        self._sample_step = -1
+        self._sample_edits = -1
 
     def update(self) -> None:
         """Once per frame, before drawing: results in (jobs, a project read in the background), deferred
@@ -1273,10 +1273,10 @@ class FabricApp:
             c = self.doc.capture(cid)
             if c is None or c.status in ("failed", "cancelled"):
                 self._apply_scale_when_ready = ""
-                self._sample_settled(self.history.index == self._sample_step)
+                self._sample_settled(self.history.edits == self._sample_edits)
             elif c.status == "done":
                 self._apply_scale_when_ready = ""
-                untouched = self.history.index == self._sample_step
+                untouched = self.history.edits == self._sample_edits
                 self.scale_from_photo([n for n in self.panel_names if self.doc.panel(n).material == cid])
                 self._sample_settled(untouched)
         if self._spill is not None and self.store.in_memory() > HOT_RUNS:

@@ -37,6 +37,7 @@ class History:
         self._index = 0
         self._saved_state: Optional[dict] = None
         self._merge_open = False
+        self._edits = 0
         self._reset_to(copy.deepcopy(doc_dict))
 
     # ---- recording -----------------------------------------------------------------------------------
@@ -51,6 +52,7 @@ class History:
         state = doc.to_dict()
         if state == self._steps[self._index].state:
             return False
+        self._edits += 1
         del self._steps[self._index + 1:]
         top = self._steps[self._index]
         if (merge_key is not None and self._merge_open and self._index > 0 and top.merge_key == merge_key
@@ -94,9 +96,10 @@ class History:
         self._merge_open = False
 
     @property
-    def index(self) -> int:
-        """The step the document is in now (0: the state the history started from)."""
-        return self._index
+    def edits(self) -> int:
+        """How many times the document's state was changed by an edit, an undo, a redo or a reset (a rewrite,
+        which records a fact rather than an edit, does not count): equal counts mean no edit in between."""
+        return self._edits
 
     def mark_saved(self) -> None:
         """The current state is what is on disk now."""
@@ -111,6 +114,7 @@ class History:
             return None
         self._index -= 1
         self._merge_open = False
+        self._edits += 1
         return self._document_at(self._index)
 
     def redo(self) -> Optional[Document]:
@@ -118,6 +122,7 @@ class History:
             return None
         self._index += 1
         self._merge_open = False
+        self._edits += 1
         return self._document_at(self._index)
 
     # ---- what the UI shows -----------------------------------------------------------------------------
@@ -164,6 +169,7 @@ class History:
     def _reset_to(self, state: dict) -> None:
         self._steps = [_Step(state, "", None, float("-inf"))]
         self._index = 0
+        self._edits += 1
         self._saved_state = copy.deepcopy(state)
         self._merge_open = False
 

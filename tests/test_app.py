@@ -483,7 +483,13 @@ def test_quitting_with_unsaved_changes_asks_first(desk, tmp_path):
     d.ui.dialog.open = False                                  # cancelled: the app stays, and so does the change
     frames(d, 2)
     assert not d.ui.quit_after_save and not d.ui.quit_requested and app.history.dirty
-    d.request_quit()
+    from app.ui_file_dialog import open_dialog
+    open_dialog(d.ui.dialog, "photo", "Open photo", (".png",), folder=str(tmp_path))
+    frames(d, 1)
+    d.window.request_close()                                  # one popup at a time: the question wins
+    assert d.keep_running() and d.ui.confirm_quit and not d.ui.dialog.open
+    frames(d, 2)
+    assert d.ui.confirm_quit and d._idle_wait() == 0.0        # shown now, not at the next input event
     d.answer_quit("discard")
     assert d.ui.quit_requested
     d.ui.quit_requested = False
