@@ -43,6 +43,8 @@ class DesktopApp:
         self.app = FabricApp(self.window.ctx, viewport_size=(max(width // 2, 64), max(height - 80, 64)),
                              state_dir=self.state_dir)
         self.ui = UiState()
+        self._after_answer = None      # what the unsaved-changes question, once answered, goes on to do
+        self._after_save = None        # ... after the save dialog it opened has saved
         self.textures = ImageTextures(self.window.ctx)
         self._layout_done = False
         self._shown_title = ""
@@ -70,7 +72,10 @@ class DesktopApp:
         self._frame_times = (self._frame_times + [dt])[-60:]
         self.ui.fps = len(self._frame_times) / max(sum(self._frame_times), 1e-9)
         for path in self.window.dropped_files:        # a dropped project opens in the background, as below
-            self.app.open_any(path, wait=False, on_opened=lambda p=path: self.recent.add(p))
+            if Path(path).is_dir():                    # a project replaces the document: unsaved work asks first
+                self._open_project(path)
+            else:
+                self.app.open_any(path)
         self.window.dropped_files.clear()
         self.app.update()
         # The dockspace paints no background of its own: the window is cleared to the panes' background colour
@@ -92,10 +97,10 @@ class DesktopApp:
         draw_environment_pane(self.app, self.ui, self.textures)
         self._status_bar()
         self._dialog()
-        if self.ui.quit_after_save and not self.ui.dialog.open:     # the save dialog was cancelled
-            self.ui.quit_after_save = False
+        if self._after_save is not None and not self.ui.dialog.open:     # the save dialog was cancelled
+            self._after_save = None
         self._recovery_popup()
-        self._quit_popup()
+        self._unsaved_popup()
         if self.ui.show_demo:
             self.ui.show_demo = imgui.show_demo_window(True) is not False
         pixels = self.window.end_frame(capture=capture, underlays=self.ui.underlays)
@@ -128,13 +133,21 @@ class DesktopApp:
         return not self.ui.quit_requested
 
     def request_quit(self) -> None:
+        self.ask_to_save_then("closing", self._quit)
+
+    def _quit(self) -> None:
+        self.ui.quit_requested = True
+
+    def ask_to_save_then(self, before: str, then) -> None:
+        """then() at once when nothing is unsaved; otherwise after the designer answers Save / Don't save /
+        Cancel (before: what then() does, for the question's wording)."""
         if not self.app.history.dirty:
-            self.ui.quit_requested = True
+            then()
             return
-        self.ui.confirm_quit = True
+        self.ui.unsaved_question = before
+        self._after_answer, self._after_save = then, None
         # One popup at a time: a file dialog left open would close the question each frame (and it, them).
         self.ui.dialog.open = False
-        self.ui.quit_after_save = False
 
     def _input_active(self) -> bool:
         """Something moves: a mouse button held (a drag), the turntable, text being typed."""
@@ -145,7 +158,7 @@ class DesktopApp:
     def _idle_wait(self) -> float:
         """How long the next frame may wait for input: not at all while something moves (a drag, the
         turntable, a key held), a little while a job reports progress, longer when nothing happens."""
-        if self._input_active() or self.app.viewport_drawing or self.ui.confirm_quit:
+        if self._input_active() or self.app.viewport_drawing or self.ui.unsaved_question:
             return 0.0                      # bands of the view wait, one a frame; a question shows at once
         if self.app.worker.busy or self.app.opening is not None:
             return 1 / 20
@@ -192,6 +205,9 @@ class DesktopApp:
         return f"FabricDiffusion — {folder}{' •' if self.app.history.dirty else ''}"
 
     def _open_project(self, path) -> None:
+        self.ask_to_save_then("opening another project", lambda: self._open_project_now(path))
+
+    def _open_project_now(self, path) -> None:
         """Open a project in the background (frames go on; the status bar says so); once it is open it goes
         on the recent list. A folder that is no project gets the one-line message and is not remembered."""
         self.app.open_project(path, wait=False, on_opened=lambda: self.recent.add(path))
@@ -313,8 +329,9 @@ class DesktopApp:
         elif purpose == "project_save":
             if app.save_project(path):
                 self.recent.add(path)
-                if ui.quit_after_save:
-                    ui.quit_requested = True
+                then, self._after_save = self._after_save, None
+                if then is not None:                   # the save the unsaved-changes question asked for
+                    then()
         elif purpose == "glb":
             app.export_glb(path, mode=ui.export_mode, bake_size=int(ui.export_bake))
         elif purpose == "texture_set":
@@ -357,11 +374,11 @@ class DesktopApp:
         imgui.text_disabled(f"{self.ui.fps:5.1f} fps")
         imgui.end()
 
-    def _quit_popup(self) -> None:
-        """Save / Don't save / Cancel, when quitting with changes that are on no disk."""
-        if not self.ui.confirm_quit or self.recoverable:       # the recovery question is answered first
+    def _unsaved_popup(self) -> None:
+        """Save / Don't save / Cancel, before closing or opening another project with changes on no disk."""
+        if not self.ui.unsaved_question or self.recoverable:     # the recovery question is answered first
             return
-        title = "Save changes before closing?"
+        title = "Save changes?"
         imgui.open_popup(title)
         centre = imgui.get_main_viewport().get_center()
         imgui.set_next_window_pos(centre, imgui.Cond_.appearing, imgui.ImVec2(0.5, 0.5))
@@ -369,7 +386,8 @@ class DesktopApp:
         if not opened:
             return
         name = self.app.project_folder.name if self.app.project_folder else "this untitled project"
-        imgui.text(f"The changes to {name} are not saved. Closing without saving loses them.")
+        imgui.text(f"The changes to {name} are not saved. {self.ui.unsaved_question.capitalize()} without "
+                   f"saving loses them.")
         answer = None
         if imgui.button("Save"):
             answer = "save"
@@ -380,23 +398,26 @@ class DesktopApp:
         if imgui.button("Cancel") or imgui.is_key_pressed(imgui.Key.escape):
             answer = "cancel"
         if answer:
-            self.answer_quit(answer)
+            self.answer_unsaved(answer)
             imgui.close_current_popup()
         imgui.end_popup()
 
-    def answer_quit(self, answer: str) -> None:
-        """The designer's answer to the unsaved-changes question: 'save' (a project folder saves in place, an
-        untitled one opens the save dialog and quits once saved), 'discard' or 'cancel'."""
-        self.ui.confirm_quit = False
+    def answer_unsaved(self, answer: str) -> None:
+        """The designer's answer to the unsaved-changes question: 'save' (a project folder saves in place and
+        goes on; an untitled one opens the save dialog and goes on once saved), 'discard' or 'cancel'."""
+        then, self._after_answer = self._after_answer, None
+        self.ui.unsaved_question = ""
+        if then is None or answer == "cancel":
+            return
         if answer == "discard":
-            self.ui.quit_requested = True
+            then()
         elif answer == "save":
             if self.app.project_folder is None:
-                self.ui.quit_after_save = True
                 self._save()
+                self._after_save = then
             elif self.app.save_project(self.app.project_folder):
                 self.recent.add(self.app.project_folder)
-                self.ui.quit_requested = True
+                then()
 
     def _recovery_popup(self) -> None:
         if not self.recoverable:

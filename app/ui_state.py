@@ -79,5 +79,6 @@ class UiState:
     show_demo: bool = False
     fps: float = 0.0
     quit_requested: bool = False
-    confirm_quit: bool = False        # the "save changes before closing?" question is showing
-    quit_after_save: bool = False     # the save dialog was opened by that question: quit once it saves
+    # The "save changes first?" question is showing, before this ("closing", "opening another project"): what
+    # then happens waits in DesktopApp until the answer (and, for Save on an untitled project, the save).
+    unsaved_question: str = ""

@@ -439,61 +439,78 @@ def test_undo_redo_save_open(desk, tmp_path):
     assert viewport_pixels(d).std() > 0.02
 
 
-def test_quitting_with_unsaved_changes_asks_first(desk, tmp_path):
-    """The window's close button, Ctrl+Q and File > Quit ask Save / Don't save / Cancel while there are unsaved
-    changes (a clean close discards the autosave); Escape cancels, Save saves in place or opens the save
-    dialog and quits once saved; with nothing unsaved the app quits at once."""
+def test_unsaved_changes_are_asked_about_before_closing_or_opening_a_project(desk, tmp_path):
+    """The window's close button, Ctrl+Q, File > Quit and opening another project ask Save / Don't save /
+    Cancel while there are unsaved changes (a clean close discards the autosave; an opened project replaces
+    the document): Escape cancels, Save saves in place or opens the save dialog and goes on once saved, and
+    with nothing unsaved nothing is asked."""
     from imgui_bundle import imgui
+    from app.ui_file_dialog import open_dialog
     d, app = desk, desk.app
-    folder = tmp_path / "quit.fabric"
-    assert app.save_project(folder) and not app.history.dirty
+    folder, other = tmp_path / "quit.fabric", tmp_path / "other.fabric"
+    assert app.save_project(other) and app.save_project(folder) and not app.history.dirty
     width = app.doc.panel("front").tiling.width_cm
     app.set_tiling("front", width_cm=width + 2)
     assert app.history.dirty
     d.window.request_close()                                  # the window manager's close button
-    assert d.keep_running() and d.ui.confirm_quit and not d.window.should_close
+    assert d.keep_running() and d.ui.unsaved_question == "closing" and not d.window.should_close
     frames(d, 2)
-    assert d.ui.confirm_quit                                  # shown until answered: Escape in it cancels
+    assert d.ui.unsaved_question                              # shown until answered: Escape in it cancels
     io = imgui.get_io()
     io.add_key_event(imgui.Key.escape, True)
     d.frame()
     io.add_key_event(imgui.Key.escape, False)
     frames(d, 2)
-    assert not d.ui.confirm_quit and d.keep_running() and app.history.dirty
+    assert not d.ui.unsaved_question and d.keep_running() and app.history.dirty
     io.add_key_event(imgui.Key.mod_ctrl, True)                # Ctrl+Q asks too
     io.add_key_event(imgui.Key.q, True)
     d.frame()
     io.add_key_event(imgui.Key.q, False)
     io.add_key_event(imgui.Key.mod_ctrl, False)
     frames(d, 1)
-    assert d.ui.confirm_quit and not d.ui.quit_requested
-    d.answer_quit("save")                                     # saved in place, then quits
+    assert d.ui.unsaved_question == "closing" and not d.ui.quit_requested
+    d.answer_unsaved("save")                                  # saved in place, then quits
     assert d.ui.quit_requested and not app.history.dirty
     saved = json.loads((folder / "project.json").read_text())["document"]
     assert saved["panels"]["front"]["tiling"]["width_cm"] == pytest.approx(width + 2)
     d.ui.quit_requested = False
     d.request_quit()                                          # nothing unsaved: no question
-    assert d.ui.quit_requested and not d.ui.confirm_quit
+    assert d.ui.quit_requested and not d.ui.unsaved_question
     d.ui.quit_requested = False
-    app.set_tiling("front", width_cm=width)
-    saved_folder, app.project_folder = app.project_folder, None    # untitled: Save opens the save dialog
-    d.request_quit()
-    d.answer_quit("save")
-    assert d.ui.dialog.open and d.ui.dialog.purpose == "project_save" and d.ui.quit_after_save
-    d.ui.dialog.open = False                                  # cancelled: the app stays, and so does the change
-    frames(d, 2)
-    assert not d.ui.quit_after_save and not d.ui.quit_requested and app.history.dirty
-    from app.ui_file_dialog import open_dialog
+
+    # opening another project over unsaved work: Don't save opens it, the change is gone
+    app.set_tiling("front", width_cm=width + 5)
+    d._open_project(other)
+    assert d.ui.unsaved_question == "opening another project" and app.project_folder == folder
+    d.answer_unsaved("discard")
+    settle(d)
+    assert app.project_folder == other and app.doc.panel("front").tiling.width_cm == pytest.approx(width)
+
+    # untitled: Save opens the save dialog; cancelled, nothing happens; saved, the app goes on to quit
+    app.set_tiling("front", width_cm=width + 1)
+    app.project_folder = None
     open_dialog(d.ui.dialog, "photo", "Open photo", (".png",), folder=str(tmp_path))
     frames(d, 1)
     d.window.request_close()                                  # one popup at a time: the question wins
-    assert d.keep_running() and d.ui.confirm_quit and not d.ui.dialog.open
+    assert d.keep_running() and d.ui.unsaved_question and not d.ui.dialog.open
     frames(d, 2)
-    assert d.ui.confirm_quit and d._idle_wait() == 0.0        # shown now, not at the next input event
-    d.answer_quit("discard")
-    assert d.ui.quit_requested
+    assert d.ui.unsaved_question and d._idle_wait() == 0.0    # shown now, not at the next input event
+    d.answer_unsaved("save")
+    assert d.ui.dialog.open and d.ui.dialog.purpose == "project_save"
+    d.ui.dialog.open = False                                  # cancelled: the app stays, and so does the change
+    frames(d, 2)
+    assert not d.ui.quit_requested and app.history.dirty
+    d.request_quit()
+    d.answer_unsaved("save")
+    d.ui.dialog.folder, d.ui.dialog.name = str(tmp_path), "untitled.fabric"
+    frames(d, 1)
+    io.add_key_event(imgui.Key.enter, True)                   # the dialog's OK
+    d.frame()
+    io.add_key_event(imgui.Key.enter, False)
+    frames(d, 2)
+    assert (tmp_path / "untitled.fabric" / "project.json").is_file() and d.ui.quit_requested
+    assert not app.history.dirty
     d.ui.quit_requested = False
-    app.project_folder = saved_folder
     frames(d, 2)
 
 

@@ -28,15 +28,15 @@ c = d.app.doc.captures[0]
 assert c.status == "done" and not d.app.history.dirty, (c.status, d.app.history.dirty)
 assert d._title().endswith("untitled"), d._title()
 d.request_quit()
-assert d.ui.quit_requested and not d.ui.confirm_quit
+assert d.ui.quit_requested and not d.ui.unsaved_question
 d.ui.quit_requested = False
 width = d.app.doc.panel("front").tiling.width_cm
 d.app.set_tiling("front", width_cm=width + 1)
 assert d.app.history.dirty
 d.request_quit()
-assert d.ui.confirm_quit and not d.ui.quit_requested
+assert d.ui.unsaved_question and not d.ui.quit_requested
 d.frame()
-d.answer_quit("discard")
+d.answer_unsaved("discard")
 assert d.ui.quit_requested
 d.close(clean=True)
 print("asked once")
@@ -60,7 +60,7 @@ for _ in range(4):
 assert d.app.doc.captures[0].status == "done"
 assert d.app.history.dirty
 d.request_quit()
-assert d.ui.confirm_quit and not d.ui.quit_requested
+assert d.ui.unsaved_question and not d.ui.quit_requested
 d.close(clean=True)
 print("asked")
 """
