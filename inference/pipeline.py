@@ -197,7 +197,7 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
     t = time.perf_counter()
     backend = get_backend(options)
     light = {}
-    if options.backend == "analytic" and options.kind == "texture":
+    if options.backend in ("analytic", "compact") and options.kind == "texture":
         light["photo_white"], photo_white_from = _photo_white(options, image, crop, garment_mask)
     candidates, details = backend.flatten(crop, kind=options.kind, samples=options.samples, seed=options.seed,
                                           steps=options.steps, guidance=options.guidance, progress=progress,

@@ -321,6 +321,21 @@ def test_albedo_gain_starts_at_the_analytic_albedo_and_only_the_gain_moves_the_m
     assert (tmp_path / "gain" / "model.safetensors").is_file()
 
 
+def test_the_analytic_base_takes_the_photos_exposure():
+    """A model on the analytic result gets the base the analytic backend would give in that photo: the crop's
+    photo_white (read from the garment by the pipeline) puts it in the flat light as it puts the analytic
+    texture; without one, the backend's own (what the training bases use)."""
+    from inference.backends.analytic import AnalyticBackend
+    from inference.compact.analytic_base import analytic_base_and_details
+    rng = np.random.default_rng(4)
+    crop = (0.15 + 0.2 * rng.random((64, 64, 3))).astype(np.float32)
+    default, _ = analytic_base_and_details(crop, "texture", 64)
+    dark, _ = analytic_base_and_details(crop, "texture", 64, photo_white=0.4)
+    alone = AnalyticBackend().flatten(crop, kind="texture", samples=1, seed=0, photo_white=0.4)[0][0]
+    assert dark.mean() > default.mean() * 1.3
+    assert abs(float(dark.mean()) - float(np.clip(alone, 0, 1).mean())) < 0.01   # the same tile, resized
+
+
 def test_normal_on_the_analytic_base_starts_there_in_torch_and_numpy():
     """normal_base='analytic': untrained, the normal map is inference.pbr_analytic's, in the torch network and in
     the runtime's numpy twin; a per-pixel log-gain scales its tilt; no base is an error, an unknown base refused."""

@@ -63,7 +63,10 @@ class CompactBackend:
         self.folder = Path(checkpoint) if checkpoint else MODELS_DIR
         self.device = _device(device)
 
-    def flatten(self, crop, *, kind, samples, seed, steps, guidance, progress: ProgressFn, cancel: CancelToken):
+    def flatten(self, crop, *, kind, samples, seed, steps, guidance, progress: ProgressFn, cancel: CancelToken,
+                photo_white: float | None = None):
+        """photo_white: this crop's, for the analytic base of a model on the analytic result (the level the
+        analytic backend puts the texture in the flat light from); ignored by other models."""
         import cv2
         from ..compact.precision import bf16_is_native
         from ..compact.sampling import sample
@@ -75,7 +78,7 @@ class CompactBackend:
         base, fraction, method = None, (1.0, 1.0), None
         if config.residual == "analytic":     # it corrects the analytic result and keeps that tile's extent
             from ..compact.analytic_base import analytic_base_and_details
-            base, analytic = analytic_base_and_details(x, kind, size, config.base_extent)
+            base, analytic = analytic_base_and_details(x, kind, size, config.base_extent, photo_white)
             fraction, method = analytic.get("tile_fraction", fraction), analytic.get("method")
         out = sample(model, x, samples=samples, steps=steps, guidance=guidance, seed=seed, progress=progress,
                      cancel=cancel, autocast=bf16_is_native(self.device), analytic=base)

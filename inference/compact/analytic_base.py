@@ -37,8 +37,8 @@ def repeats_to_cover(tile_fraction) -> tuple[int, int]:
     return tuple(max(1, int(round(1.0 / max(float(f), 1e-6)))) for f in tile_fraction)
 
 
-def analytic_base_and_details(crop: np.ndarray, kind: str, size: int,
-                              extent: str = "tile") -> tuple[np.ndarray, dict]:
+def analytic_base_and_details(crop: np.ndarray, kind: str, size: int, extent: str = "tile",
+                              photo_white: float | None = None) -> tuple[np.ndarray, dict]:
     """The base and the analytic backend's details for it: a model that corrects the analytic tile keeps its
     layout, so the tile's extent in the crop (tile_fraction, which the tile-size estimate needs) carries over.
 
@@ -47,7 +47,8 @@ def analytic_base_and_details(crop: np.ndarray, kind: str, size: int,
     of the crop (first 128 test pairs: median 0.49), so at 'tile' the base shows the pattern magnified about
     twice against a target that spans about one crop, and a target rolled into register with it
     (--align-targets) still disagrees everywhere but at one point; at 'crop' the scales agree to within
-    the rounding. tile_fraction then becomes the repeated tile's."""
+    the rounding. tile_fraction then becomes the repeated tile's. photo_white: the crop's (read from the
+    photo by the pipeline), as the analytic backend takes it; None: the backend's own (training bases)."""
     if extent not in EXTENTS:
         raise ValueError(f"extent must be one of {EXTENTS}, not '{extent}'")
     import cv2
@@ -56,7 +57,8 @@ def analytic_base_and_details(crop: np.ndarray, kind: str, size: int,
     x = np.clip(np.asarray(crop, np.float32)[:, :, :3], 0.0, 1.0)
     if x.shape[:2] != (size, size):
         x = cv2.resize(x, (size, size), interpolation=cv2.INTER_AREA if max(x.shape[:2]) > size else cv2.INTER_CUBIC)
-    candidates, details = AnalyticBackend().flatten(x, kind=kind, samples=1, seed=0)
+    light = {} if photo_white is None else {"photo_white": float(photo_white)}
+    candidates, details = AnalyticBackend().flatten(x, kind=kind, samples=1, seed=0, **light)
     out = np.asarray(candidates[0], np.float32)[:, :, :3]
     if kind == "texture" and extent == "crop":
         nx, ny = repeats_to_cover(details["tile_fraction"])
