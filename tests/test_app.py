@@ -483,6 +483,10 @@ def test_unsaved_changes_are_asked_about_before_closing_or_opening_a_project(des
     d._open_project(other)
     assert d.ui.unsaved_question == "opening another project" and app.project_folder == folder
     d.answer_unsaved("discard")
+    for _ in range(600):                                      # it opens in the background, frames going on
+        if app.opening is None:
+            break
+        d.frame(wait_s=0.05)
     settle(d)
     assert app.project_folder == other and app.doc.panel("front").tiling.width_cm == pytest.approx(width)
 
@@ -643,6 +647,7 @@ def test_a_large_project_opens_while_frames_go_on(desk, tmp_path, monkeypatch):
     bad.mkdir()
     (bad / "project.json").write_text('{"format": "fabricdiffusion-project", "version": 1, "document": {"capt')
     frames(d, 2)
+    app.history.mark_saved()          # nothing unsaved, so nothing is asked first (the question is tested above)
     before = app.doc
     started = time.perf_counter()
     d._open_project(folder)                              # what File > Open project and Recent projects do
