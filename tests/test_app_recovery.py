@@ -53,6 +53,31 @@ print("recovered", c.name)
 """
 
 
+FAILING_FRAME = """
+import sys
+sys.path.insert(0, {root!r})
+from app.desktop import DesktopApp
+d = DesktopApp(1280, 800, state_dir={state!r}, sample=True, autosave_s=0.0)
+for _ in range(3):
+    d.frame()
+assert d.app.worker.wait_idle(120)
+for _ in range(4):
+    d.frame()
+d.autosaver.wait()
+assert d.autosaver.saves >= 1, d.autosaver.last_error
+folder = d.autosaver.project_folder
+def broken(*args, **kwargs):
+    raise RuntimeError("a bug in a frame")
+d.frame = broken
+try:
+    d.run()
+except RuntimeError:
+    pass
+assert (folder / "project.json").is_file(), "the autosave went with the failed session"
+print("kept")
+"""
+
+
 def _run(code: str, timeout: int = 240):
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout,
                           env=dict(os.environ))
@@ -64,3 +89,10 @@ def test_a_crashed_session_is_recovered_once(display, tmp_path):
     assert crash.returncode == 0, crash.stdout + crash.stderr
     rec = _run(RECOVER.format(root=str(ROOT), state=state, root_autosave=str(Path(state) / "autosave")))
     assert rec.returncode == 0 and "recovered Fabric 1" in rec.stdout, rec.stdout + rec.stderr
+
+
+def test_a_session_that_fails_keeps_its_autosave(display, tmp_path):
+    """Only a quit closes clean: an exception out of a frame (or Ctrl+C) leaves the autosave for the next
+    start, which offers to recover it."""
+    run = _run(FAILING_FRAME.format(root=str(ROOT), state=str(tmp_path / "state")))
+    assert run.returncode == 0 and "kept" in run.stdout, run.stdout + run.stderr
