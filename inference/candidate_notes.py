@@ -15,9 +15,7 @@ def candidate_notes(info: dict) -> list[str]:
         extra = extra if isinstance(extra, dict) else {}
         if extra.get("method") == "periodic":
             note = "the whole crop made tileable"
-            if method == "lattice" and info.get("lattice_marginal"):
-                note += ": the repeat found (the next samples) is uncertain, and may be a part of this one"
-            elif method == "lattice":
+            if method == "lattice":
                 note += ": for a repeat larger than the one found (an over-check the crop holds less than twice)"
             elif info.get("striped"):
                 note += ": striped, but no repeat of the stripes was found (a larger box may give straight stripes)"

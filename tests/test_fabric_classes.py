@@ -285,29 +285,6 @@ def test_a_check_under_an_over_check_tiles_at_the_whole_repeat(fold):
     assert plain.periods_px == pytest.approx((18.0, 18.0), rel=0.02)
 
 
-def test_a_lattice_found_with_little_confidence_follows_the_whole_crop(monkeypatch):
-    """A lattice found with less confidence than MARGINAL_LATTICE may be a sub-period of a repeat the crop holds
-    once (on the Cycles dev set, a plaid's half): the whole crop made tileable is then the first sample, the
-    lattice's cuts come after it, and its note says the repeat found is uncertain. A confident lattice keeps
-    its cuts first and the whole crop last."""
-    import inference.backends.analytic as analytic
-    from dataclasses import replace
-    from inference.candidate_notes import candidate_notes
-    crop = gingham_crop()
-    confident_tiles, confident = AnalyticBackend().flatten(crop, samples=3)
-    assert [c.get("method") for c in confident["candidates"]][-1] == "periodic"
-    assert confident["candidates"][0].get("method") != "periodic" and not confident["lattice_marginal"]
-    found = analytic.find_lattice
-    monkeypatch.setattr(analytic, "find_lattice", lambda img, **kw: replace(found(img, **kw), confidence=0.52))
-    tiles, details = AnalyticBackend().flatten(crop, samples=3)
-    assert details["method"] == "lattice" and details["lattice_marginal"]
-    assert details["candidates"][0].get("method") == "periodic"
-    assert details["tile_fraction"] == [1.0, 1.0]
-    assert [c.get("periods") for c in details["candidates"][1:]] == [c.get("periods") for c in confident["candidates"][:2]]
-    assert np.allclose(tiles[1], confident_tiles[0])                 # the first cut, now the second sample
-    assert "uncertain" in candidate_notes(details)[0]
-
-
 def _check(xs, ys, period):
     """A check of period px: two crossing bands and a small square, grey levels 0.25-0.93."""
     a, b = ((xs % period) < 14).astype(float), ((ys % period) < 14).astype(float)

@@ -57,10 +57,6 @@ def output_size(h: int, w: int, min_px: int = 128, max_px: int = 1024) -> tuple[
 
 
 STOCHASTIC_SIGMA = 0.05            # the finer delighting of a stochastic fabric, in crop sizes
-# A lattice found with less confidence than this may be a sub-period of a repeat the crop holds about once (a
-# plaid whose halves look alike): the whole crop made tileable is then the first sample and the lattice's cuts
-# follow it, rather than the other way round (docs/evaluation.md, "A lattice found with little confidence").
-MARGINAL_LATTICE = 0.55
 STOCHASTIC_MAX_CHROMA = 0.03       # slow chroma variation (log units) a stochastic fabric may show
 STOCHASTIC_MAX_UNEVENNESS = 0.12   # how unevenly its fine texture may spread over the crop
 STOCHASTIC_MAX_MIDBAND = 0.2       # log-luminance std between the fine grain and the shading's scale
@@ -178,19 +174,15 @@ class AnalyticBackend:
             delit = delight(delit, sigma=STOCHASTIC_SIGMA * min(delit.shape[:2]))
         candidates, scores, extras = [], [], []
         cache: dict = {}
-        marginal = lattice is not None and lattice.confidence < MARGINAL_LATTICE
         for i in range(samples):
             progress("tile", 2 + i, total)
-            if marginal and i == 0:
-                # The lattice may be a sub-period of a repeat the crop holds once: the whole crop leads.
-                tile, score, extra = self._periodic_tile(delit)
-            elif lattice is not None and not marginal and i == samples - 1 and samples >= 3:
+            if lattice is not None and i == samples - 1 and samples >= 3:
                 # The crop may hold a bigger repeat than the lattice found (one over-check of a gingham):
                 # the last sample is the whole crop made tileable.
                 tile, score, extra = self._periodic_tile(delit)
                 score = min(score, 0.5 * lattice.confidence)
             elif lattice is not None:
-                tile, score, extra = self._lattice_tile(delit, lattice, seed, i - 1 if marginal else i)
+                tile, score, extra = self._lattice_tile(delit, lattice, seed, i)
             elif i == 0:
                 tile, score, extra = self._periodic_tile(delit)
             else:
@@ -217,7 +209,6 @@ class AnalyticBackend:
             "striped": bool(lattice is None and is_striped(delit)),
             "lattice": lattice.as_list() if lattice is not None else None,
             "lattice_confidence": float(lattice.confidence) if lattice is not None else 0.0,
-            "lattice_marginal": bool(marginal),
             "candidates": extras,
             "tile_fraction": extras[0]["tile_fraction"],
         }
