@@ -162,3 +162,19 @@ def test_shipped_auto_normals_emboss_a_black_and_white_print_less_than_the_analy
     analytic, auto = analytic_pbr(texture), estimate_pbr(texture, ExtractOptions())
     assert "compact normal" in auto.estimator
     assert tilt(analytic) > 8.0 and tilt(auto) < 0.5 * tilt(analytic)
+
+
+def test_shipped_roughness_has_no_cell_steps_and_tiles():
+    """The estimator draws each 4x4 cell of its roughness through a pixel shuffle: the map came out stepped at
+    cell borders (twice the change inside a cell) and at the wrap-around. What `auto` hands on is smooth across
+    cell borders and across the wrap, as the texture it came from is."""
+    from inference.extraction import ExtractOptions
+    from inference.pipeline import estimate_pbr
+    from inference.tileability import periodic_smooth, wrap_seam_ratio
+    rng = np.random.default_rng(2)
+    texture = np.clip(periodic_smooth(0.35 + 0.25 * rng.random((256, 256, 3)).astype(np.float32))[0], 0, 1)
+    r = estimate_pbr(texture.astype(np.float32), ExtractOptions()).roughness.astype(np.float64)
+    d = np.abs(np.diff(np.concatenate([r, r[:, :1]], axis=1), axis=1))     # d[:, j]: column j to j + 1, wrapped
+    cols = np.arange(d.shape[1])
+    assert d[:, cols % 4 == 3].mean() < 1.3 * d[:, cols % 4 != 3].mean()
+    assert wrap_seam_ratio(r[..., None]) < 2.0

@@ -142,5 +142,18 @@ def estimate_pbr_compact(texture: np.ndarray, options: ExtractOptions) -> PBRMap
     n[:, :, :2] *= float(options.normal_strength)                        # tilt scaled as in pbr_analytic
     maps["normal"] = n / np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-6) * 0.5 + 0.5  # resampling
     estimator = COMPACT_RELIEF if model.config.normal_base == "analytic" else "compact"
-    return PBRMaps(albedo=maps["albedo"], normal=maps["normal"], roughness=maps["roughness"][:, :, 0],
+    return PBRMaps(albedo=maps["albedo"], normal=maps["normal"], roughness=smooth_roughness(maps["roughness"][:, :, 0]),
                    metallic=maps["metallic"][:, :, 0], estimator=estimator)
+
+
+ROUGHNESS_SIGMA_PX = 1.5
+
+
+def smooth_roughness(roughness: np.ndarray) -> np.ndarray:
+    """The estimator's roughness, reconstructed from its cells: the head draws each 4x4 cell of the map
+    through one pixel shuffle, so the map steps at cell borders (twice the change inside a cell) and at the
+    wrap-around. A Gaussian of ROUGHNESS_SIGMA_PX on the torus takes the steps out and keeps the map
+    tileable; roughness MSE against the truth does not change (synthetic test split 0.0210, Cycles dev
+    0.0112; docs/evaluation.md)."""
+    from scipy.ndimage import gaussian_filter
+    return gaussian_filter(np.asarray(roughness, np.float32), ROUGHNESS_SIGMA_PX, mode="wrap")
