@@ -137,6 +137,25 @@ def test_fine_ribs_whose_phase_drifts_are_registered():
     assert float(tile.std()) > 0.1                    # the ribs keep their contrast after registration
 
 
+def test_a_fine_stripe_tile_keeps_one_level_from_border_to_border():
+    """Ribs 3.9 px apart, a little off horizontal: the stripe tile repeats exactly, so nothing may be added to
+    close its wrap seam. Moisan's smooth field built from its border rows (which differ as any two
+    neighbouring rows of ribs do) puts light and dark blotches over the tile."""
+    import cv2
+    size, period = 256, 3.9
+    ys, xs = np.mgrid[0:size, 0:size].astype(np.float64) + 0.5
+    grey = 0.55 + 0.2 * np.cos(2 * np.pi * (ys + 0.01 * xs) / period)
+    crop = np.repeat(grey[:, :, None], 3, axis=2).astype(np.float32)
+    candidates, details = AnalyticBackend().flatten(crop, samples=2)
+    assert details["method"] == "stripes"
+    for tile in candidates:
+        g = np.asarray(tile, np.float32).mean(axis=2)
+        h, w = g.shape
+        low = cv2.GaussianBlur(np.tile(g, (3, 3)), (0, 0), 2 * period)[h:2 * h, w:2 * w]   # on the torus
+        assert float(low.max() - low.min()) < 0.01          # was 0.21 with the seam closed
+        assert float(g.std()) > 0.12                        # the ribs keep their contrast
+
+
 def test_worn_corduroy_with_uneven_wales_is_found_at_its_period():
     """Fine wales whose brightness varies from wale to wale (worn pile), bent by folds and shaded: the locally
     registered profile fits less well than clean ribs do, and the period comes from the crop's Fourier peak,

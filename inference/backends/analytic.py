@@ -143,7 +143,13 @@ class AnalyticBackend:
         tiles, details = self._texture(img, samples, seed, progress, cancel)
         white = self.photo_white if photo_white is None else float(photo_white)
         details["photo_white"] = round(white, 4)
-        return [close_wrap_seam(to_flat_light(t, white)) for t in tiles], details
+        lit = [to_flat_light(t, white) for t in tiles]
+        if details["method"] == "stripes":
+            # A stripe tile repeats exactly by construction (the flat light is per pixel, so it still does).
+            # Its border rows differ as any two neighbouring rows of the stripes do, and the smooth field
+            # Moisan's decomposition builds from that difference is a brightness ramp across the tile.
+            return lit, details
+        return [close_wrap_seam(t) for t in lit], details
 
     # ------------------------------------------------------------------ textures
     def _texture(self, img, samples, seed, progress, cancel):
