@@ -4,8 +4,9 @@ Texture: delight -> stripes (one orientation: inference.stripes registers the re
 rebuilds a tile that repeats exactly) -> else find the repeat lattice -> when there is one, resample a whole number of cells into an
 axis-aligned tile (rotation/shear rectified) and cut its wrap-around seam where the next period agrees best
 (so drift between repeats does not show); when there is none, a stochastic fabric (is_stochastic: one dye, an
-even grain, no mid-scale structure) is delit again at a finer scale, since its slow variation is shading; then the delit crop's periodic component (the whole crop, its
-wrap-around seam closed by a smooth correction) as the first candidate and seam-cut quilting for the others.
+even grain, no mid-scale structure) is delit again at a finer scale, since its slow variation is shading; then the whole delit crop made tileable in place as the first
+candidate (its wrap-around closed by cuts through the photo's fabric beyond the crop where extract passes that
+surround, else by a smooth correction) and seam-cut quilting for the others.
 Candidates differ by seed: the lattice cut's phase (where in the crop the tile is read), or the quilting's
 window, overlap and period choice; with three or more, a lattice's last candidate is the whole crop made
 tileable (the crop may hold a larger repeat than the lattice found). With place_seams=True each tile is then rolled so its border falls on its
@@ -40,6 +41,7 @@ from ..flat_light import FLAT_WHITE, to_flat_light
 from ..lattice import Lattice, combined_region, find_lattice, rectangular_cell, resize_periodic
 from ..quilting import make_tileable, place_wrap_seam, quilting_confidence
 from ..stripes import find_stripes, is_striped, stripe_tile
+from ..surround import Surround
 from ..tileability import periodic_smooth, wrap_seam_ratio
 
 ENCLOSED_FILL_SHARE = 0.1  # an enclosed part of a print at least this share of it is print, not a gap
@@ -85,6 +87,10 @@ def is_stochastic(img: np.ndarray) -> bool:
             and middle < STOCHASTIC_MAX_MIDBAND)
 
 
+# The periodic sample's cuts through the photo's fabric beyond the crop: above this (the difference across
+# the cut over the crop's neighbour difference; about 1 where the cut cannot be seen) the margin is another
+# fabric or shading, and the smooth field closes the wrap-around instead.
+SURROUND_MAX_CUT_RATIO = 2.0
 SEAM_TO_CLOSE = 1.0     # a tile whose wrap seam ratio is above this has the smooth field carrying it removed
 
 
@@ -121,10 +127,11 @@ class AnalyticBackend:
     # ------------------------------------------------------------------ entry point
     def flatten(self, crop: np.ndarray, *, kind: str = "texture", samples: int = 3, seed: int = 0,
                 steps: int = 20, guidance: float = 1.5, progress: ProgressFn = no_progress,
-                cancel: CancelToken | None = None,
-                photo_white: float | None = None) -> tuple[list[np.ndarray], dict]:
+                cancel: CancelToken | None = None, photo_white: float | None = None,
+                surround: Surround | None = None) -> tuple[list[np.ndarray], dict]:
         """steps and guidance are a diffusion backend's; they do not apply here and are ignored.
-        photo_white: this crop's, in place of the backend's."""
+        photo_white: this crop's, in place of the backend's. surround: the crop with the photo's fabric past
+        two of its edges (inference.surround), which the periodic sample closes its wrap-around with."""
         cancel = cancel or CancelToken()
         cancel.raise_if_cancelled()
         if kind not in ("texture", "print"):
@@ -133,26 +140,31 @@ class AnalyticBackend:
         if img.ndim == 2:
             img = np.repeat(img[:, :, None], 3, axis=2)
         img = img[:, :, :3]
+        if surround is not None and surround.image.shape[:2] != (img.shape[0] + surround.margin,
+                                                                 img.shape[1] + surround.margin):
+            raise ValueError(f"the surround is {surround.image.shape[1]}x{surround.image.shape[0]} px, not the "
+                             f"{img.shape[1]}x{img.shape[0]} crop plus its {surround.margin} px margin")
         if min(img.shape[:2]) < 32:       # too small to cut seams in: work on an upscaled copy
+            surround = None
             s = 32.0 / min(img.shape[:2])
             img = cv2.resize(img, (max(32, round(img.shape[1] * s)), max(32, round(img.shape[0] * s))),
                              interpolation=cv2.INTER_CUBIC).clip(0, 1)
         samples = max(1, int(samples))
         if kind == "print":
             return self._print(img, samples, seed, progress, cancel)
-        tiles, details = self._texture(img, samples, seed, progress, cancel)
+        tiles, details = self._texture(img, samples, seed, progress, cancel, surround)
         white = self.photo_white if photo_white is None else float(photo_white)
         details["photo_white"] = round(white, 4)
-        lit = [to_flat_light(t, white) for t in tiles]
-        if details["method"] == "stripes":
-            # A stripe tile repeats exactly by construction (the flat light is per pixel, so it still does).
-            # Its border rows differ as any two neighbouring rows of the stripes do, and the smooth field
-            # Moisan's decomposition builds from that difference is a brightness ramp across the tile.
-            return lit, details
-        return [close_wrap_seam(t) for t in lit], details
+        # A stripe tile, and a crop closed with the fabric beyond it, wrap around by construction: the pixels
+        # either side of their border are neighbours on the fabric (the flat light is per pixel, so they
+        # still are). Their border rows differ as any two neighbouring rows do, and the smooth field Moisan's
+        # decomposition would build from that difference is a brightness ramp across the tile.
+        wraps = [details["method"] == "stripes" or bool(extra.get("surround")) for extra in details["candidates"]]
+        return [t if exact else close_wrap_seam(t)
+                for t, exact in zip((to_flat_light(t, white) for t in tiles), wraps)], details
 
     # ------------------------------------------------------------------ textures
-    def _texture(self, img, samples, seed, progress, cancel):
+    def _texture(self, img, samples, seed, progress, cancel, surround=None):
         total = 2 + samples
         progress("delight", 0, total)
         delit = self.delighter(img) if self.delighter is not None else delight(img)
@@ -178,6 +190,13 @@ class AnalyticBackend:
             # No repeat and no print-like structure: what varies slowly is shading (folds, crush), which
             # the pattern-safe delighting (sigma 0.15 of the crop) leaves mostly in place.
             delit = delight(delit, sigma=STOCHASTIC_SIGMA * min(delit.shape[:2]))
+
+        def delit_surround():
+            out = self.delighter(surround.image) if self.delighter is not None else delight(surround.image)
+            if stochastic:
+                out = delight(out, sigma=STOCHASTIC_SIGMA * min(delit.shape[:2]))
+            return out
+
         candidates, scores, extras = [], [], []
         cache: dict = {}
         for i in range(samples):
@@ -185,12 +204,12 @@ class AnalyticBackend:
             if lattice is not None and i == samples - 1 and samples >= 3:
                 # The crop may hold a bigger repeat than the lattice found (one over-check of a gingham):
                 # the last sample is the whole crop made tileable.
-                tile, score, extra = self._periodic_tile(delit)
+                tile, score, extra = self._periodic_tile(delit, surround, delit_surround)
                 score = min(score, 0.5 * lattice.confidence)
             elif lattice is not None:
                 tile, score, extra = self._lattice_tile(delit, lattice, seed, i)
             elif i == 0:
-                tile, score, extra = self._periodic_tile(delit)
+                tile, score, extra = self._periodic_tile(delit, surround, delit_surround)
             else:
                 tile, info = make_tileable(delit, seed=seed + i, cache=cache)
                 score, extra = quilting_confidence(info["cut_ratio"]), info
@@ -221,16 +240,27 @@ class AnalyticBackend:
         return candidates, details
 
     @staticmethod
-    def _periodic_tile(img):
-        """The whole delit crop made tileable by removing its smooth component (tileability.periodic_smooth):
-        every pixel of the crop stays where it is, only a smooth field that closes the wrap-around seam is
-        taken away. For a crop of about one repeat of an irregular print or a stochastic fabric this keeps the
-        crop's content, which quilting rearranges (on the Cycles dev set it scores above quilting and above the
-        crop itself)."""
+    def _periodic_tile(img, surround=None, delit_surround=None):
+        """The whole delit crop made tileable in place, at the crop's own extent: for a crop of about one repeat
+        of an irregular print or a stochastic fabric this keeps the crop's content, which quilting rearranges
+        (on the Cycles dev set it scores above quilting and above the crop itself).
+
+        With the photo's fabric beyond the crop (surround; delit_surround() delights it as the crop was), the
+        tile's first columns and rows are cut, by a minimum-error boundary, between the crop's own and the
+        fabric that follows its last column and row (inference.surround): its seams run where fabric meets
+        the same fabric. Without it, or where no cut agrees well enough (SURROUND_MAX_CUT_RATIO), the smooth
+        component that closes the wrap-around seam is taken away (tileability.periodic_smooth), which leaves
+        every pixel where it is but smears patterns cut at the border."""
         periodic, smooth = periodic_smooth(img)
         spread = float(np.std(img)) + 1e-6
         score = float(np.clip(1.0 - 2.0 * float(np.std(smooth)) / spread, 0.2, 0.9))
-        return np.clip(periodic, 0.0, 1.0).astype(np.float32), score, {"method": "periodic"}
+        if surround is not None:
+            h, w = img.shape[:2]
+            tile, info = make_tileable(delit_surround(), tile_size=(h, w), offset=(0, 0), overlap=surround.margin)
+            if info["cut_ratio"] <= SURROUND_MAX_CUT_RATIO:
+                return (np.clip(surround.unflip(tile), 0.0, 1.0).astype(np.float32), score,
+                        {"method": "periodic", "surround": True, "cut_ratio": round(float(info["cut_ratio"]), 3)})
+        return np.clip(periodic, 0.0, 1.0).astype(np.float32), score, {"method": "periodic", "surround": False}
 
     def _stripes(self, img, stripes, samples, seed, progress, total):
         """Stripes: the crop's repeats registered onto one period and rebuilt as a tile that repeats exactly

@@ -1,0 +1,140 @@
+"""The fabric just beyond a region: the crop and a margin of the photo past two of its edges, at the crop's scale.
+
+A tile that keeps the crop where it is (the analytic backend's periodic sample) has to close its wrap-around:
+the crop's right edge must run on into its left edge. Without anything beyond the crop, the smooth field of
+Moisan's decomposition closes it, which smears the patterns cut at the border (the spots of an animal print
+end in blurred wedges along a cross through the 2x2 tiling). The photo usually shows the same fabric past the
+box. With a margin of it on the right, the first columns of the tile can come from the fabric that follows the
+crop's last column (a minimum-error cut decides, row by row, where: inference.quilting), so the tile keeps the
+crop's own period and its seams run where fabric meets the same fabric.
+
+The margin is MARGIN_SHARE of the region's short side, in the region's own frame (a quad is grown through its
+homography), on whichever side of each axis shows more of the crop's own fabric. `Surround.image` is
+flipped so that the crop always sits at its top-left; `Surround.unflip` turns a tile cut from it back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import cv2
+import numpy as np
+
+from .region import EDGE_TOLERANCE_PX, Region, rectify
+
+MARGIN_SHARE = 0.125       # of the region's width and height
+MIN_MARGIN_PX = 6          # in crop pixels: a narrower margin cannot hold a cut
+MIN_GARMENT_SHARE = 0.95   # of the margin's pixels that the garment mask must cover
+MAX_OUTLIER_SHARE = 0.08   # of the margin's delit pixels that may lie outside the crop's 0.5-99.5 % levels
+
+
+@dataclass(frozen=True)
+class Surround:
+    image: np.ndarray        # (H + m) x (W + m) x C: the crop at the top-left, the photo's margin right and below
+    margin: int              # m, crop pixels
+    flip_x: bool             # the margin lay left of the crop (the image is mirrored left-right)
+    flip_y: bool             # the margin lay above the crop (mirrored top-bottom)
+
+    def unflip(self, tile: np.ndarray) -> np.ndarray:
+        """A tile cut from `image`, in the photo's orientation again."""
+        out = tile[:, ::-1] if self.flip_x else tile
+        out = out[::-1] if self.flip_y else out
+        return np.ascontiguousarray(out)
+
+
+def _unit_to_region(region: Region) -> np.ndarray:
+    """The 3x3 homography from the unit square (u right, v down) to the region's corners in the photo."""
+    unit = np.float32([[0, 0], [1, 0], [1, 1], [0, 1]])
+    return cv2.getPerspectiveTransform(unit, region.corners().astype(np.float32)).astype(np.float64)
+
+
+def _grown(region: Region, u: tuple[float, float], v: tuple[float, float]) -> np.ndarray:
+    """Corners TL, TR, BR, BL of the region's own [u0, u1] x [v0, v1] (the region itself is [0, 1]²)."""
+    h = _unit_to_region(region)
+    pts = np.array([[u[0], v[0], 1], [u[1], v[0], 1], [u[1], v[1], 1], [u[0], v[1], 1]], np.float64)
+    mapped = pts @ h.T
+    return mapped[:, :2] / mapped[:, 2:3]
+
+
+def _inside(corners: np.ndarray, width: int, height: int) -> bool:
+    tol = EDGE_TOLERANCE_PX
+    return bool((corners[:, 0] >= -tol).all() and (corners[:, 1] >= -tol).all()
+                and (corners[:, 0] <= width + tol).all() and (corners[:, 1] <= height + tol).all())
+
+
+def _luminance(image: np.ndarray) -> np.ndarray:
+    return np.asarray(image, np.float32)[..., :3] @ np.float32([0.2126, 0.7152, 0.0722])
+
+
+def region_surround(image: np.ndarray, region: Region, crop_shape, garment_mask: Optional[np.ndarray] = None,
+                    share: float = MARGIN_SHARE) -> Optional[Surround]:
+    """The crop (of crop_shape, as rectify made it) with a margin of the photo past one edge of each axis, or
+    None where no side of an axis has a margin of the crop's fabric.
+
+    A side's margin is the crop's fabric where it lies inside the photo, the garment mask (HxW bool, the
+    photo's size) covers MIN_GARMENT_SHARE of it, and, once the shading is divided out (inference.delighting),
+    at most MAX_OUTLIER_SHARE of its pixels fall outside the levels the crop spans (a crease, a seam or a
+    pocket edge just past the box is something the designer left out of it). Of two such sides the one
+    more like the crop wins."""
+    from .delighting import delight
+    height, width = image.shape[:2]
+    ch, cw = int(crop_shape[0]), int(crop_shape[1])
+    margin = int(round(share * min(ch, cw)))
+    if margin < MIN_MARGIN_PX:
+        return None
+    gu, gv = margin / cw, margin / ch
+    # Sides that fit in the photo: left, right, top, bottom.
+    fits = {"left": _inside(_grown(region, (-gu, 1.0), (0.0, 1.0)), width, height),
+            "right": _inside(_grown(region, (0.0, 1.0 + gu), (0.0, 1.0)), width, height),
+            "top": _inside(_grown(region, (0.0, 1.0), (-gv, 1.0)), width, height),
+            "bottom": _inside(_grown(region, (0.0, 1.0), (0.0, 1.0 + gv)), width, height)}
+    if not ((fits["left"] or fits["right"]) and (fits["top"] or fits["bottom"])):
+        return None
+    n = {k: int(v) for k, v in fits.items()}
+    u = (-gu * n["left"], 1.0 + gu * n["right"])
+    v = (-gv * n["top"], 1.0 + gv * n["bottom"])
+    corners = _grown(region, u, v)
+    if not _inside(corners, width, height):
+        return None
+    corners = np.clip(corners, 0.0, [width, height])
+    if region.kind == "box":
+        x0, y0 = corners[:, 0].min(), corners[:, 1].min()
+        grown = Region.box(x0, y0, corners[:, 0].max() - x0, corners[:, 1].max() - y0)
+    else:
+        grown = Region.from_quad(corners)
+    size = (cw + margin * (n["left"] + n["right"]), ch + margin * (n["top"] + n["bottom"]))
+    cap = max(max(size), int(np.ceil(max(grown.width_px, grown.height_px))))
+    whole = rectify(image, grown, max_side=cap)
+    whole = cv2.resize(whole, size, interpolation=cv2.INTER_AREA if whole.shape[1] > size[0] else cv2.INTER_LINEAR)
+    x0, y0 = margin * n["left"], margin * n["top"]          # the crop inside `whole`
+    strips = {"left": (slice(y0, y0 + ch), slice(0, x0)), "right": (slice(y0, y0 + ch), slice(x0 + cw, None)),
+              "top": (slice(0, y0), slice(x0, x0 + cw)), "bottom": (slice(y0 + ch, None), slice(x0, x0 + cw))}
+    lum = _luminance(delight(whole))
+    lo, hi = np.percentile(lum[y0:y0 + ch, x0:x0 + cw], [0.5, 99.5])
+    mask = None
+    if garment_mask is not None:
+        mask = rectify(np.asarray(garment_mask, np.float32), grown, max_side=cap)
+        mask = cv2.resize(mask, size, interpolation=cv2.INTER_AREA)
+
+    def unlike(side: str) -> float:
+        """The share of the side's margin that is not the crop's fabric (1 where it cannot be used)."""
+        if not fits[side]:
+            return 1.0
+        if mask is not None and float(mask[strips[side]].mean()) < MIN_GARMENT_SHARE:
+            return 1.0
+        part = lum[strips[side]]
+        return float(((part < lo) | (part > hi)).mean())
+
+    flip_x = unlike("right") > MAX_OUTLIER_SHARE and unlike("left") < unlike("right")
+    flip_y = unlike("bottom") > MAX_OUTLIER_SHARE and unlike("top") < unlike("bottom")
+    if min(unlike("left"), unlike("right")) > MAX_OUTLIER_SHARE or min(unlike("top"), unlike("bottom")) > MAX_OUTLIER_SHARE:
+        return None
+    xs = slice(0, x0 + cw) if flip_x else slice(x0, x0 + cw + margin)
+    ys = slice(0, y0 + ch) if flip_y else slice(y0, y0 + ch + margin)
+    out = whole[ys, xs]
+    if mask is not None and float(mask[ys, xs].mean()) < MIN_GARMENT_SHARE:   # the corner beyond both
+        return None
+    out = out[:, ::-1] if flip_x else out
+    out = out[::-1] if flip_y else out
+    return Surround(np.ascontiguousarray(out, dtype=np.float32), margin, flip_x, flip_y)

@@ -1,0 +1,99 @@
+"""The fabric beyond a box (inference.surround) and the periodic sample that closes its wrap-around with it."""
+
+import cv2
+import numpy as np
+
+from inference.backends.analytic import AnalyticBackend
+from inference.region import Region, rectify
+from inference.surround import MARGIN_SHARE, region_surround
+
+
+def grain(h, w, seed=0):
+    """An even fabric grain: blurred noise around mid-grey, three channels."""
+    rng = np.random.default_rng(seed)
+    g = cv2.GaussianBlur(rng.normal(0.0, 1.0, (h, w)).astype(np.float32), (0, 0), 1.5)
+    g = 0.5 + 0.12 * g / g.std()
+    return np.repeat(np.clip(g, 0, 1)[:, :, None], 3, axis=2).astype(np.float32)
+
+
+def spots(period=96, count=14, seed=0):
+    """One period of an irregular print: dark blobs on a light ground, drawn on the torus."""
+    rng = np.random.default_rng(seed)
+    tile = np.full((period, period, 3), (0.85, 0.75, 0.55), np.float32)
+    ys, xs = np.mgrid[0:period, 0:period]
+    for _ in range(count):
+        cy, cx, r = rng.uniform(0, period), rng.uniform(0, period), rng.uniform(6, 13)
+        dy = (ys - cy + period / 2) % period - period / 2
+        dx = (xs - cx + period / 2) % period - period / 2
+        tile[dx ** 2 + dy ** 2 < r ** 2] = (0.35, 0.2, 0.1)
+    return tile
+
+
+def test_a_surround_holds_the_crop_and_the_fabric_past_its_far_edges():
+    photo = grain(200, 300)
+    box = Region.box(40, 30, 96, 80)
+    crop = rectify(photo, box)
+    s = region_surround(photo, box, crop.shape)
+    m = int(round(MARGIN_SHARE * 80))
+    assert s is not None and s.margin == m and not s.flip_x and not s.flip_y
+    assert s.image.shape == (80 + m, 96 + m, 3)
+    np.testing.assert_allclose(s.image[:80, :96], crop, atol=1e-6)
+    np.testing.assert_allclose(s.image, photo[30:30 + 80 + m, 40:40 + 96 + m], atol=1e-6)
+
+
+def test_where_the_photo_ends_the_margin_is_taken_from_the_other_side():
+    photo = grain(200, 300)
+    box = Region.box(300 - 96, 200 - 80, 96, 80)          # the photo's bottom-right corner
+    s = region_surround(photo, box, (80, 96))
+    assert s is not None and s.flip_x and s.flip_y
+    m = s.margin
+    np.testing.assert_allclose(s.unflip(s.image), photo[200 - 80 - m:, 300 - 96 - m:], atol=1e-6)
+    np.testing.assert_allclose(s.image[:80, :96], rectify(photo, box)[::-1, ::-1], atol=1e-6)
+
+
+def test_a_crease_or_another_garment_past_the_box_is_not_taken():
+    photo = grain(200, 300)
+    photo[112:115, :] = 0.05                                # a crease just below the box
+    box = Region.box(40, 30, 96, 80)
+    s = region_surround(photo, box, (80, 96))
+    assert s is not None and s.flip_y                        # the fabric above the box instead
+    photo[20:27, :] = 0.05                                  # and one above it too: no margin on that axis
+    assert region_surround(photo, box, (80, 96)) is None
+    clean = grain(200, 300)
+    mask = np.ones((200, 300), bool)
+    mask[:, 136:] = False                                   # the garment ends at the box's right edge ...
+    mask[:, :40] = False                                    # ... and at its left edge
+    assert region_surround(clean, box, (80, 96), garment_mask=mask) is None
+    assert region_surround(clean, Region.box(0, 0, 300, 200), (200, 300)) is None    # no room beyond it
+
+
+def test_a_quad_is_grown_through_its_own_perspective():
+    photo = grain(240, 320, seed=2)
+    quad = Region.from_quad([(60, 40), (170, 50), (175, 150), (55, 140)])
+    crop = rectify(photo, quad)
+    s = region_surround(photo, quad, crop.shape)
+    assert s is not None
+    inner = s.image[:crop.shape[0], :crop.shape[1]]
+    # The same fabric at the same place (up to resampling).
+    assert float(np.abs(inner - crop)[4:-4, 4:-4].mean()) < 0.02
+
+
+def test_the_periodic_sample_closes_its_wrap_with_the_fabric_beyond_the_box():
+    """A print whose repeat is the box: with the fabric past the box the periodic sample is that repeat as it
+    is; closed by the smooth field instead, it is changed along its border, where spots are cut."""
+    period = 96
+    photo = np.tile(spots(period), (3, 4, 1))
+    box = Region.box(70, 50, period, period)
+    crop = rectify(photo, box)
+    s = region_surround(photo, box, crop.shape)
+    assert s is not None
+    backend = AnalyticBackend(delighter=lambda img: img)     # the print is flat: nothing to take out
+    with_fabric, details = backend.flatten(crop, samples=1, surround=s)
+    alone, _ = backend.flatten(crop, samples=1)
+    assert details["method"] == "periodic" and details["candidates"][0]["surround"]
+    from inference.lattice import resize_periodic
+    repeat = resize_periodic(crop, with_fabric[0].shape[:2])
+    np.testing.assert_allclose(with_fabric[0], repeat, atol=1e-4)
+    border = np.ones(repeat.shape[:2], bool)
+    border[12:-12, 12:-12] = False
+    assert float(np.abs(alone[0] - repeat)[border].mean()) > 0.005        # 0.009: the smooth field
