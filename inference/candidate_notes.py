@@ -19,6 +19,8 @@ def candidate_notes(info: dict) -> list[str]:
                 note += ": for a repeat larger than the one found (an over-check the crop holds less than twice)"
             elif info.get("striped"):
                 note += ": striped, but no repeat of the stripes was found (a larger box may give straight stripes)"
+            if extra.get("surround"):
+                note += "; its edges joined with the fabric past the box"
         elif "periods" in extra:
             m, n = (int(v) for v in extra["periods"])
             note = "one repeat of the pattern" if (m, n) == (1, 1) else f"{m} x {n} repeats of the pattern"

@@ -97,3 +97,5 @@ def test_the_periodic_sample_closes_its_wrap_with_the_fabric_beyond_the_box():
     border = np.ones(repeat.shape[:2], bool)
     border[12:-12, 12:-12] = False
     assert float(np.abs(alone[0] - repeat)[border].mean()) > 0.005        # 0.009: the smooth field
+    from inference.candidate_notes import candidate_notes
+    assert candidate_notes(details)[0] == "the whole crop made tileable; its edges joined with the fabric past the box"
