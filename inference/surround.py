@@ -9,7 +9,8 @@ crop's last column (a minimum-error cut decides, row by row, where: inference.qu
 crop's own period and its seams run where fabric meets the same fabric.
 
 The margin is MARGIN_SHARE of the region's short side, in the region's own frame (a quad is grown through its
-homography), on whichever side of each axis shows more of the crop's own fabric. `Surround.image` is
+homography), on the right and below, or on the other side of an axis where that side is not the crop's own
+fabric (outside the photo or the garment, or holding a crease: region_surround). `Surround.image` is
 flipped so that the crop always sits at its top-left; `Surround.unflip` turns a tile cut from it back.
 """
 
@@ -21,9 +22,10 @@ from typing import Optional
 import cv2
 import numpy as np
 
+from .extraction import ExtractionError
 from .region import EDGE_TOLERANCE_PX, Region, rectify
 
-MARGIN_SHARE = 0.125       # of the region's width and height
+MARGIN_SHARE = 0.125       # of the crop's short side
 MIN_MARGIN_PX = 6          # in crop pixels: a narrower margin cannot hold a cut
 MIN_GARMENT_SHARE = 0.95   # of the margin's pixels that the garment mask must cover
 MAX_OUTLIER_SHARE = 0.08   # of the margin's delit pixels that may lie outside the crop's 0.5-99.5 % levels
@@ -98,14 +100,17 @@ def region_surround(image: np.ndarray, region: Region, crop_shape, garment_mask:
     if not _inside(corners, width, height):
         return None
     corners = np.clip(corners, 0.0, [width, height])
-    if region.kind == "box":
-        x0, y0 = corners[:, 0].min(), corners[:, 1].min()
-        grown = Region.box(x0, y0, corners[:, 0].max() - x0, corners[:, 1].max() - y0)
-    else:
-        grown = Region.from_quad(corners)
     size = (cw + margin * (n["left"] + n["right"]), ch + margin * (n["top"] + n["bottom"]))
-    cap = max(max(size), int(np.ceil(max(grown.width_px, grown.height_px))))
-    whole = rectify(image, grown, max_side=cap)
+    try:           # the margin is optional: a region it cannot be grown from keeps the smooth field
+        if region.kind == "box":
+            x0, y0 = corners[:, 0].min(), corners[:, 1].min()
+            grown = Region.box(x0, y0, corners[:, 0].max() - x0, corners[:, 1].max() - y0)
+        else:
+            grown = Region.from_quad(corners)
+        cap = max(max(size), int(np.ceil(max(grown.width_px, grown.height_px))))
+        whole = rectify(image, grown, max_side=cap)
+    except ExtractionError:
+        return None
     whole = cv2.resize(whole, size, interpolation=cv2.INTER_AREA if whole.shape[1] > size[0] else cv2.INTER_LINEAR)
     x0, y0 = margin * n["left"], margin * n["top"]          # the crop inside `whole`
     strips = {"left": (slice(y0, y0 + ch), slice(0, x0)), "right": (slice(y0, y0 + ch), slice(x0 + cw, None)),
