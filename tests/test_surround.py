@@ -78,24 +78,42 @@ def test_a_quad_is_grown_through_its_own_perspective():
     assert float(np.abs(inner - crop)[4:-4, 4:-4].mean()) < 0.02
 
 
+def _off_a_plane(diff: np.ndarray) -> float:
+    """Mean absolute residual of an image (HxWxC) from its least-squares plane per channel."""
+    h, w = diff.shape[:2]
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    design = np.stack([xs.ravel(), ys.ravel(), np.ones(h * w, np.float32)], axis=1)
+    flat = diff.reshape(h * w, -1)
+    coef, *_ = np.linalg.lstsq(design, flat, rcond=None)
+    return float(np.abs(flat - design @ coef).mean())
+
+
 def test_the_periodic_sample_closes_its_wrap_with_the_fabric_beyond_the_box():
-    """A print whose repeat is the box: with the fabric past the box the periodic sample is that repeat as it
-    is; closed by the smooth field instead, it is changed along its border, where spots are cut."""
-    period = 96
-    photo = np.tile(spots(period), (3, 4, 1))
-    box = Region.box(70, 50, period, period)
+    """A fabric's grain under a slope of light: with the fabric past the box, the periodic sample keeps the
+    crop's pixels where they are, up to that slope, beyond the strips where the cut runs, and its edges are
+    joined by the cut, the slope taken out; closed by the smooth field instead, the crop is bent all over."""
+    photo = grain(450, 600, seed=4)
+    light = 0.7 + 0.9 * np.arange(600, dtype=np.float32) / 600
+    photo = np.clip(photo * light[None, :, None], 0, 1).astype(np.float32)
+    box = Region.box(170, 130, 128, 128)
     crop = rectify(photo, box)
     s = region_surround(photo, box, crop.shape)
-    assert s is not None
-    backend = AnalyticBackend(delighter=lambda img: img)     # the print is flat: nothing to take out
+    assert s is not None and not (s.flip_x or s.flip_y)
+    backend = AnalyticBackend(delighter=lambda img: img)     # the test's own light is all there is
     with_fabric, details = backend.flatten(crop, samples=1, surround=s)
     alone, _ = backend.flatten(crop, samples=1)
     assert details["method"] == "periodic" and details["candidates"][0]["surround"]
-    from inference.lattice import resize_periodic
-    repeat = resize_periodic(crop, with_fabric[0].shape[:2])
-    np.testing.assert_allclose(with_fabric[0], repeat, atol=1e-4)
-    border = np.ones(repeat.shape[:2], bool)
-    border[12:-12, 12:-12] = False
-    assert float(np.abs(alone[0] - repeat)[border].mean()) > 0.005        # 0.009: the smooth field
+    m = s.margin
+    assert with_fabric[0].shape == crop.shape                # at its own size: no resampling in the way
+    ours = with_fabric[0][m:, m:] - crop[m:, m:]
+    smooth = alone[0][m:, m:] - crop[m:, m:]
+    assert _off_a_plane(ours) < 0.003, _off_a_plane(ours)
+    assert _off_a_plane(smooth) > 2 * _off_a_plane(ours), (_off_a_plane(smooth), _off_a_plane(ours))
+
+    def slope(img):            # the change of level from the tile's left edge to its right
+        columns = np.asarray(img, np.float32).mean(axis=(0, 2))
+        return float(np.polyfit(np.arange(len(columns)), columns, 1)[0] * len(columns))
+    # the margin continues the bright side: left in, the light's slope would meet the dark side at the cut
+    assert abs(slope(with_fabric[0])) < 0.25 * slope(crop), (slope(with_fabric[0]), slope(crop))
     from inference.candidate_notes import candidate_notes
     assert candidate_notes(details)[0] == "the whole crop made tileable; its edges joined with the fabric past the box"

@@ -94,6 +94,19 @@ SURROUND_MAX_CUT_RATIO = 2.0
 SEAM_TO_CLOSE = 1.0     # a tile whose wrap seam ratio is above this has the smooth field carrying it removed
 
 
+def level_slope(image: np.ndarray, h: int, w: int) -> np.ndarray:
+    """The plane (per channel, zero mean over the top-left h x w) least-squares fitted to that part of the
+    image, evaluated over all of it: a slope of light, which a whole number of periods of a pattern does not
+    have."""
+    img = np.asarray(image, np.float32)
+    ys, xs = np.mgrid[0:img.shape[0], 0:img.shape[1]].astype(np.float32)
+    xs -= (w - 1) / 2.0
+    ys -= (h - 1) / 2.0
+    design = np.stack([xs[:h, :w].ravel(), ys[:h, :w].ravel(), np.ones(h * w, np.float32)], axis=1)
+    coef, *_ = np.linalg.lstsq(design, img[:h, :w].reshape(h * w, -1), rcond=None)
+    return (xs[:, :, None] * coef[0] + ys[:, :, None] * coef[1]).astype(np.float32)
+
+
 def close_wrap_seam(tile: np.ndarray) -> np.ndarray:
     """A tile with a residual seam (a lattice cut across fold drift; levels that the flat light's shoulder
     compresses unevenly on the two sides of the border) has its smooth component (Moisan) taken away: a
@@ -256,7 +269,14 @@ class AnalyticBackend:
         score = float(np.clip(1.0 - 2.0 * float(np.std(smooth)) / spread, 0.2, 0.9))
         if surround is not None:
             h, w = img.shape[:2]
-            tile, info = make_tileable(delit_surround(), tile_size=(h, w), offset=(0, 0), overlap=surround.margin)
+            m = surround.margin
+            # A slope of light across the crop (shading the delighting left) would make the strip of the
+            # fabric past the box a band of another level where it meets the crop's near edge. The plane
+            # fitted to the crop's levels is taken out of the crop and the margin alike, so the margin still
+            # continues the crop's far edge.
+            fabric = delit_surround()
+            tile, info = make_tileable(fabric - level_slope(fabric, h, w), tile_size=(h, w), offset=(0, 0),
+                                       overlap=m)
             if info["cut_ratio"] <= SURROUND_MAX_CUT_RATIO:
                 return (np.clip(surround.unflip(tile), 0.0, 1.0).astype(np.float32), score,
                         {"method": "periodic", "surround": True, "cut_ratio": round(float(info["cut_ratio"]), 3)})
