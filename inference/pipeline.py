@@ -200,9 +200,10 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
     if options.backend in ("analytic", "compact") and options.kind == "texture":
         light["photo_white"], photo_white_from = _photo_white(options, image, crop, garment_mask)
     if options.backend == "analytic" and options.kind == "texture":
-        # The fabric past the box, for the sample that keeps the crop in place to close its wrap-around with.
+        # The fabric past the box, for the sample that keeps the crop in place to close its wrap-around with
+        # (made only where such a sample is: stripes and a lattice's first samples do not need it).
         from .surround import region_surround
-        light["surround"] = region_surround(image, region, crop.shape, garment_mask)
+        light["surround"] = lambda: region_surround(image, region, crop.shape, garment_mask)
     candidates, details = backend.flatten(crop, kind=options.kind, samples=options.samples, seed=options.seed,
                                           steps=options.steps, guidance=options.guidance, progress=progress,
                                           cancel=cancel, **light)

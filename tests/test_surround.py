@@ -65,6 +65,22 @@ def test_a_crease_or_another_garment_past_the_box_is_not_taken():
     mask[:, :40] = False                                    # ... and at its left edge
     assert region_surround(clean, box, (80, 96), garment_mask=mask) is None
     assert region_surround(clean, Region.box(0, 0, 300, 200), (200, 300)) is None    # no room beyond it
+    corner = np.ones((200, 300), np.uint8) * 255                                     # a 0/255 mask
+    corner[110:, 136:] = 0                                  # the garment ends at the corner beyond the box
+    assert region_surround(clean, box, (80, 96), garment_mask=corner) is None
+    corner[:, :] = 255
+    corner[:, 140:] = 0                                     # a mask that covers a third of the right margin
+    s = region_surround(clean, box, (80, 96), garment_mask=corner)
+    assert s is not None and s.flip_x
+    # a mask of another image is not used (and does not fail the extraction)
+    assert region_surround(clean, box, (80, 96), garment_mask=np.ones((20, 30), bool)) is not None
+
+
+def test_a_quad_grown_across_its_horizon_is_refused():
+    photo = grain(240, 320, seed=3)
+    steep = Region.from_quad([(150, 40), (153, 40), (300, 230), (10, 230)])   # a 3 px top over a 290 px bottom
+    s = region_surround(photo, steep, rectify(photo, steep).shape)
+    assert s is None or np.isfinite(s.image).all()
 
 
 def test_a_quad_is_grown_through_its_own_perspective():
@@ -117,3 +133,21 @@ def test_the_periodic_sample_closes_its_wrap_with_the_fabric_beyond_the_box():
     assert abs(slope(with_fabric[0])) < 0.25 * slope(crop), (slope(with_fabric[0]), slope(crop))
     from inference.candidate_notes import candidate_notes
     assert candidate_notes(details)[0] == "the whole crop made tileable; its edges joined with the fabric past the box"
+
+
+def test_a_print_whose_repeat_is_the_box_comes_back_as_that_repeat():
+    """No light and no noise: the plane fitted to the crop is the print's own content, so the cut without it
+    wins, and the periodic sample is the repeat itself (the smooth field would bend it at its border)."""
+    period = 96
+    photo = np.tile(spots(period), (3, 4, 1))
+    box = Region.box(70, 50, period, period)
+    crop = rectify(photo, box)
+    s = region_surround(photo, box, crop.shape)
+    backend = AnalyticBackend(delighter=lambda img: img)
+    with_fabric, details = backend.flatten(crop, samples=1, surround=s)
+    alone, _ = backend.flatten(crop, samples=1)
+    assert details["candidates"][0]["surround"] and not details["candidates"][0]["slope_taken_out"]
+    from inference.lattice import resize_periodic
+    repeat = resize_periodic(crop, with_fabric[0].shape[:2])
+    np.testing.assert_allclose(with_fabric[0], repeat, atol=1e-4)
+    assert float(np.abs(alone[0] - repeat).max()) > 0.05

@@ -29,6 +29,7 @@ them (an outlined logo, a ring); the print is put on black encoded for the print
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import cv2
 import numpy as np
@@ -94,6 +95,24 @@ SURROUND_MAX_CUT_RATIO = 2.0
 SEAM_TO_CLOSE = 1.0     # a tile whose wrap seam ratio is above this has the smooth field carrying it removed
 
 
+def _once(surround, crop_shape):
+    """surround (a Surround, a function that makes one, or None) as a function that makes it at most once and
+    checks that it is this crop's."""
+    if surround is None:
+        return None
+    made: list = []
+
+    def get() -> Surround | None:
+        if not made:
+            s = surround() if callable(surround) else surround
+            if s is not None and s.image.shape[:2] != (crop_shape[0] + s.margin, crop_shape[1] + s.margin):
+                raise ValueError(f"the surround is {s.image.shape[1]}x{s.image.shape[0]} px, not the "
+                                 f"{crop_shape[1]}x{crop_shape[0]} crop plus its {s.margin} px margin")
+            made.append(s)
+        return made[0]
+    return get
+
+
 def level_slope(image: np.ndarray, h: int, w: int) -> np.ndarray:
     """The plane (per channel, zero mean over the top-left h x w) least-squares fitted to that part of the
     image, evaluated over all of it: a slope of light, which a whole number of periods of a pattern does not
@@ -141,10 +160,12 @@ class AnalyticBackend:
     def flatten(self, crop: np.ndarray, *, kind: str = "texture", samples: int = 3, seed: int = 0,
                 steps: int = 20, guidance: float = 1.5, progress: ProgressFn = no_progress,
                 cancel: CancelToken | None = None, photo_white: float | None = None,
-                surround: Surround | None = None) -> tuple[list[np.ndarray], dict]:
+                surround: Surround | Callable[[], Surround | None] | None = None
+                ) -> tuple[list[np.ndarray], dict]:
         """steps and guidance are a diffusion backend's; they do not apply here and are ignored.
         photo_white: this crop's, in place of the backend's. surround: the crop with the photo's fabric past
-        two of its edges (inference.surround), which the periodic sample closes its wrap-around with."""
+        two of its edges (inference.surround), which the periodic sample closes its wrap-around with, or a
+        function that makes it (called once, and only where a periodic sample is made)."""
         cancel = cancel or CancelToken()
         cancel.raise_if_cancelled()
         if kind not in ("texture", "print"):
@@ -153,10 +174,6 @@ class AnalyticBackend:
         if img.ndim == 2:
             img = np.repeat(img[:, :, None], 3, axis=2)
         img = img[:, :, :3]
-        if surround is not None and surround.image.shape[:2] != (img.shape[0] + surround.margin,
-                                                                 img.shape[1] + surround.margin):
-            raise ValueError(f"the surround is {surround.image.shape[1]}x{surround.image.shape[0]} px, not the "
-                             f"{img.shape[1]}x{img.shape[0]} crop plus its {surround.margin} px margin")
         if min(img.shape[:2]) < 32:       # too small to cut seams in: work on an upscaled copy
             surround = None
             s = 32.0 / min(img.shape[:2])
@@ -165,7 +182,7 @@ class AnalyticBackend:
         samples = max(1, int(samples))
         if kind == "print":
             return self._print(img, samples, seed, progress, cancel)
-        tiles, details = self._texture(img, samples, seed, progress, cancel, surround)
+        tiles, details = self._texture(img, samples, seed, progress, cancel, _once(surround, img.shape))
         white = self.photo_white if photo_white is None else float(photo_white)
         details["photo_white"] = round(white, 4)
         # A stripe tile, and a crop closed with the fabric beyond it, wrap around by construction: the pixels
@@ -204,8 +221,8 @@ class AnalyticBackend:
             # the pattern-safe delighting (sigma 0.15 of the crop) leaves mostly in place.
             delit = delight(delit, sigma=STOCHASTIC_SIGMA * min(delit.shape[:2]))
 
-        def delit_surround():
-            out = self.delighter(surround.image) if self.delighter is not None else delight(surround.image)
+        def delit_surround(fabric):
+            out = self.delighter(fabric.image) if self.delighter is not None else delight(fabric.image)
             if stochastic:
                 out = delight(out, sigma=STOCHASTIC_SIGMA * min(delit.shape[:2]))
             return out
@@ -258,7 +275,8 @@ class AnalyticBackend:
         of an irregular print or a stochastic fabric this keeps the crop's content, which quilting rearranges
         (on the Cycles dev set it scores above quilting and above the crop itself).
 
-        With the photo's fabric beyond the crop (surround; delit_surround() delights it as the crop was), the
+        With the photo's fabric beyond the crop (surround(), made on the first call; delit_surround delights it
+        as the crop was), the
         tile's first columns and rows are cut, by a minimum-error boundary, between the crop's own and the
         fabric that follows its last column and row (inference.surround): its seams run where fabric meets
         the same fabric. Without it, or where no cut agrees well enough (SURROUND_MAX_CUT_RATIO), the smooth
@@ -267,19 +285,24 @@ class AnalyticBackend:
         periodic, smooth = periodic_smooth(img)
         spread = float(np.std(img)) + 1e-6
         score = float(np.clip(1.0 - 2.0 * float(np.std(smooth)) / spread, 0.2, 0.9))
+        surround = surround() if surround is not None else None
         if surround is not None:
             h, w = img.shape[:2]
             m = surround.margin
             # A slope of light across the crop (shading the delighting left) would make the strip of the
-            # fabric past the box a band of another level where it meets the crop's near edge. The plane
-            # fitted to the crop's levels is taken out of the crop and the margin alike, so the margin still
-            # continues the crop's far edge.
-            fabric = delit_surround()
-            tile, info = make_tileable(fabric - level_slope(fabric, h, w), tile_size=(h, w), offset=(0, 0),
-                                       overlap=m)
+            # fabric past the box a band of another level where it meets the crop's near edge: the plane
+            # fitted to the crop's levels, taken out of the crop and the margin alike, keeps the margin
+            # continuing the crop's far edge. On a print with no such light the plane is the pattern's own
+            # and would make that step instead, so the cut with it and the cut without compete: the one
+            # whose seam agrees better is kept.
+            fabric = delit_surround(surround)
+            cuts = [make_tileable(f, tile_size=(h, w), offset=(0, 0), overlap=m)
+                    for f in (fabric - level_slope(fabric, h, w), fabric)]
+            tile, info = min(cuts, key=lambda c: c[1]["cut_ratio"])
             if info["cut_ratio"] <= SURROUND_MAX_CUT_RATIO:
                 return (np.clip(surround.unflip(tile), 0.0, 1.0).astype(np.float32), score,
-                        {"method": "periodic", "surround": True, "cut_ratio": round(float(info["cut_ratio"]), 3)})
+                        {"method": "periodic", "surround": True, "cut_ratio": round(float(info["cut_ratio"]), 3),
+                         "slope_taken_out": tile is cuts[0][0]})
         return np.clip(periodic, 0.0, 1.0).astype(np.float32), score, {"method": "periodic", "surround": False}
 
     def _stripes(self, img, stripes, samples, seed, progress, total):
