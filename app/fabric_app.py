@@ -554,9 +554,11 @@ class FabricApp:
             return
         self._preview_signature = signature
         photo, mask = self.photo, self.mask          # the mask: the preview in the same light as the result
-        # Analytic delighting: the preview must answer within a frame or two, with no model to load first.
+        # Analytic delighting, and the crop closed on itself: the preview must answer within a frame or two,
+        # with no model to load first and no second rectification of the photo around the box.
         options = ExtractOptions(backend="analytic", samples=1, pbr=False, max_crop_px=PREVIEW_CROP_PX,
-                                 delighting="analytic", neutral=self.photo_neutral(self.doc.photo_id))
+                                 delighting="analytic", neutral=self.photo_neutral(self.doc.photo_id),
+                                 fabric_beyond=False)
 
         def work(progress, cancel):
             from inference.pipeline import extract

@@ -84,6 +84,9 @@ class ExtractOptions:
     # The linear RGB (any scale) that a grey or white surface shows in the photo: the photo is white balanced
     # by it before anything else (inference.white_balance). None: the photo's colours as they are.
     neutral: Optional[tuple] = None
+    # The analytic backend's whole-crop sample closes its wrap-around with the photo's fabric past the box
+    # (inference.surround); False: with the smooth field alone (the app's live preview, which must be quick).
+    fabric_beyond: bool = True
     device: str = "auto"             # 'auto', 'cpu' or 'cuda'
 
     def __post_init__(self):

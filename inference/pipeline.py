@@ -199,7 +199,7 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
     light = {}
     if options.backend in ("analytic", "compact") and options.kind == "texture":
         light["photo_white"], photo_white_from = _photo_white(options, image, crop, garment_mask)
-    if options.backend == "analytic" and options.kind == "texture":
+    if options.backend == "analytic" and options.kind == "texture" and options.fabric_beyond:
         # The fabric past the box, for the sample that keeps the crop in place to close its wrap-around with
         # (made only where such a sample is: stripes and a lattice's first samples do not need it).
         from .surround import region_surround

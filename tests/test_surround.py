@@ -151,3 +151,15 @@ def test_a_print_whose_repeat_is_the_box_comes_back_as_that_repeat():
     repeat = resize_periodic(crop, with_fabric[0].shape[:2])
     np.testing.assert_allclose(with_fabric[0], repeat, atol=1e-4)
     assert float(np.abs(alone[0] - repeat).max()) > 0.05
+
+
+def test_extract_joins_the_fabric_past_the_box_unless_told_not_to():
+    from dataclasses import replace
+    from inference.extraction import ExtractOptions
+    from inference.pipeline import extract
+    photo = grain(300, 400, seed=5)
+    box = Region.box(120, 90, 128, 128)
+    options = ExtractOptions(samples=1, pbr=False, delighting="analytic")
+    joined = extract(photo, box, options, estimate_scale=False)
+    alone = extract(photo, box, replace(options, fabric_beyond=False), estimate_scale=False)
+    assert joined.info["candidates"][0]["surround"] and not alone.info["candidates"][0]["surround"]
