@@ -34,6 +34,9 @@ LIT_WHITE = 0.72
 LIT_PERCENTILE = 75.0
 # The range a photo's estimate is kept in: a garment mask that misses the garment must not blow the tile out.
 PHOTO_WHITE_RANGE = (0.25, 1.0)
+# The share of the crop's box the garment mask must cover for the mask to say anything of the crop's garment:
+# an automatic mask of a portrait can hold the face and the shirt and miss the dark jacket the box is on.
+MIN_BOX_ON_MASK = 0.5
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722], np.float32)
 
 
@@ -106,6 +109,26 @@ def garment_lit_level(photo_srgb: np.ndarray, mask: np.ndarray, crop_srgb: np.nd
         return None
     level = float(np.percentile(pixels @ LUMINANCE, LIT_PERCENTILE))
     return level if level > 1e-4 else None
+
+
+def box_share_on_mask(mask: np.ndarray, corners: np.ndarray, samples: int = 64) -> float:
+    """The share of the quad `corners` (4x2 photo pixels) that mask (HxW bool) covers, read on a grid of at
+    most samples x samples points over the quad's bounds (0 for a quad outside the photo)."""
+    import cv2
+    mask = np.asarray(mask)
+    h, w = mask.shape[:2]
+    c = np.asarray(corners, np.float64)
+    x0, y0 = max(0, int(np.floor(c[:, 0].min()))), max(0, int(np.floor(c[:, 1].min())))
+    x1, y1 = min(w, int(np.ceil(c[:, 0].max()))), min(h, int(np.ceil(c[:, 1].max())))
+    if x1 <= x0 or y1 <= y0:
+        return 0.0
+    step = max(1, int(np.ceil(max(x1 - x0, y1 - y0) / samples)))
+    grid = np.asarray(mask[y0:y1:step, x0:x1:step], bool)
+    inside = np.zeros(grid.shape, np.uint8)
+    pts = np.round(((c - [x0, y0]) / step - 0.5) * 16).astype(np.int32)     # grid point (i, j) sits at i*step
+    cv2.fillConvexPoly(inside, pts, 1, shift=4)
+    inside = inside.astype(bool)
+    return float(grid[inside].mean()) if inside.any() else 0.0
 
 
 MIN_LIT_PIXELS = 256

@@ -198,7 +198,7 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
     backend = get_backend(options)
     light = {}
     if options.backend in ("analytic", "compact") and options.kind == "texture":
-        light["photo_white"], photo_white_from = _photo_white(options, image, crop, garment_mask)
+        light["photo_white"], photo_white_from = _photo_white(options, image, region, crop, garment_mask)
     if options.backend == "analytic" and options.kind == "texture" and options.fabric_beyond:
         # The fabric past the box, for the sample that keeps the crop in place to close its wrap-around with
         # (made only where such a sample is: stripes and a lattice's first samples do not need it).
@@ -260,13 +260,17 @@ def _fixed_photo_white(options: ExtractOptions) -> float:
     return PHOTO_WHITE if options.photo_white is None else float(options.photo_white)
 
 
-def _photo_white(options: ExtractOptions, image: np.ndarray, crop: np.ndarray, garment_mask) -> tuple[float, str]:
-    """(photo_white for this crop, where it came from: 'option', 'garment' or 'default')."""
+def _photo_white(options: ExtractOptions, image: np.ndarray, region: Region, crop: np.ndarray,
+                 garment_mask) -> tuple[float, str]:
+    """(photo_white for this crop, where it came from: 'option', 'garment' or 'default'). The garment's level
+    is read only where its mask covers at least flat_light.MIN_BOX_ON_MASK of the box."""
     from . import flat_light
     if options.photo_white is not None:
         return float(options.photo_white), "option"
     if garment_mask is None or np.shape(garment_mask) != image.shape[:2]:
         return flat_light.PHOTO_WHITE, "default"
+    if flat_light.box_share_on_mask(garment_mask, region.corners()) < flat_light.MIN_BOX_ON_MASK:
+        return flat_light.PHOTO_WHITE, "default"          # the mask is of something else than the box's garment
     level = flat_light.garment_lit_level(image, garment_mask, crop)
     if level is None:
         return flat_light.PHOTO_WHITE, "default"

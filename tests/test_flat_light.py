@@ -129,6 +129,36 @@ def test_without_a_garment_mask_the_fitted_constant_is_used_and_the_range_holds(
         garment_lit_level(photo, mask[:10])
 
 
+def test_a_mask_that_misses_the_box_does_not_set_its_level():
+    """An automatic mask of a portrait can hold the face and the flag and miss the dark jacket the box is on;
+    the same colours, brighter, elsewhere in that mask would then give the crop a gain of 4 and turn the navy
+    grey-blue. Where the mask covers under half the box, the fitted constant is used."""
+    from inference.flat_light import MIN_BOX_ON_MASK, box_share_on_mask
+    from inference.pipeline import extract
+    from inference.region import Region
+    photo, _, _, shaded = _garment_photo(shade_of_the_fold=1.0)
+    portrait = photo.copy()
+    portrait[40:62, 40:280] = linear_to_srgb(np.clip(srgb_to_linear(photo[40:62, 40:280]) * 3.5, 0, 1))
+    elsewhere = np.zeros(photo.shape[:2], bool)
+    elsewhere[40:62, 40:280] = True                # the mask: only the brighter band, not the box's rows
+    box = Region.box(*shaded)
+    assert box_share_on_mask(elsewhere, box.corners()) == 0.0
+    r = extract(portrait, box, ExtractOptions(pbr=False), estimate_scale=False, garment_mask=elsewhere)
+    assert r.info["photo_white_from"] == "default" and r.info["photo_white"] == PHOTO_WHITE
+    # the level that band would have set: the bottom of the range, a gain of 4
+    crop = portrait[64:160, 176:272]
+    assert crop_photo_white(crop, garment_lit_level(portrait, elsewhere, crop)) == PHOTO_WHITE_RANGE[0]
+    # the share itself: whole, half and a turned quad
+    full = np.zeros((200, 200), bool)
+    full[:, :100] = True
+    assert box_share_on_mask(full, Region.box(10, 10, 60, 60).corners()) == 1.0
+    assert abs(box_share_on_mask(full, Region.box(70, 20, 60, 60).corners()) - 0.5) < 0.05
+    diamond = Region.from_quad([(100, 20), (160, 80), (100, 140), (40, 80)])
+    assert abs(box_share_on_mask(full, diamond.corners()) - 0.5) < 0.05
+    assert box_share_on_mask(full, Region.box(300, 300, 20, 20).corners()) == 0.0
+    assert MIN_BOX_ON_MASK == 0.5
+
+
 def test_the_normal_map_keeps_the_relief_the_shoulder_compresses():
     from inference.flat_light import shoulder_inverse, to_photo_light
     from inference.pipeline import estimate_pbr
