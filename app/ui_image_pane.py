@@ -268,10 +268,11 @@ def _handle_mouse(app: FabricApp, ui: UiState, origin, hovered: bool, photo_wh) 
         ui.image.zoom = z1
         ui.image.auto_fit = False
     if hovered and (imgui.is_mouse_clicked(2) or imgui.is_mouse_clicked(1)):
-        drag.kind, drag.start = "pan", (mouse.x, mouse.y)
+        drag.begin("pan", (mouse.x, mouse.y))
     if drag.kind == "pan":
         if imgui.is_mouse_down(2) or imgui.is_mouse_down(1):
-            ui.image.pan = [ui.image.pan[0] + io.mouse_delta.x, ui.image.pan[1] + io.mouse_delta.y]
+            dx, dy = drag.step((mouse.x, mouse.y))
+            ui.image.pan = [ui.image.pan[0] + dx, ui.image.pan[1] + dy]
             ui.image.auto_fit = False
         else:
             drag.kind = ""

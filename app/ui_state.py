@@ -27,6 +27,19 @@ class Drag:
     corner: int = -1
     corners: Optional[list] = None    # the capture's corners while one is dragged
     points: list = field(default_factory=list)
+    last: tuple = (0.0, 0.0)          # screen px of the mouse when the drag last moved
+
+    def begin(self, kind: str, mouse) -> None:
+        """Start a drag of this kind at the mouse (screen px)."""
+        self.kind, self.start, self.last = kind, (float(mouse[0]), float(mouse[1])), (float(mouse[0]), float(mouse[1]))
+
+    def step(self, mouse) -> tuple[float, float]:
+        """How far the mouse moved since the drag last moved (screen px). Measured from the press, not from
+        the frame before it, so a press after a jump of the cursor (a pen lifted and set down elsewhere, or a
+        tap) does not turn the view by the jump."""
+        dx, dy = float(mouse[0]) - self.last[0], float(mouse[1]) - self.last[1]
+        self.last = (float(mouse[0]), float(mouse[1]))
+        return dx, dy
 
 
 @dataclass

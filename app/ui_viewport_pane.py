@@ -93,15 +93,14 @@ def _handle_mouse(app: FabricApp, ui: UiState, origin, w: int, h: int, hovered: 
         app.view.frame_all()
     if hovered and imgui.is_mouse_clicked(0):
         has_print = bool(app.selection.panel) and app.selection.print_index >= 0
-        drag.kind = "print" if (ui.place_print and has_print) else "orbit"
-        drag.start = (m.x, m.y)
+        drag.begin("print" if (ui.place_print and has_print) else "orbit", (m.x, m.y))
         drag.points = [time.monotonic()]
     elif hovered and (imgui.is_mouse_clicked(1) or imgui.is_mouse_clicked(2)):
-        drag.kind, drag.start = "pan3d", (m.x, m.y)
+        drag.begin("pan3d", (m.x, m.y))
 
     if drag.kind == "orbit":
         if imgui.is_mouse_down(0):
-            app.view.orbit(io.mouse_delta.x, io.mouse_delta.y)
+            app.view.orbit(*drag.step((m.x, m.y)))
         else:
             moved = abs(m.x - drag.start[0]) + abs(m.y - drag.start[1])
             if moved <= CLICK_SLOP_PX:                      # a click, not a drag: select the panel
@@ -111,7 +110,8 @@ def _handle_mouse(app: FabricApp, ui: UiState, origin, w: int, h: int, hovered: 
             drag.kind = ""
     elif drag.kind == "pan3d":
         if imgui.is_mouse_down(1) or imgui.is_mouse_down(2):
-            app.view.pan_by(io.mouse_delta.x, io.mouse_delta.y, h, app.camera())
+            dx, dy = drag.step((m.x, m.y))
+            app.view.pan_by(dx, dy, h, app.camera())
         else:
             drag.kind = ""
     elif drag.kind == "print":

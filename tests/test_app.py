@@ -410,6 +410,35 @@ def test_numeric_fields_take_typing_after_one_click(desk, monkeypatch):
     app.undo()
 
 
+def test_a_click_after_the_cursor_jumps_selects_without_turning_the_view(desk):
+    """A press that comes right after the cursor jumped (a pen set down elsewhere, a tap, a fast move) is a
+    click: it selects the panel under it and leaves the view where it was; a drag from there turns it by the
+    drag alone. Driven with imgui's mouse events."""
+    from imgui_bundle import imgui
+    d, app = desk, desk.app
+    app.selection.panel = ""
+    frames(d, 3)
+    io = imgui.get_io()
+    before = (app.view.azimuth_deg % 360.0, app.view.elevation_deg)
+    io.add_mouse_pos_event(1130.0, 300.0)              # over the Materials pane
+    d.frame()
+    io.add_mouse_pos_event(690.0, 420.0)               # the garment's front, in the viewport
+    io.add_mouse_button_event(0, True)
+    frames(d, 2)
+    io.add_mouse_button_event(0, False)
+    frames(d, 2)
+    assert (app.view.azimuth_deg, app.view.elevation_deg) == pytest.approx(before)
+    assert app.selection.panel == "front"
+    io.add_mouse_button_event(0, True)
+    d.frame()
+    for x in (700.0, 710.0, 720.0):
+        io.add_mouse_pos_event(x, 420.0)
+        d.frame()
+    io.add_mouse_button_event(0, False)
+    frames(d, 2)
+    assert app.view.azimuth_deg == pytest.approx((before[0] - 30 * 0.4) % 360.0)
+
+
 def test_undo_redo_save_open(desk, tmp_path):
     d, app = desk, desk.app
     n = len(app.doc.captures)
