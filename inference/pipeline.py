@@ -199,6 +199,11 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
     light = {}
     if options.backend in ("analytic", "compact") and options.kind == "texture":
         light["photo_white"], photo_white_from = _photo_white(options, image, region, crop, garment_mask)
+    elif options.backend == "analytic" and options.kind == "print":
+        # The garment's level from the fabric around the print: the crop's border, which the print's
+        # background model starts from too (the print's own colours would pick other things of its colour).
+        light["photo_white"], photo_white_from = _photo_white(options, image, region, _border_pixels(crop),
+                                                              garment_mask)
     if options.backend == "analytic" and options.kind == "texture" and options.fabric_beyond:
         # The fabric past the box, for the sample that keeps the crop in place to close its wrap-around with
         # (made only where such a sample is: stripes and a lattice's first samples do not need it).
@@ -258,6 +263,15 @@ def _fixed_photo_white(options: ExtractOptions) -> float:
     """The photo_white a backend is made with: the option's, or PHOTO_WHITE where it is read per photo."""
     from .flat_light import PHOTO_WHITE
     return PHOTO_WHITE if options.photo_white is None else float(options.photo_white)
+
+
+def _border_pixels(crop: np.ndarray, share: float = 0.04) -> np.ndarray:
+    """Nx1x3: the pixels of the crop's outer ring, share of its shorter side wide (at least 2 px)."""
+    h, w = crop.shape[:2]
+    b = max(2, int(round(share * min(h, w))))
+    ring = np.ones((h, w), bool)
+    ring[b:h - b, b:w - b] = False
+    return np.asarray(crop, np.float32)[ring][:, None, :3]
 
 
 def _photo_white(options: ExtractOptions, image: np.ndarray, region: Region, crop: np.ndarray,

@@ -159,6 +159,30 @@ def test_a_mask_that_misses_the_box_does_not_set_its_level():
     assert MIN_BOX_ON_MASK == 0.5
 
 
+def test_a_print_comes_out_in_the_flat_light_as_its_fabric_does():
+    """A pale print on a dark garment: its colour is put in the flat render's light by the garment's level,
+    read from the fabric around it, as a texture of that fabric is; it kept the photo's exposure (0.72 of its
+    albedo here) and sat darker beside the fabric's texture in the viewport."""
+    from inference.pipeline import extract
+    from inference.region import Region
+    photo = np.full((320, 320, 3), 0.5, np.float32)
+    fabric = np.full((240, 240, 3), 0.06, np.float32)                 # navy-ish, linear albedo
+    fabric[..., 2] = 0.12
+    fabric[100:140, 70:170] = 0.6                                    # the print: a pale bar, albedo 0.6
+    photo[40:280, 40:280] = linear_to_srgb(fabric * LIT_WHITE)       # lit as the dev set's garments are
+    mask = np.zeros((320, 320), bool)
+    mask[40:280, 40:280] = True
+    r = extract(photo, Region.box(90, 120, 140, 80), ExtractOptions(kind="print", pbr=False),
+                estimate_scale=False, garment_mask=mask)
+    assert r.info["photo_white_from"] == "garment"
+    assert r.info["photo_white"] == pytest.approx(LIT_WHITE, rel=0.05)
+    rgba = r.print_rgba
+    opaque = rgba[..., 3] > 0.99
+    assert opaque.mean() > 0.3
+    level = float(np.median(srgb_to_linear(rgba[..., :3][opaque]) @ np.float32([0.2126, 0.7152, 0.0722])))
+    assert level == pytest.approx(0.6, rel=0.06)
+
+
 def test_the_normal_map_keeps_the_relief_the_shoulder_compresses():
     from inference.flat_light import shoulder_inverse, to_photo_light
     from inference.pipeline import estimate_pbr

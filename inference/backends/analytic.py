@@ -180,10 +180,12 @@ class AnalyticBackend:
             img = cv2.resize(img, (max(32, round(img.shape[1] * s)), max(32, round(img.shape[0] * s))),
                              interpolation=cv2.INTER_CUBIC).clip(0, 1)
         samples = max(1, int(samples))
-        if kind == "print":
-            return self._print(img, samples, seed, progress, cancel)
-        tiles, details = self._texture(img, samples, seed, progress, cancel, _once(surround, img.shape))
         white = self.photo_white if photo_white is None else float(photo_white)
+        if kind == "print":
+            candidates, details = self._print(img, samples, seed, progress, cancel, white)
+            details["photo_white"] = round(white, 4)
+            return candidates, details
+        tiles, details = self._texture(img, samples, seed, progress, cancel, _once(surround, img.shape))
         details["photo_white"] = round(white, 4)
         # A stripe tile, and a crop closed with the fabric beyond it, wrap around by construction: the pixels
         # either side of their border are neighbours on the fabric (the flat light is per pixel, so they
@@ -382,7 +384,9 @@ class AnalyticBackend:
         return tile, lattice.confidence * factor, info
 
     # ------------------------------------------------------------------ prints
-    def _print(self, img, samples, seed, progress, cancel):
+    def _print(self, img, samples, seed, progress, cancel, photo_white: float = FLAT_WHITE):
+        """The print's candidates on black, its colour in the flat render's light (photo_white, as a texture's
+        is), so that a white logo and the fabric it was printed on keep their levels side by side."""
         total = 2 + samples
         progress("segment", 0, total)
         h, w = img.shape[:2]
@@ -415,7 +419,7 @@ class AnalyticBackend:
         # Print colour, with the fabric's shading (the background model's luminance) divided out.
         y_model = model_lin @ np.array([0.2126, 0.7152, 0.0722], np.float32)
         shade = (y_model / max(float(y_model.mean()), 1e-4))[:, :, None]
-        colour = linear_to_srgb(np.clip(lin / np.clip(shade, 0.2, 5.0), 0.0, 1.0))
+        colour = to_flat_light(linear_to_srgb(np.clip(lin / np.clip(shade, 0.2, 5.0), 0.0, 1.0)), photo_white)
         rng = np.random.default_rng(seed)
         candidates, fractions, thresholds = [], [], []
         for i in range(samples):
