@@ -470,6 +470,30 @@ def test_backend_print_isolates_the_print_on_black(print_rgb, fabric_rgb):
     assert not np.array_equal(candidates[0], candidates[2])
 
 
+@pytest.mark.parametrize("side", [90, 1400])
+def test_a_resized_print_has_no_dark_outline(side):
+    """A white logo on a navy shirt in a crop that the output size enlarges (a short box) or shrinks: the
+    colour and alpha are resampled apart, so the edge blends the logo's own white, not the black it is
+    encoded on (resampled once encoded, the in-between values read as opaque and dark: a grey outline)."""
+    img = np.empty((side, 2 * side, 3), np.float32)
+    img[:] = (0.1, 0.15, 0.3)
+    mask = np.zeros((side, 2 * side), np.uint8)
+    cv2.putText(mask, "FAB", (side // 6, int(side * 0.75)), cv2.FONT_HERSHEY_SIMPLEX, side / 40, 1,
+                max(2, side // 12))
+    img[mask > 0] = (0.92, 0.92, 0.9)
+    img += np.random.default_rng(0).normal(0, 0.01, img.shape).astype(np.float32)
+    candidates, _ = _flatten(np.clip(img, 0, 1), kind="print", samples=1)
+    assert candidates[0].shape[:2] != img.shape[:2]                # it was resized
+    rgba = print_from_generated(candidates[0])
+    opaque = rgba[:, :, 3] > 0.99
+    level = rgba[:, :, :3].mean(axis=2)
+    assert opaque.sum() > 100
+    dark = opaque & (level < 0.5 * np.median(level[opaque]))
+    assert dark.sum() < 0.005 * opaque.sum(), dark.sum() / opaque.sum()
+    # the colour under the transparent pixels is the logo's too, so a viewer's mipmaps do not darken it
+    assert rgba[:, :, :3][rgba[:, :, 3] < 0.01].mean() > 0.6 * np.median(level[opaque])
+
+
 def test_backend_print_without_a_print_is_empty():
     yy, xx = np.mgrid[0:200, 0:200] / 200.0
     fabric = (np.array([0.6, 0.5, 0.4]) * (1 - 0.2 * xx)[:, :, None]

@@ -431,11 +431,8 @@ class AnalyticBackend:
             alpha = _print_alpha(dist, t, soft, min_area=max(4, int(5e-4 * h * w)), fill_enclosed=i == 1)
             cancel.raise_if_cancelled()
             progress("segment", 2 + i, total)
-            g = encode_print(colour, alpha)
             size = output_size(h, w, self.min_out_px, self.max_out_px)
-            if size != (h, w):
-                g = cv2.resize(g, (size[1], size[0]), interpolation=cv2.INTER_AREA if size[0] < h
-                               else cv2.INTER_CUBIC)
+            g = encode_print(*_print_at_size(colour, alpha, size))
             candidates.append(np.clip(g, 0.0, 1.0).astype(np.float32))
             fractions.append(float((alpha > 0.5).mean()))
             thresholds.append(float(t))
@@ -451,6 +448,22 @@ class AnalyticBackend:
             "print_level": PRINT_LEVEL,
         }
         return candidates, details
+
+
+def _print_at_size(colour: np.ndarray, alpha: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """(colour, alpha) resampled to size = (h, w), each on its own: the colour first spread from the opaque
+    pixels over the rest (print_alpha.dilate_colour), so that no black or ground colour is blended into the
+    print's edge. Resampling the print once encoded on black instead puts values between black and the print
+    colour at its edge, which the alpha rule reads as opaque: a dark outline round a white logo."""
+    h, w = alpha.shape
+    if size == (h, w):
+        return colour, alpha
+    from ..print_alpha import dilate_colour
+    shrink = size[0] < h
+    spread = dilate_colour(colour, alpha >= 0.999)
+    colour = cv2.resize(spread, (size[1], size[0]), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_CUBIC)
+    alpha = cv2.resize(alpha, (size[1], size[0]), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+    return np.clip(colour, 0.0, 1.0).astype(np.float32), np.clip(alpha, 0.0, 1.0).astype(np.float32)
 
 
 def encode_print(colour: np.ndarray, alpha: np.ndarray, level: float = PRINT_LEVEL) -> np.ndarray:
