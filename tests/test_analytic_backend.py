@@ -494,6 +494,28 @@ def test_a_resized_print_has_no_dark_outline(side):
     assert rgba[:, :, :3][rgba[:, :, 3] < 0.01].mean() > 0.6 * np.median(level[opaque])
 
 
+def test_a_prints_edge_pixels_are_unmixed_from_the_fabric():
+    """A photo's pixels on a logo's edge are part logo and part shirt: they get the logo's colour and the share
+    of it they hold as alpha, instead of their in-between colour at full alpha (a grey ring round a white
+    logo on a navy shirt, whatever garment it is placed on)."""
+    big = np.zeros((1024, 2048), np.uint8)
+    cv2.putText(big, "FAB", (170, 770), cv2.FONT_HERSHEY_SIMPLEX, 25, 1, 90)
+    cover = cv2.resize(big.astype(np.float32), (512, 256), interpolation=cv2.INTER_AREA)   # mixed at the edge
+    navy, white = np.float32([0.1, 0.15, 0.3]), np.float32([0.92, 0.92, 0.9])
+    img = navy * (1 - cover[:, :, None]) + white * cover[:, :, None]
+    img += np.random.default_rng(1).normal(0, 0.01, img.shape).astype(np.float32)
+    candidates, _ = _flatten(np.clip(img, 0, 1), kind="print", samples=1)
+    assert candidates[0].shape[:2] == img.shape[:2]                # not resized: the edge is the photo's
+    rgba = print_from_generated(candidates[0])
+    level = rgba[:, :, :3].mean(axis=2)
+    opaque = rgba[:, :, 3] > 0.99
+    ring = opaque & (level < 0.8)                                  # the logo is 0.91 here, the shirt 0.17
+    assert ring.sum() < 0.005 * opaque.sum(), ring.sum() / opaque.sum()
+    soft = (rgba[:, :, 3] > 0.05) & (rgba[:, :, 3] < 0.95)
+    assert soft.sum() > 0.05 * opaque.sum()                        # the edge is soft, in the logo's colour
+    assert np.median(level[soft]) > 0.8
+
+
 def test_backend_print_without_a_print_is_empty():
     yy, xx = np.mgrid[0:200, 0:200] / 200.0
     fabric = (np.array([0.6, 0.5, 0.4]) * (1 - 0.2 * xx)[:, :, None]

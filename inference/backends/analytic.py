@@ -429,10 +429,11 @@ class AnalyticBackend:
             soft = 0.5 if i <= 1 else float(rng.uniform(0.35, 0.7))
             t = base_t * factor
             alpha = _print_alpha(dist, t, soft, min_area=max(4, int(5e-4 * h * w)), fill_enclosed=i == 1)
+            unmixed, alpha = _unmixed_edge(colour, alpha, dist)
             cancel.raise_if_cancelled()
             progress("segment", 2 + i, total)
             size = output_size(h, w, self.min_out_px, self.max_out_px)
-            g = encode_print(*_print_at_size(colour, alpha, size))
+            g = encode_print(*_print_at_size(unmixed, alpha, size))
             candidates.append(np.clip(g, 0.0, 1.0).astype(np.float32))
             fractions.append(float((alpha > 0.5).mean()))
             thresholds.append(float(t))
@@ -448,6 +449,27 @@ class AnalyticBackend:
             "print_level": PRINT_LEVEL,
         }
         return candidates, details
+
+
+def _unmixed_edge(colour: np.ndarray, alpha: np.ndarray, dist: np.ndarray, reach_px: float = 2.0
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The print's outermost opaque ring, unmixed: a photo's pixel on a print's edge is part print and part
+    fabric, so its colour lies between the two (a grey outline round a white logo on a navy shirt). Each such
+    pixel, within reach_px of the print's core (the mask eroded by one pixel), takes the core's nearest
+    colour, and the share of the print it holds as its alpha: its colour distance from the fabric over the
+    core's. Where a stroke has no core that near (a hairline), it is left as it is."""
+    from scipy import ndimage
+    inside = alpha >= 0.999
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+    core = cv2.erode(inside.astype(np.uint8), kernel).astype(bool)
+    if not core.any():
+        return colour, alpha
+    away, (iy, ix) = ndimage.distance_transform_edt(~core, return_indices=True)
+    ring = inside & ~core & (away <= reach_px)
+    share = np.clip(dist / np.maximum(dist[iy, ix], 1e-6), 0.0, 1.0)
+    alpha = np.where(ring, np.minimum(share, 0.999), alpha).astype(np.float32)
+    colour = np.where(ring[:, :, None], colour[iy, ix], colour).astype(np.float32)
+    return colour, alpha
 
 
 def _print_at_size(colour: np.ndarray, alpha: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
