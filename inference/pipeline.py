@@ -204,6 +204,9 @@ def extract(photo, region: Region, options: ExtractOptions = ExtractOptions(), *
         # background model starts from too (the print's own colours would pick other things of its colour).
         light["photo_white"], photo_white_from = _photo_white(options, image, region, _border_pixels(crop),
                                                               garment_mask)
+        garment_in_crop = _mask_in_crop(garment_mask, region, crop.shape[:2])
+        if garment_in_crop is not None:
+            light["garment"] = garment_in_crop
     if options.backend == "analytic" and options.kind == "texture" and options.fabric_beyond:
         # The fabric past the box, for the sample that keeps the crop in place to close its wrap-around with
         # (made only where such a sample is: stripes and a lattice's first samples do not need it).
@@ -263,6 +266,30 @@ def _fixed_photo_white(options: ExtractOptions) -> float:
     """The photo_white a backend is made with: the option's, or PHOTO_WHITE where it is read per photo."""
     from .flat_light import PHOTO_WHITE
     return PHOTO_WHITE if options.photo_white is None else float(options.photo_white)
+
+
+def _mask_in_crop(garment_mask, region: Region, shape) -> Optional[np.ndarray]:
+    """The garment mask seen in the crop's frame (HxW bool of the crop's shape), or None where there is no
+    mask of this photo or it covers under flat_light.MIN_BOX_ON_MASK of the box (it is then of something
+    else). Only the region's bounds are read from the photo-sized mask."""
+    from . import flat_light
+    if garment_mask is None or np.ndim(garment_mask) != 2:
+        return None
+    if flat_light.box_share_on_mask(garment_mask, region.corners()) < flat_light.MIN_BOX_ON_MASK:
+        return None
+    mh, mw = np.shape(garment_mask)
+    c = region.corners()
+    x0, y0 = max(0, int(np.floor(c[:, 0].min()))), max(0, int(np.floor(c[:, 1].min())))
+    x1, y1 = min(mw, int(np.ceil(c[:, 0].max())) + 1), min(mh, int(np.ceil(c[:, 1].max())) + 1)
+    part = np.asarray(garment_mask[y0:y1, x0:x1], np.float32)
+    local = Region.from_quad(c - [x0, y0])
+    seen = rectify(part, local, max_side=max(shape))
+    if seen.ndim == 3:
+        seen = seen[:, :, 0]
+    if seen.shape[:2] != tuple(shape):
+        import cv2
+        seen = cv2.resize(seen, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+    return seen > 0.5
 
 
 def _border_pixels(crop: np.ndarray, share: float = 0.04) -> np.ndarray:

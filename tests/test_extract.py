@@ -134,3 +134,30 @@ def test_unavailable_backends_say_why(tmp_path):
     assert official and "checkpoint folder" in official and "\\n" not in official
     assert "no print model" in backend_unavailable("official", "print", str(tmp_path))
     assert backend_unavailable("matfusion").startswith("unknown backend")
+
+
+def test_a_print_box_over_the_garments_edge_leaves_the_backdrop_out():
+    """A print box drawn past the shirt's side takes in the backdrop: with the garment mask it is left out
+    (not a bar of 'print' down the box's edge), without one it is what the crop shows."""
+    import cv2
+    from inference.extraction import ExtractOptions
+    from inference.pipeline import extract
+    from inference.region import Region
+    photo = np.full((300, 400, 3), 0.8, np.float32)                 # a light grey backdrop
+    photo[:, :300] = (0.1, 0.13, 0.28)                               # the shirt, its side at x = 300
+    logo = np.zeros((300, 400), np.uint8)
+    cv2.putText(logo, "FAB", (95, 170), cv2.FONT_HERSHEY_SIMPLEX, 2.4, 1, 9)
+    photo[logo > 0] = (0.92, 0.92, 0.9)
+    photo += np.random.default_rng(3).normal(0, 0.01, photo.shape).astype(np.float32)
+    photo = np.clip(photo, 0, 1)
+    mask = np.zeros((300, 400), bool)
+    mask[:, :300] = True
+    box = Region.box(80, 100, 260, 100)                              # x 80..340: 40 px of backdrop
+    options = ExtractOptions(kind="print", pbr=False)
+    with_mask = extract(photo, box, options, garment_mask=mask, estimate_scale=False).print_rgba
+    without = extract(photo, box, options, estimate_scale=False).print_rgba
+    # the backdrop reads as print without the mask: the print reaches the box's right edge, 40 px past the
+    # logo; with it the print ends at the logo
+    assert without.shape[1] > with_mask.shape[1] + 30
+    opaque = with_mask[:, :, 3] > 0.99
+    assert opaque.any() and np.median(with_mask[:, :, :3][opaque]) > 0.8

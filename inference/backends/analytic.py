@@ -160,12 +160,14 @@ class AnalyticBackend:
     def flatten(self, crop: np.ndarray, *, kind: str = "texture", samples: int = 3, seed: int = 0,
                 steps: int = 20, guidance: float = 1.5, progress: ProgressFn = no_progress,
                 cancel: CancelToken | None = None, photo_white: float | None = None,
-                surround: Surround | Callable[[], Surround | None] | None = None
-                ) -> tuple[list[np.ndarray], dict]:
+                surround: Surround | Callable[[], Surround | None] | None = None,
+                garment: np.ndarray | None = None) -> tuple[list[np.ndarray], dict]:
         """steps and guidance are a diffusion backend's; they do not apply here and are ignored.
         photo_white: this crop's, in place of the backend's. surround: the crop with the photo's fabric past
         two of its edges (inference.surround), which the periodic sample closes its wrap-around with, or a
-        function that makes it (called once, and only where a periodic sample is made)."""
+        function that makes it (called once, and only where a periodic sample is made). garment: for a print,
+        the garment mask in the crop's frame (HxW bool): what lies off the garment (the backdrop past a box
+        drawn over the garment's edge) is never print."""
         cancel = cancel or CancelToken()
         cancel.raise_if_cancelled()
         if kind not in ("texture", "print"):
@@ -174,15 +176,21 @@ class AnalyticBackend:
         if img.ndim == 2:
             img = np.repeat(img[:, :, None], 3, axis=2)
         img = img[:, :, :3]
+        if garment is not None and np.shape(garment)[:2] != img.shape[:2]:
+            garment = None                # a mask of another frame says nothing about these pixels
         if min(img.shape[:2]) < 32:       # too small to cut seams in: work on an upscaled copy
             surround = None
             s = 32.0 / min(img.shape[:2])
             img = cv2.resize(img, (max(32, round(img.shape[1] * s)), max(32, round(img.shape[0] * s))),
                              interpolation=cv2.INTER_CUBIC).clip(0, 1)
+            if garment is not None:
+                garment = cv2.resize(np.asarray(garment, np.uint8), (img.shape[1], img.shape[0]),
+                                     interpolation=cv2.INTER_NEAREST)
         samples = max(1, int(samples))
         white = self.photo_white if photo_white is None else float(photo_white)
         if kind == "print":
-            candidates, details = self._print(img, samples, seed, progress, cancel, white)
+            candidates, details = self._print(img, samples, seed, progress, cancel, white,
+                                              None if garment is None else np.asarray(garment, bool))
             details["photo_white"] = round(white, 4)
             return candidates, details
         tiles, details = self._texture(img, samples, seed, progress, cancel, _once(surround, img.shape))
@@ -384,9 +392,11 @@ class AnalyticBackend:
         return tile, lattice.confidence * factor, info
 
     # ------------------------------------------------------------------ prints
-    def _print(self, img, samples, seed, progress, cancel, photo_white: float = FLAT_WHITE):
+    def _print(self, img, samples, seed, progress, cancel, photo_white: float = FLAT_WHITE, garment=None):
         """The print's candidates on black, its colour in the flat render's light (photo_white, as a texture's
-        is), so that a white logo and the fabric it was printed on keep their levels side by side."""
+        is), so that a white logo and the fabric it was printed on keep their levels side by side. garment
+        (HxW bool or None): the pixels of the garment; the others are left out of the fabric's model and are
+        never print."""
         total = 2 + samples
         progress("segment", 0, total)
         h, w = img.shape[:2]
@@ -395,6 +405,9 @@ class AnalyticBackend:
         border = max(2, int(round(0.04 * min(h, w))))
         frame = np.zeros((h, w), bool)
         frame[:border], frame[-border:], frame[:, :border], frame[:, -border:] = True, True, True, True
+        on = np.ones((h, w), bool) if garment is None or garment.mean() < 0.5 else garment
+        if (frame & on).sum() >= 12:
+            frame &= on
         # Background model: start from the border median, then fit a smooth (quadratic) field to every pixel
         # close to it, twice, so a light gradient across the fabric does not read as print.
         bg_lab = np.median(lab[frame], axis=0)
@@ -404,10 +417,12 @@ class AnalyticBackend:
         for _ in range(2):
             near = dist < max(6.0, np.percentile(dist[frame], 75))
             near |= frame & (dist < np.percentile(dist[frame], 90))
+            near &= on
             if near.sum() >= 12:
                 model_lab = _fit_quadratic(lab, near)
                 model_lin = np.clip(_fit_quadratic(lin, near), 1e-4, None)
             dist = np.linalg.norm(lab - model_lab, axis=2)
+        dist = np.where(on, dist, 0.0).astype(np.float32)      # the backdrop is not print
         cancel.raise_if_cancelled()
         progress("segment", 1, total)
         # Otsu on the distance (8-bit, scaled to a high percentile), never below a just-visible difference.
