@@ -320,10 +320,16 @@ def test_print_dropped_on_the_garment(desk):
     assert c.status == "done", c.message
     rgba = app.store.get(c.run).print_for(c.chosen)
     assert rgba.shape[2] == 4 and 0.02 < rgba[..., 3].mean() < 0.9
-    before = viewport_pixels(d)
     vx, vy, vw, vh = d.ui.viewport_rect
     index, name, uv = app.pick(vw * 0.5, vh * 0.45, int(vw), int(vh))
     assert index >= 0
+    # the print goes on the shirt it was printed on (the sample's navy), where its white shows as it would
+    navy = app.add_capture("texture", [[420, 700], [620, 700], [620, 860], [420, 860]])
+    settle(d)
+    assert navy.status == "done", navy.message
+    app.assign(name, navy.id)
+    frames(d, 2)
+    before = viewport_pixels(d)
     app.add_print(name, c.id, center_cm=app.panel_cm_at(index, uv), width_cm=20.0)
     frames(d, 2)
     after = viewport_pixels(d)
