@@ -26,6 +26,8 @@ def candidate_notes(info: dict) -> list[str]:
             note = "one repeat of the pattern" if (m, n) == (1, 1) else f"{m} x {n} repeats of the pattern"
             if k and any(abs(float(p)) > 1e-6 for p in extra.get("phase", ())):
                 note += ", cut at another phase"
+            if extra.get("repeat_from_centre"):
+                note += ", found in the crop's centre (folds bend it nearer the edges)"
         elif method == "stripes":
             note = "one repeat of the stripes" + (", at another phase" if any(extra.get("roll", ())) else "")
         elif "cut_ratio" in extra or method == "quilting":

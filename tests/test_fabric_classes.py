@@ -364,3 +364,27 @@ def test_each_sample_says_what_it_is():
     assert details["method"] == "periodic" and details["striped"]
     assert candidate_notes(details)[0].startswith("the whole crop made tileable: striped, but no repeat")
     assert candidate_notes({}) == []
+
+
+
+def test_a_check_bent_over_a_large_box_offers_the_cells_of_its_centre():
+    """Over a large quad on the sample tee the torso's curve bends the quilted check so much that the crop as
+    a whole shows no convincing repeat (lattice confidence 0.47); its centre does (0.58). The whole crop stays
+    the first sample, and the last is whole cells of the repeat found in the centre, straight and seamless,
+    where it was a quilted patch before."""
+    from common.image_io import read_image
+    from inference.candidate_notes import candidate_notes
+    from inference.extraction import ExtractOptions
+    from inference.pipeline import extract
+    from inference.region import Region
+    from conftest import PHOTOS
+    photo = read_image(PHOTOS / "sample_tee_check.png")
+    quad = Region.from_quad([(389, 596), (689, 566), (725, 865), (395, 910)])
+    r = extract(photo, quad, ExtractOptions(pbr=False), estimate_scale=False)
+    assert r.info["method"] == "periodic" and r.info["lattice"] is None
+    last = r.info["candidates"][2]
+    assert last.get("repeat_from_centre") and last["periods"] == [4, 4]
+    cells = np.array(last["tile_fraction"]) * np.array(r.crop.shape[1::-1]) / 4
+    assert np.all(np.abs(cells - 17.0) < 1.5), cells                   # the check's cells, about 17 px here
+    assert wrap_seam_ratio(r.candidates[2]) < 1.3
+    assert "centre" in candidate_notes(r.info)[2]

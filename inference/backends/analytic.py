@@ -225,6 +225,11 @@ class AnalyticBackend:
             analytic_delit = delight(img) if analytic_delit is None else analytic_delit
             lattice = find_lattice(analytic_delit, min_confidence=self.lattice_confidence)
         cancel.raise_if_cancelled()
+        # Folds bend a large crop's repeat more than its centre's: where the crop as a whole has none, its
+        # centre may, and its cells are offered as the last sample (the whole crop stays the first).
+        centre = None
+        if lattice is None and samples >= 2:
+            centre = find_lattice(_centre_window(delit), min_confidence=self.lattice_confidence)
         stochastic = lattice is None and self.delighter is None and is_stochastic(delit)
         if stochastic:
             # No repeat and no print-like structure: what varies slowly is shading (folds, crush), which
@@ -248,13 +253,17 @@ class AnalyticBackend:
                 score = min(score, 0.5 * lattice.confidence)
             elif lattice is not None:
                 tile, score, extra = self._lattice_tile(delit, lattice, seed, i)
+            elif centre is not None and i == samples - 1:
+                tile, score, extra = self._lattice_tile(delit, centre, seed, 0)
+                extra["repeat_from_centre"] = True
+                score = min(score, 0.5 * centre.confidence)
             elif i == 0:
                 tile, score, extra = self._periodic_tile(delit, surround, delit_surround)
             else:
                 tile, info = make_tileable(delit, seed=seed + i, cache=cache)
                 score, extra = quilting_confidence(info["cut_ratio"]), info
             cancel.raise_if_cancelled()
-            extra["tile_fraction"] = self._tile_fraction(delit, lattice, extra, tile)
+            extra["tile_fraction"] = self._tile_fraction(delit, lattice or centre, extra, tile)
             if self.place_seams:
                 tile, roll = place_wrap_seam(tile)
                 extra["roll"] = [int(roll[0]), int(roll[1])]
@@ -536,6 +545,16 @@ def _otsu_separability(dist: np.ndarray, t: float) -> float:
         return 0.0
     m1, m0 = dist[fg].mean(), dist[~fg].mean()
     return float(np.clip(p * (1 - p) * (m1 - m0) ** 2 / dist.var(), 0.0, 1.0))
+
+
+CENTRE_SHARE = 0.6       # the crop's centre window, as a share of each side, where a bent repeat is looked for
+
+
+def _centre_window(image: np.ndarray, share: float = CENTRE_SHARE) -> np.ndarray:
+    h, w = image.shape[:2]
+    ch, cw = max(16, int(round(h * share))), max(16, int(round(w * share)))
+    y0, x0 = max(0, (h - ch) // 2), max(0, (w - cw) // 2)
+    return image[y0:y0 + ch, x0:x0 + cw]
 
 
 def _print_alpha(dist: np.ndarray, t: float, soft: float, min_area: int, fill_enclosed: bool = False) -> np.ndarray:
