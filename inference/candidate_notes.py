@@ -13,7 +13,10 @@ def candidate_notes(info: dict) -> list[str]:
     notes = []
     for k, extra in enumerate(per):
         extra = extra if isinstance(extra, dict) else {}
-        if extra.get("method") == "periodic":
+        if extra.get("woven") is not None:
+            note = ("the crop's warp and weft straightened: a woven check rebuilt from its stripes across and "
+                    "along, the folds' bends taken out")
+        elif extra.get("method") == "periodic":
             note = "the whole crop made tileable"
             if method == "lattice":
                 note += ": for a repeat larger than the one found (an over-check the crop holds less than twice)"

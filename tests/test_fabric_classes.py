@@ -388,3 +388,63 @@ def test_a_check_bent_over_a_large_box_offers_the_cells_of_its_centre():
     assert np.all(np.abs(cells - 17.0) < 1.5), cells                   # the check's cells, about 17 px here
     assert wrap_seam_ratio(r.candidates[2]) < 1.3
     assert "centre" in candidate_notes(r.info)[2]
+
+
+def _folded_plaid(n=240, seed=1):
+    """A plaid woven of warp and weft stripes (I = (A(x) + B(y)) / 2, irregular widths), about one repeat,
+    its rows shifted sideways and its columns up and down by folds of 4 px."""
+    import cv2
+    rng = np.random.default_rng(seed)
+    def profile(n):
+        p = np.zeros(n, np.float32)
+        x = 0
+        while x < n:
+            w = int(rng.integers(4, 24))
+            p[x:x + w] = rng.uniform(0.15, 0.85)
+            x += w
+        return p
+    a, b = profile(n), profile(n)
+    ys, xs = np.mgrid[0:n, 0:n].astype(np.float32)
+    dx = 4 * np.sin(2 * np.pi * ys / 140)                  # rows shifted: the warp's lines bend
+    dy = 4 * np.sin(2 * np.pi * xs / 170 + 1.0)            # columns shifted: the weft's lines bend
+    warp = cv2.remap(np.tile(a, (n, 1)), xs + dx, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT101)
+    weft = cv2.remap(np.tile(b[:, None], (1, n)), xs, ys + dy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT101)
+    img = 0.5 * (warp + weft)
+    img = np.stack([img, 0.8 * img + 0.1, 0.6 * img + 0.3], axis=2)
+    return np.clip(img + rng.normal(0, 0.005, img.shape), 0, 1).astype(np.float32)
+
+
+def _max_row_shift(tile: np.ndarray) -> float:
+    """How far (px) the rows' vertical lines wander: each row band's best shift against the mean row."""
+    g = tile.mean(axis=2)
+    g = g - g.mean(axis=1, keepdims=True)
+    mean = g.mean(axis=0)
+    worst = 0
+    for y in range(0, g.shape[0] - 8, 8):
+        row = g[y:y + 8].mean(axis=0)
+        shifts = range(-8, 9)
+        best = max(shifts, key=lambda s: float((np.roll(mean, s)[10:-10] * row[10:-10]).sum()))
+        worst = max(worst, abs(best))
+    return float(worst)
+
+
+def test_a_folded_woven_plaid_is_offered_with_its_lines_straight():
+    """A plaid the crop holds about once, bent by folds: its second sample is the crop's warp and weft
+    straightened (the first, the whole crop, keeps the bends); a print or a pile is not a sum of a row and a
+    column profile and keeps its quilted sample."""
+    from inference.candidate_notes import candidate_notes
+    from inference.woven import MIN_SHARE, woven_check
+    crop = _folded_plaid()
+    assert woven_check(crop).share > MIN_SHARE
+    tiles, details = AnalyticBackend().flatten(crop, samples=3)
+    assert details["method"] != "lattice" and details["candidates"][1].get("woven") is not None
+    assert _max_row_shift(tiles[0]) >= 3                      # the crop's lines wander with the folds
+    assert _max_row_shift(tiles[1]) <= 1                      # the woven sample's are straight
+    assert "warp and weft" in candidate_notes(details)[1]
+    rng = np.random.default_rng(5)
+    import cv2
+    pile = cv2.GaussianBlur(rng.random((240, 240)).astype(np.float32), (0, 0), 2.0)
+    pile = np.repeat((0.3 + 0.4 * (pile - pile.min()) / np.ptp(pile))[:, :, None], 3, axis=2)
+    assert woven_check(pile).share < MIN_SHARE
+    _, details = AnalyticBackend().flatten(pile, samples=3)
+    assert details["candidates"][1].get("woven") is None

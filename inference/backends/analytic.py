@@ -44,6 +44,8 @@ from ..quilting import make_tileable, place_wrap_seam, quilting_confidence
 from ..stripes import find_stripes, is_striped, stripe_tile
 from ..surround import Surround
 from ..tileability import periodic_smooth, wrap_seam_ratio
+from ..woven import MIN_SHARE as WOVEN_MIN_SHARE
+from ..woven import WovenCheck, woven_check
 
 ENCLOSED_FILL_SHARE = 0.1  # an enclosed part of a print at least this share of it is print, not a gap
 PRINT_LEVEL = 0.1        # the black level a print pixel starts from (the released rule's threshold)
@@ -244,6 +246,7 @@ class AnalyticBackend:
 
         candidates, scores, extras = [], [], []
         cache: dict = {}
+        woven_cache: dict = {}
         for i in range(samples):
             progress("tile", 2 + i, total)
             if lattice is not None and i == samples - 1 and samples >= 3:
@@ -259,6 +262,13 @@ class AnalyticBackend:
                 score = min(score, 0.5 * centre.confidence)
             elif i == 0:
                 tile, score, extra = self._periodic_tile(delit, surround, delit_surround)
+            elif i == 1 and _woven(woven_cache, delit).share >= WOVEN_MIN_SHARE:
+                # A woven check the crop holds about once: its warp and weft straightened, the folds' bends
+                # taken out of its lines (the whole crop, first, keeps them).
+                woven = _woven(woven_cache, delit)
+                tile, score, extra = self._periodic_tile(woven.image)
+                extra["woven"] = round(woven.share, 3)
+                score = min(score, scores[0])
             else:
                 tile, info = make_tileable(delit, seed=seed + i, cache=cache)
                 score, extra = quilting_confidence(info["cut_ratio"]), info
@@ -545,6 +555,13 @@ def _otsu_separability(dist: np.ndarray, t: float) -> float:
         return 0.0
     m1, m0 = dist[fg].mean(), dist[~fg].mean()
     return float(np.clip(p * (1 - p) * (m1 - m0) ** 2 / dist.var(), 0.0, 1.0))
+
+
+def _woven(cache: dict, delit: np.ndarray) -> WovenCheck:
+    """The crop's warp-and-weft rebuild, made once per flatten (cache is that flatten's)."""
+    if "woven" not in cache:
+        cache["woven"] = woven_check(delit)
+    return cache["woven"]
 
 
 CENTRE_SHARE = 0.6       # the crop's centre window, as a share of each side, where a bent repeat is looked for
